@@ -1,0 +1,89 @@
+//! Forward kinematics: joint angles to joint positions and link frames.
+
+use bevy::math::{DQuat, DVec3};
+
+use super::{ArmModel, ArmPosture};
+
+/// Where the arm is for one posture, in world coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmPose {
+    /// Shoulder centre.
+    pub shoulder: DVec3,
+    /// Elbow centre.
+    pub elbow: DVec3,
+    /// Wrist centre (the planner's end effector).
+    pub wrist: DVec3,
+    /// Hand tip (middle-finger tip).
+    pub hand_tip: DVec3,
+    /// World rotation of the upper arm frame (zero pose: identity in the anatomical frame;
+    /// the link runs along its −z).
+    pub upper_arm_rotation: DQuat,
+    /// World rotation of the forearm frame (link along its −z).
+    pub forearm_rotation: DQuat,
+    /// World rotation of the hand frame (link along its −z). This is the hand orientation an
+    /// [`super::IkGoal::Pose`] asks for.
+    pub hand_rotation: DQuat,
+}
+
+impl ArmModel {
+    /// Forward kinematics of the format: `R_sh = Ry(−q0)·Rx(−q1)·Rz(q2)`, `R_fa = R_sh·Ry(−q3)`,
+    /// `R_h = R_fa·Rz(q4)·Ry(−q5)·Rx(q6)`, each link along its frame's −z.
+    pub fn forward(&self, q: &ArmPosture) -> ArmPose {
+        let [q0, q1, q2, q3, q4, q5, q6] = q.0;
+        let r_sh = DQuat::from_rotation_y(-q0)
+            * DQuat::from_rotation_x(-q1)
+            * DQuat::from_rotation_z(q2);
+        let r_fa = r_sh * DQuat::from_rotation_y(-q3);
+        let r_h = r_fa
+            * DQuat::from_rotation_z(q4)
+            * DQuat::from_rotation_y(-q5)
+            * DQuat::from_rotation_x(q6);
+        let down = DVec3::NEG_Z;
+        let elbow = self.upper_arm * (r_sh * down);
+        let wrist = elbow + self.forearm * (r_fa * down);
+        let hand_tip = wrist + self.hand * (r_h * down);
+        ArmPose {
+            shoulder: self.shoulder,
+            elbow: self.from_anatomical(elbow),
+            wrist: self.from_anatomical(wrist),
+            hand_tip: self.from_anatomical(hand_tip),
+            upper_arm_rotation: self.rotation_from_anatomical(r_sh),
+            forearm_rotation: self.rotation_from_anatomical(r_fa),
+            hand_rotation: self.rotation_from_anatomical(r_h),
+        }
+    }
+
+    /// The wrist position alone (cheaper than [`ArmModel::forward`] when only it is needed).
+    pub fn wrist_position(&self, q: &ArmPosture) -> DVec3 {
+        self.forward(q).wrist
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmSide;
+
+    #[test]
+    fn zero_pose_hangs_every_link_straight_down() {
+        let arm = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.0, -0.2, 1.4));
+        let p = arm.forward(&ArmPosture::ZERO);
+        assert!(p.elbow.abs_diff_eq(DVec3::new(0.0, -0.2, 1.1), 1e-12));
+        assert!(p.wrist.abs_diff_eq(DVec3::new(0.0, -0.2, 0.83), 1e-12));
+        assert!(p.hand_tip.abs_diff_eq(DVec3::new(0.0, -0.2, 0.64), 1e-12));
+    }
+
+    #[test]
+    fn left_arm_is_the_mirror_image_of_the_right() {
+        let right = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.0, -0.2, 1.4));
+        let left = right.mirrored();
+        let q = ArmPosture([0.4, 0.7, -0.3, 1.1, 0.2, 0.3, -0.1]);
+        let (r, l) = (right.forward(&q), left.forward(&q));
+        for (a, b) in [(r.elbow, l.elbow), (r.wrist, l.wrist), (r.hand_tip, l.hand_tip)] {
+            assert!(a.abs_diff_eq(DVec3::new(b.x, -b.y, b.z), 1e-12));
+        }
+        // Abduction moves a left arm towards +y, away from the body.
+        let raised = left.forward(&ArmPosture([0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        assert!(raised.wrist.y > left.shoulder.y + 0.3);
+    }
+}

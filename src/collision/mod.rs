@@ -1,0 +1,186 @@
+//! Collision detection for the arm's three capsule links against a scene of boxes, spheres and
+//! triangle meshes, behind one interface ([`CollisionBackend`]) for every backend: the exact
+//! geometric one ([`ExactBackend`]), the paper's depth maps in software ([`DepthBackend`]),
+//! and the GPU depth views of the render module.
+//!
+//! The interface is asynchronous on purpose: a planner *submits* candidate postures and
+//! *collects* verdicts when they arrive, so a GPU backend can keep a batch in flight across
+//! frames of readback latency; CPU backends simply answer at once.
+//!
+//! SKELETON: types and the trait are frozen; the collision work fills in the bodies.
+
+pub mod depth;
+pub mod exact;
+mod scene;
+
+pub use depth::{DepthBackend, DepthSettings};
+pub use exact::ExactBackend;
+pub use scene::{CollisionScene, Obstacle, ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh};
+
+use bevy::math::{DVec3, Vec3};
+
+use crate::arm::ArmPose;
+
+/// One of the arm's three links.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ArmLink {
+    /// Shoulder to elbow.
+    UpperArm,
+    /// Elbow to wrist.
+    Forearm,
+    /// Wrist to hand tip.
+    Hand,
+}
+
+impl ArmLink {
+    /// The three links from the shoulder outwards.
+    pub const ALL: [ArmLink; 3] = [ArmLink::UpperArm, ArmLink::Forearm, ArmLink::Hand];
+}
+
+/// A link's collision capsule: the segment from its proximal to its distal joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkSegment {
+    /// Proximal joint (where the paper's camera sits).
+    pub start: Vec3,
+    /// Distal joint (where the camera looks).
+    pub end: Vec3,
+}
+
+/// The arm's three capsules for one posture: what every backend checks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmCapsules {
+    /// Upper arm, forearm and hand, in [`ArmLink::ALL`] order.
+    pub links: [LinkSegment; 3],
+    /// Capsule radius (the model's link radius, plus any safety margin the planner adds).
+    pub radius: f32,
+}
+
+impl ArmCapsules {
+    /// The capsules of a posed arm with the given radius.
+    pub fn from_pose(pose: &ArmPose, radius: f64) -> Self {
+        let v = |p: DVec3| p.as_vec3();
+        Self {
+            links: [
+                LinkSegment {
+                    start: v(pose.shoulder),
+                    end: v(pose.elbow),
+                },
+                LinkSegment {
+                    start: v(pose.elbow),
+                    end: v(pose.wrist),
+                },
+                LinkSegment {
+                    start: v(pose.wrist),
+                    end: v(pose.hand_tip),
+                },
+            ],
+            radius: radius as f32,
+        }
+    }
+
+    /// The capsule of one link.
+    pub fn link(&self, link: ArmLink) -> LinkSegment {
+        self.links[link as usize]
+    }
+}
+
+/// Which obstacles a check considers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum KindFilter {
+    /// Environment and body obstacles.
+    #[default]
+    All,
+    /// Environment obstacles only (e.g. when the body is handled elsewhere).
+    EnvironmentOnly,
+}
+
+/// A backend's answer for one submitted posture.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollisionVerdict {
+    /// Whether any link touches an obstacle.
+    pub colliding: bool,
+    /// The first colliding link, when known.
+    pub link: Option<ArmLink>,
+    /// Signed distance from the capsules to the nearest obstacle (negative: penetration
+    /// depth), for backends that measure it (the exact one).
+    pub clearance: Option<f32>,
+}
+
+impl CollisionVerdict {
+    /// A free verdict without a distance.
+    pub const FREE: Self = Self {
+        colliding: false,
+        link: None,
+        clearance: None,
+    };
+}
+
+/// Names a submitted check so its verdict can be matched when it arrives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CheckId(pub u64);
+
+/// Per-backend counters, summed over checks since the last reset.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CheckStats {
+    /// Postures checked.
+    pub checks: u64,
+    /// Links (views) checked.
+    pub links: u64,
+    /// Triangles rejected by culling before rasterisation (depth backends).
+    pub triangles_culled: u64,
+    /// Triangles rasterised (depth backends).
+    pub triangles_drawn: u64,
+    /// Depth pixels compared (depth backends).
+    pub pixels_compared: u64,
+    /// Obstacle pairs tested with exact geometry.
+    pub exact_pair_tests: u64,
+}
+
+/// The one collision interface of the crate.
+///
+/// Backends own the obstacle scene they check against (so a GPU backend can mirror it into
+/// the render world); a planner only submits postures and collects verdicts. Every verdict
+/// answers a check made against the scene as it was at some moment at or after submission;
+/// [`CollisionBackend::epoch`] changes whenever obstacles change, so a planner knows when to
+/// re-check what it has accepted.
+pub trait CollisionBackend: Send + Sync {
+    /// Short name for reports (`"exact"`, `"depth"`, `"gpu"`).
+    fn name(&self) -> &str;
+
+    /// Queues a check of one posture's capsules.
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId;
+
+    /// Appends every verdict that has arrived since the last call.
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>);
+
+    /// Checks submitted whose verdicts have not been collected yet.
+    fn in_flight(&self) -> usize;
+
+    /// The obstacles checked against.
+    fn scene(&self) -> &CollisionScene;
+
+    /// Mutable access to the obstacles (moves bump [`CollisionBackend::epoch`]).
+    fn scene_mut(&mut self) -> &mut CollisionScene;
+
+    /// Changes whenever the scene changes.
+    fn epoch(&self) -> u64 {
+        self.scene().epoch()
+    }
+
+    /// Whether verdicts arrive in the same call that submits them (CPU backends).
+    fn is_synchronous(&self) -> bool;
+
+    /// Counters since the last [`CollisionBackend::reset_stats`].
+    fn stats(&self) -> CheckStats;
+
+    /// Zeroes the counters.
+    fn reset_stats(&mut self);
+
+    /// Submits one check and returns its verdict if the backend answers at once.
+    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
+        let id = self.submit(capsules);
+        let mut out = Vec::new();
+        self.collect(&mut out);
+        out.into_iter().find(|(i, _)| *i == id).map(|(_, v)| v)
+    }
+}
