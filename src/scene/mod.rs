@@ -7,6 +7,8 @@
 //!
 //! SKELETON: the arm work fills in the bodies.
 
+pub mod figure4;
+
 use bevy::math::{DQuat, DVec3};
 
 use crate::arm::{ArmModel, ArmPosture};
