@@ -1,10 +1,62 @@
 //! Analytic inverse kinematics in the manner of IKAN (Tolani, Goswami & Badler 2000).
 //!
-//! SKELETON: the API below is frozen; bodies are filled in by the arm work.
+//! The arm is an SRS chain (spherical shoulder, revolute elbow, spherical wrist), so a wrist
+//! goal fixes the shoulder–wrist distance and with it the elbow flexion `q3` (law of cosines).
+//! What is left is one free parameter: the elbow can turn on a circle around the shoulder–wrist
+//! axis, the *swivel angle* φ. For every φ, the shoulder angles `q0..q2` follow in closed form
+//! from the upper-arm frame, and for a pose goal the wrist angles `q4..q6` from the remaining
+//! hand rotation. Everything is computed in the right-arm anatomical frame of the scene format
+//! (x forward, y left, z up, shoulder at the origin): [`ArmModel::to_anatomical`] and
+//! [`ArmModel::rotation_to_anatomical`] bring world goals there, so a left arm (mirrored) and
+//! any world frame (e.g. Bevy's y-up) use the same code.
+//!
+//! ## The elbow circle and the meaning of φ
+//! With `n` the unit shoulder→wrist direction, the elbow lies on a circle of centre
+//! `L_upper·cos α·n` and radius `L_upper·sin α`, where α is the angle at the shoulder between
+//! the upper arm and `n`. The circle's basis is `u` = the body's *down* (anatomical −z)
+//! projected onto the circle's plane, and `v = n × u`; the elbow is at
+//! `centre + radius·(cos φ·u + sin φ·v)`. So **φ = 0 puts the elbow at its lowest point**.
+//! For a right arm reaching forward (`n = +x`), `v = +y`: positive φ swings the elbow inward
+//! (towards the body), negative φ outward. When the wrist is straight above or below the
+//! shoulder, down has no projection and `u` is the limit reached from the front: anatomical
+//! −x (backward) for a wrist below the shoulder, +x for a wrist above it.
+//!
+//! ## Closed forms and branches
+//! The upper-arm frame at φ has columns `x_s = σ(sin α·n − cos α·d)`, `y_s = σ·n × d`,
+//! `z_s = −(cos α·n + sin α·d)` with `d = cos φ·u + sin φ·v` and σ the sign of `q3`; each is
+//! of the form `a·cos φ + b·sin φ + c`. `R_sh = Ry(−q0)·Rx(−q1)·Rz(q2)` then gives
+//! `sin q1 = z_s.y`, `q0 = atan2(−z_s.x, z_s.z)`, `q2 = atan2(x_s.y, y_s.y)` (signs flipped on
+//! the `cos q1 < 0` branch, which is `(q0+π, π−q1, q2+π)`). Because the human limits
+//! (`q0 ∈ [−1, 3.1]`, `q1 ∈ [−0.9, 2.9]`) exceed ±π/2, both branches are evaluated, each angle is
+//! taken in the 2π-representation that fits its limits, and the branch within limits is used.
+//! The wrist works the same way on `R_w = R_faᵀ·R_h = Rz(q4)·Ry(−q5)·Rx(q6)`.
+//!
+//! ## Feasible swivel intervals
+//! Every joint angle reaches a limit θ where an equation `a·cos φ + b·sin φ + c = 0` holds
+//! (`sin q1 = sin θ`; `−z_s.x·cos θ − z_s.z·sin θ = 0` for `q0`; likewise for the others; plus
+//! the gimbal points `sin q1 = ±1`, `sin q5 = ±1` where a branch can switch). Their roots, in
+//! closed form, cut `[−π, π]` into pieces that are wholly feasible or wholly not; one test at
+//! each piece's midpoint classifies it, so interval ends are exact to rounding (~1e-15 rad).
+//!
+//! ## Natural swivel
+//! [`ReachIk::natural_swivel`] points the elbow down and slightly out: φ is the swivel whose
+//! elbow direction is nearest the direction `cos 20°·down + sin 20°·lateral` (anatomical
+//! `(0, −sin 20°, −cos 20°)`, lateral being away from the body), i.e. that direction projected
+//! onto the elbow circle's plane. For a forward reach this is φ = −20°.
+//!
+//! ## The hand for position-only goals
+//! The wrist position does not depend on `q4..q6`, so [`IkGoal::Position`] leaves the hand
+//! free. [`ReachIk::posture`] then uses `q4 = q5 = q6 = 0` — the hand continuing the forearm,
+//! palm as in the zero pose relative to the forearm — each clamped into its limits when 0 lies
+//! outside them. [`ReachIk::solve`] with a previous posture keeps that posture's `q4..q6`
+//! (clamped into the limits) instead, so a planner stepping along a wrist path never moves the
+//! wrist joints needlessly.
 
-use bevy::math::{DQuat, DVec3};
+use std::f64::consts::{PI, TAU};
 
-use super::{ArmModel, ArmModelError, ArmPosture};
+use bevy::math::{DMat3, DQuat, DVec3};
+
+use super::{ArmModel, ArmModelError, ArmPosture, JointLimit};
 
 /// What the wrist must reach, in world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,7 +86,7 @@ impl IkGoal {
 /// Why no posture reaches a goal.
 #[derive(Clone, Debug, PartialEq)]
 pub enum IkError {
-    /// The goal has a NaN or infinite component.
+    /// The goal has a NaN or infinite component (or its orientation is not a rotation).
     NonFiniteGoal,
     /// The arm model itself is unusable.
     InvalidModel(ArmModelError),
@@ -102,6 +154,294 @@ impl SwivelInterval {
     pub fn contains(&self, phi: f64, eps: f64) -> bool {
         phi >= self.start - eps && phi <= self.end + eps
     }
+
+    /// Length of the interval (rad).
+    pub fn width(&self) -> f64 {
+        self.end - self.start
+    }
+}
+
+/// The circle the elbow moves on for one wrist goal, in world coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ElbowCircle {
+    /// Centre (on the shoulder–wrist line).
+    pub centre: DVec3,
+    /// Radius (m); zero for a straight arm.
+    pub radius: f64,
+    /// Unit shoulder→wrist direction, the circle's normal.
+    pub axis: DVec3,
+    /// Direction of the elbow at φ = 0 (the lowest point).
+    pub u: DVec3,
+    /// Direction of the elbow at φ = π/2 (`axis × u`, mirrored for a left arm).
+    pub v: DVec3,
+}
+
+/// How far outside a limit an angle may be and still count as within it (rounding).
+const LIMIT_EPS: f64 = 1e-9;
+
+/// Below this `|cos|` the shoulder (`q1`) or wrist (`q5`) decomposition is treated as gimbal
+/// locked and the rotation about the coincident axes is given to one joint.
+const GIMBAL_EPS: f64 = 1e-9;
+
+/// Outward tilt of the natural elbow direction from straight down.
+const NATURAL_OUTWARD_TILT: f64 = 20.0 * PI / 180.0;
+
+/// `a·cos φ + b·sin φ + c`: how every rotation entry of the arm depends on the swivel.
+#[derive(Clone, Copy, Debug, Default)]
+struct Trig {
+    a: f64,
+    b: f64,
+    c: f64,
+}
+
+impl Trig {
+    #[cfg(test)]
+    fn at(&self, cos: f64, sin: f64) -> f64 {
+        self.a * cos + self.b * sin + self.c
+    }
+
+    /// `k1·self + k2·other + k0`.
+    fn combine(k1: f64, t1: Trig, k2: f64, t2: Trig, k0: f64) -> Trig {
+        Trig {
+            a: k1 * t1.a + k2 * t2.a,
+            b: k1 * t1.b + k2 * t2.b,
+            c: k1 * t1.c + k2 * t2.c + k0,
+        }
+    }
+
+    /// The roots in `(−π, π]`, pushed onto `out`.
+    fn push_roots(&self, out: &mut Roots) {
+        let r = self.a.hypot(self.b);
+        if r < 1e-14 {
+            return;
+        }
+        let x = -self.c / r;
+        if !(-1.0..=1.0).contains(&x) {
+            return;
+        }
+        let centre = self.b.atan2(self.a);
+        let spread = x.acos();
+        out.push(wrap_angle(centre + spread));
+        if spread > 0.0 {
+            out.push(wrap_angle(centre - spread));
+        }
+    }
+}
+
+/// A vector each of whose components is a [`Trig`].
+#[derive(Clone, Copy, Debug, Default)]
+struct TrigVec {
+    a: DVec3,
+    b: DVec3,
+    c: DVec3,
+}
+
+impl TrigVec {
+    fn at(&self, cos: f64, sin: f64) -> DVec3 {
+        self.a * cos + self.b * sin + self.c
+    }
+
+    fn x(&self) -> Trig {
+        Trig {
+            a: self.a.x,
+            b: self.b.x,
+            c: self.c.x,
+        }
+    }
+
+    fn y(&self) -> Trig {
+        Trig {
+            a: self.a.y,
+            b: self.b.y,
+            c: self.c.y,
+        }
+    }
+
+    fn z(&self) -> Trig {
+        Trig {
+            a: self.a.z,
+            b: self.b.z,
+            c: self.c.z,
+        }
+    }
+
+    /// `mᵀ·self` component-wise in φ.
+    fn transform_transposed(&self, m: &DMat3) -> Self {
+        let mt = m.transpose();
+        Self {
+            a: mt * self.a,
+            b: mt * self.b,
+            c: mt * self.c,
+        }
+    }
+
+    fn scale_add(k1: f64, v1: &TrigVec, k2: f64, v2: &TrigVec) -> Self {
+        Self {
+            a: k1 * v1.a + k2 * v2.a,
+            b: k1 * v1.b + k2 * v2.b,
+            c: k1 * v1.c + k2 * v2.c,
+        }
+    }
+}
+
+/// A small fixed-capacity list of candidate swivel angles (no allocation on the interval path).
+struct Roots {
+    items: [f64; 48],
+    len: usize,
+}
+
+impl Roots {
+    fn new() -> Self {
+        Self {
+            items: [0.0; 48],
+            len: 0,
+        }
+    }
+
+    fn push(&mut self, phi: f64) {
+        if self.len < self.items.len() {
+            self.items[self.len] = phi;
+            self.len += 1;
+        }
+    }
+
+    fn as_mut_slice(&mut self) -> &mut [f64] {
+        &mut self.items[..self.len]
+    }
+}
+
+/// Wraps an angle into `(−π, π]`.
+fn wrap_angle(a: f64) -> f64 {
+    let w = a - TAU * ((a + PI) / TAU).floor();
+    // `w` is in [−π, π); move −π to π so the range is (−π, π].
+    if w <= -PI { w + TAU } else { w }
+}
+
+/// Signed circular difference `a − b` in `(−π, π]`.
+fn angle_diff(a: f64, b: f64) -> f64 {
+    wrap_angle(a - b)
+}
+
+/// The 2π-representative of `angle` nearest the limit range, and how far outside it lies.
+fn fit(angle: f64, limit: JointLimit) -> (f64, f64) {
+    if limit.contains(angle, 0.0) {
+        return (angle, 0.0);
+    }
+    let k = ((limit.lower - angle) / TAU).ceil();
+    let above = angle + k * TAU; // smallest representative >= lower
+    if above <= limit.upper {
+        return (above, 0.0);
+    }
+    let below = above - TAU;
+    let va = above - limit.upper;
+    let vb = limit.lower - below;
+    if va <= vb { (above, va) } else { (below, vb) }
+}
+
+/// Fits three angles into three limits; the total violation.
+fn fit3(angles: [f64; 3], limits: &[JointLimit]) -> ([f64; 3], f64) {
+    let (a, va) = fit(angles[0], limits[0]);
+    let (b, vb) = fit(angles[1], limits[1]);
+    let (c, vc) = fit(angles[2], limits[2]);
+    ([a, b, c], va + vb + vc)
+}
+
+/// Picks between the two Euler branches: the one within limits (violation ≤ eps); when both
+/// are, the one nearest `prefer` (or the first).
+fn pick(
+    first: ([f64; 3], f64),
+    second: ([f64; 3], f64),
+    prefer: Option<[f64; 3]>,
+) -> ([f64; 3], f64) {
+    let ok1 = first.1 <= LIMIT_EPS;
+    let ok2 = second.1 <= LIMIT_EPS;
+    match (ok1, ok2) {
+        (true, true) => match prefer {
+            Some(p) => {
+                let d = |q: &[f64; 3]| (0..3).map(|i| (q[i] - p[i]).abs()).sum::<f64>();
+                if d(&second.0) < d(&first.0) {
+                    second
+                } else {
+                    first
+                }
+            }
+            None => first,
+        },
+        (true, false) => first,
+        (false, true) => second,
+        (false, false) => {
+            if second.1 < first.1 {
+                second
+            } else {
+                first
+            }
+        }
+    }
+}
+
+/// Decomposes the upper-arm frame (columns `x`, `y`, `z`) as `Ry(−q0)·Rx(−q1)·Rz(q2)`.
+fn shoulder_angles(
+    x: DVec3,
+    y: DVec3,
+    z: DVec3,
+    limits: &[JointLimit],
+    prefer: Option<[f64; 3]>,
+) -> ([f64; 3], f64) {
+    // R_sh entries: R02 = −sin q0 cos q1, R12 = sin q1, R22 = cos q0 cos q1,
+    // R10 = cos q1 sin q2, R11 = cos q1 cos q2.
+    let c1 = x.y.hypot(y.y);
+    if c1 < GIMBAL_EPS {
+        // q1 = ±π/2: q0 and q2 turn about the same axis. Keep q2 at its limit-clamped zero
+        // and give the rest to q0, from the first column of R_sh·Rz(−q2) = (cos a, 0, −sin a)
+        // with a = −q0.
+        let q2 = 0.0_f64.clamp(limits[2].lower, limits[2].upper);
+        let (s2, c2) = q2.sin_cos();
+        let col0 = x * c2 - y * s2;
+        let q0 = -(-col0.z).atan2(col0.x);
+        let q1 = z.y.atan2(0.0);
+        return fit3([q0, q1, q2], limits);
+    }
+    let first = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
+    let second = [z.x.atan2(-z.z), z.y.atan2(-c1), (-x.y).atan2(-y.y)];
+    pick(fit3(first, limits), fit3(second, limits), prefer)
+}
+
+/// Decomposes the wrist rotation `R_w` (rows `r0`, `r1`, `r2`) as `Rz(q4)·Ry(−q5)·Rx(q6)`.
+fn wrist_angles(
+    r0: DVec3,
+    r1: DVec3,
+    r2: DVec3,
+    limits: &[JointLimit],
+    prefer: Option<[f64; 3]>,
+) -> ([f64; 3], f64) {
+    // R20 = sin q5, R21 = cos q5 sin q6, R22 = cos q5 cos q6, R10 = sin q4 cos q5,
+    // R00 = cos q4 cos q5.
+    let c5 = r2.y.hypot(r2.z);
+    if c5 < GIMBAL_EPS {
+        // q5 = ±π/2: q4 and q6 turn about the same axis. Keep q6 at its limit-clamped zero;
+        // column 1 of R_w·Rx(−q6) = Rz(q4)·Ry(−q5)·(0,1,0) = (−sin q4, cos q4, 0).
+        let q6 = 0.0_f64.clamp(limits[2].lower, limits[2].upper);
+        let (s6, c6) = q6.sin_cos();
+        let m01 = r0.y * c6 - r0.z * s6;
+        let m11 = r1.y * c6 - r1.z * s6;
+        let q4 = (-m01).atan2(m11);
+        let q5 = r2.x.atan2(0.0);
+        return fit3([q4, q5, q6], limits);
+    }
+    let first = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
+    let second = [(-r1.x).atan2(-r0.x), r2.x.atan2(-c5), (-r2.y).atan2(-r2.z)];
+    pick(fit3(first, limits), fit3(second, limits), prefer)
+}
+
+/// Twice the area of the triangle with sides `a`, `b`, `c`, accurate for the needle-like
+/// triangles of a nearly straight arm (Kahan's form of Heron's formula); from it the sines of
+/// the elbow flexion and of the shoulder angle α follow without cancellation.
+fn triangle_area2(a: f64, b: f64, c: f64) -> f64 {
+    let mut s = [a, b, c];
+    s.sort_by(|x, y| y.total_cmp(x));
+    let [a, b, c] = s;
+    let p = (a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c));
+    0.5 * p.max(0.0).sqrt()
 }
 
 /// The one-parameter family of arm postures that put the wrist on one goal: the elbow on its
@@ -110,13 +450,143 @@ impl SwivelInterval {
 pub struct ReachIk<'a> {
     model: &'a ArmModel,
     goal: IkGoal,
+    /// Elbow flexion, fixed by the distance.
+    q3: f64,
+    /// Unit shoulder→wrist direction (anatomical, right arm).
+    axis: DVec3,
+    /// Circle basis (anatomical, right arm).
+    u: DVec3,
+    v: DVec3,
+    cos_alpha: f64,
+    sin_alpha: f64,
+    /// Upper-arm frame columns as functions of φ.
+    xs: TrigVec,
+    ys: TrigVec,
+    zs: TrigVec,
+    /// Wrist rotation rows `R_w = R_faᵀ·R_h` as functions of φ, for pose goals.
+    wrist_rows: Option<[TrigVec; 3]>,
+    /// Hand angles used for position goals.
+    hand: [f64; 3],
 }
 
 impl<'a> ReachIk<'a> {
     /// Sets up the elbow circle for `goal`, or says why it does not exist.
     pub fn new(model: &'a ArmModel, goal: &IkGoal) -> Result<Self, IkError> {
-        let _ = (model, goal);
-        todo!("arm work")
+        model.validate().map_err(IkError::InvalidModel)?;
+        let position = goal.position();
+        if !position.is_finite() {
+            return Err(IkError::NonFiniteGoal);
+        }
+        let goal_rotation = match goal {
+            IkGoal::Position(_) => None,
+            IkGoal::Pose { orientation, .. } => {
+                let len = orientation.length();
+                if !(orientation.is_finite() && len > 1e-9) {
+                    return Err(IkError::NonFiniteGoal);
+                }
+                let local = model.rotation_to_anatomical(*orientation / len);
+                Some(DMat3::from_quat(local.normalize()))
+            }
+        };
+        let (l1, l2) = (model.upper_arm, model.forearm);
+        let w = model.to_anatomical(position);
+        let distance = w.length();
+        if !distance.is_finite() {
+            return Err(IkError::NonFiniteGoal);
+        }
+        let scale = l1 + l2;
+        let slack = 1e-12 * scale;
+        let reach = l1 + l2;
+        let min = (l1 - l2).abs();
+        if distance > reach + slack {
+            return Err(IkError::TooFar { distance, reach });
+        }
+        if distance < min - slack || distance <= slack {
+            return Err(IkError::TooNear {
+                distance,
+                min: min.max(slack),
+            });
+        }
+        let d = distance.clamp(min, reach);
+        let area2 = triangle_area2(l1, l2, d);
+        // Elbow flexion: the forearm's angle from the upper arm's line.
+        let cos_q3 = ((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+        let sin_q3 = (area2 / (l1 * l2)).min(1.0);
+        let flex = sin_q3.atan2(cos_q3);
+        let lim3 = model.limits[3];
+        let q3 = if lim3.contains(flex, LIMIT_EPS) {
+            flex
+        } else if lim3.contains(-flex, LIMIT_EPS) {
+            -flex
+        } else {
+            return Err(IkError::ElbowLimit { required: flex });
+        };
+        let q3 = q3.clamp(lim3.lower, lim3.upper);
+        // Shoulder angle α between the upper arm and the shoulder–wrist axis.
+        let cos_alpha = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
+        let sin_alpha = (area2 / (l1 * d)).min(1.0);
+
+        let axis = w / distance;
+        let down = DVec3::NEG_Z;
+        let projected = down - down.dot(axis) * axis;
+        let u = if projected.length_squared() > 1e-18 {
+            projected.normalize()
+        } else {
+            // Straight above or below the shoulder: the limit approached from the front.
+            let reference = if axis.z < 0.0 { DVec3::NEG_X } else { DVec3::X };
+            (reference - reference.dot(axis) * axis).normalize()
+        };
+        let v = axis.cross(u);
+
+        let sigma = if q3 < 0.0 { -1.0 } else { 1.0 };
+        // d(φ) = cos φ·u + sin φ·v.
+        let zs = TrigVec {
+            a: -sin_alpha * u,
+            b: -sin_alpha * v,
+            c: -cos_alpha * axis,
+        };
+        let xs = TrigVec {
+            a: -sigma * cos_alpha * u,
+            b: -sigma * cos_alpha * v,
+            c: sigma * sin_alpha * axis,
+        };
+        // y_s = σ·n × d = σ(cos φ·v − sin φ·u).
+        let ys = TrigVec {
+            a: sigma * v,
+            b: -sigma * u,
+            c: DVec3::ZERO,
+        };
+        let wrist_rows = goal_rotation.map(|r_h| {
+            // M = R_shᵀ·R_h, row i = col_iᵀ·R_h; R_w = Ry(q3)·M.
+            let m0 = xs.transform_transposed(&r_h);
+            let m1 = ys.transform_transposed(&r_h);
+            let m2 = zs.transform_transposed(&r_h);
+            let (s3, c3) = q3.sin_cos();
+            [
+                TrigVec::scale_add(c3, &m0, s3, &m2),
+                m1,
+                TrigVec::scale_add(-s3, &m0, c3, &m2),
+            ]
+        });
+        let hand = std::array::from_fn(|i| {
+            let l = model.limits[4 + i];
+            0.0_f64.clamp(l.lower, l.upper)
+        });
+        Ok(Self {
+            model,
+            goal: *goal,
+            q3,
+            axis,
+            u,
+            v,
+            cos_alpha,
+            sin_alpha,
+            xs,
+            ys,
+            zs,
+            wrist_rows,
+            hand,
+        })
     }
 
     /// The goal this family reaches.
@@ -131,51 +601,344 @@ impl<'a> ReachIk<'a> {
 
     /// Elbow flexion `q3` fixed by the shoulder–wrist distance (law of cosines).
     pub fn elbow_flexion(&self) -> f64 {
-        todo!("arm work")
+        self.q3
     }
 
-    /// The posture at swivel `phi`, limits not enforced.
+    /// Whether the goal fixes the hand orientation (a pose goal) or leaves it free.
+    pub fn constrains_hand(&self) -> bool {
+        self.wrist_rows.is_some()
+    }
+
+    /// Builder for position goals: the hand angles `q4..q6` to use instead of zero (clamped
+    /// into the limits). Pose goals ignore them.
+    pub fn with_hand_angles(mut self, hand: [f64; 3]) -> Self {
+        self.hand = std::array::from_fn(|i| {
+            let l = self.model.limits[4 + i];
+            if hand[i].is_finite() {
+                hand[i].clamp(l.lower, l.upper)
+            } else {
+                0.0_f64.clamp(l.lower, l.upper)
+            }
+        });
+        self
+    }
+
+    /// The elbow circle in world coordinates.
+    pub fn elbow_circle(&self) -> ElbowCircle {
+        let l1 = self.model.upper_arm;
+        let to_world_dir = |d: DVec3| self.model.from_anatomical(d) - self.model.shoulder;
+        ElbowCircle {
+            centre: self.model.from_anatomical(l1 * self.cos_alpha * self.axis),
+            radius: l1 * self.sin_alpha,
+            axis: to_world_dir(self.axis),
+            u: to_world_dir(self.u),
+            v: to_world_dir(self.v),
+        }
+    }
+
+    /// The elbow centre at swivel `phi`, in world coordinates.
+    pub fn elbow_position(&self, phi: f64) -> DVec3 {
+        let (s, c) = phi.sin_cos();
+        let dir = c * self.u + s * self.v;
+        let l1 = self.model.upper_arm;
+        self.model
+            .from_anatomical(l1 * (self.cos_alpha * self.axis + self.sin_alpha * dir))
+    }
+
+    /// The posture at `phi` with the given shoulder/wrist branch preferences, and its total
+    /// limit violation (0 within limits).
+    fn evaluate(&self, phi: f64, hand: [f64; 3], prefer: Option<&ArmPosture>) -> (ArmPosture, f64) {
+        let (s, c) = phi.sin_cos();
+        let (x, y, z) = (self.xs.at(c, s), self.ys.at(c, s), self.zs.at(c, s));
+        let limits = &self.model.limits;
+        let prefer_sh = prefer.map(|p| [p.0[0], p.0[1], p.0[2]]);
+        let (sh, v_sh) = shoulder_angles(x, y, z, &limits[0..3], prefer_sh);
+        let (wr, v_wr) = match &self.wrist_rows {
+            None => (hand, 0.0),
+            Some(rows) => {
+                let prefer_wr = prefer.map(|p| [p.0[4], p.0[5], p.0[6]]);
+                wrist_angles(
+                    rows[0].at(c, s),
+                    rows[1].at(c, s),
+                    rows[2].at(c, s),
+                    &limits[4..7],
+                    prefer_wr,
+                )
+            }
+        };
+        (
+            ArmPosture([sh[0], sh[1], sh[2], self.q3, wr[0], wr[1], wr[2]]),
+            v_sh + v_wr,
+        )
+    }
+
+    /// The posture at swivel `phi`, limits not enforced (each angle is taken in the branch and
+    /// 2π-representation nearest its limits).
     pub fn posture(&self, phi: f64) -> ArmPosture {
-        let _ = phi;
-        todo!("arm work")
+        self.evaluate(phi, self.hand, None).0
     }
 
     /// The posture at swivel `phi` if it keeps every joint within limits.
     pub fn feasible_posture(&self, phi: f64) -> Option<ArmPosture> {
-        let _ = phi;
-        todo!("arm work")
+        let (q, violation) = self.evaluate(phi, self.hand, None);
+        (violation <= LIMIT_EPS).then(|| self.model.clamp(&q))
+    }
+
+    /// Candidate swivel angles where some joint meets a limit or a branch can switch.
+    fn limit_crossings(&self, roots: &mut Roots) {
+        let limits = &self.model.limits;
+        let (zx, zy, zz) = (self.zs.x(), self.zs.y(), self.zs.z());
+        let (xy, yy) = (self.xs.y(), self.ys.y());
+        for theta in [limits[1].lower, limits[1].upper] {
+            Trig::combine(1.0, zy, 0.0, zy, -theta.sin()).push_roots(roots);
+        }
+        for theta in [limits[0].lower, limits[0].upper] {
+            let (s, c) = theta.sin_cos();
+            Trig::combine(-c, zx, -s, zz, 0.0).push_roots(roots);
+        }
+        for theta in [limits[2].lower, limits[2].upper] {
+            let (s, c) = theta.sin_cos();
+            Trig::combine(c, xy, -s, yy, 0.0).push_roots(roots);
+        }
+        Trig::combine(1.0, zy, 0.0, zy, -1.0).push_roots(roots);
+        Trig::combine(1.0, zy, 0.0, zy, 1.0).push_roots(roots);
+        if let Some([r0, r1, r2]) = &self.wrist_rows {
+            let (r00, r10, r20, r21, r22) = (r0.x(), r1.x(), r2.x(), r2.y(), r2.z());
+            for theta in [limits[5].lower, limits[5].upper] {
+                Trig::combine(1.0, r20, 0.0, r20, -theta.sin()).push_roots(roots);
+            }
+            for theta in [limits[6].lower, limits[6].upper] {
+                let (s, c) = theta.sin_cos();
+                Trig::combine(c, r21, -s, r22, 0.0).push_roots(roots);
+            }
+            for theta in [limits[4].lower, limits[4].upper] {
+                let (s, c) = theta.sin_cos();
+                Trig::combine(c, r10, -s, r00, 0.0).push_roots(roots);
+            }
+            Trig::combine(1.0, r20, 0.0, r20, -1.0).push_roots(roots);
+            Trig::combine(1.0, r20, 0.0, r20, 1.0).push_roots(roots);
+        }
     }
 
     /// The swivel angles at which every joint is within its limits, as sorted, disjoint
     /// intervals (ends exact to 1e-6 rad).
     pub fn feasible_intervals(&self) -> Vec<SwivelInterval> {
-        todo!("arm work")
+        let mut out = Vec::new();
+        self.feasible_intervals_into(&mut out);
+        out
+    }
+
+    /// [`ReachIk::feasible_intervals`] into a reused buffer (cleared first).
+    pub fn feasible_intervals_into(&self, out: &mut Vec<SwivelInterval>) {
+        out.clear();
+        let mut roots = Roots::new();
+        roots.push(-PI);
+        roots.push(PI);
+        self.limit_crossings(&mut roots);
+        let cuts = roots.as_mut_slice();
+        cuts.sort_by(f64::total_cmp);
+        for pair in cuts.windows(2) {
+            let (lo, hi) = (pair[0], pair[1]);
+            if hi - lo <= 1e-13 {
+                continue;
+            }
+            let (_, violation) = self.evaluate(0.5 * (lo + hi), self.hand, None);
+            if violation > LIMIT_EPS {
+                continue;
+            }
+            match out.last_mut() {
+                Some(last) if lo - last.end <= 1e-13 => last.end = hi,
+                _ => out.push(SwivelInterval { start: lo, end: hi }),
+            }
+        }
     }
 
     /// The swivel of a posture's elbow on this goal's circle.
     pub fn swivel_of(&self, posture: &ArmPosture) -> f64 {
-        let _ = posture;
-        todo!("arm work")
+        let [q0, q1, q2, ..] = posture.0;
+        let r_sh = DMat3::from_quat(
+            DQuat::from_rotation_y(-q0) * DQuat::from_rotation_x(-q1) * DQuat::from_rotation_z(q2),
+        );
+        // Elbow direction from the shoulder; off the axis it names the swivel directly.
+        let elbow = -r_sh.z_axis;
+        let off = elbow - elbow.dot(self.axis) * self.axis;
+        let dir = if off.length_squared() > 1e-18 {
+            off
+        } else {
+            // A straight upper arm along the axis: the bending direction names the swivel
+            // (the elbow is displaced opposite to where the forearm bends, −x_s).
+            let x = -r_sh.x_axis;
+            x - x.dot(self.axis) * self.axis
+        };
+        dir.dot(self.v).atan2(dir.dot(self.u))
     }
 
     /// The natural swivel, documented in the module docs.
     pub fn natural_swivel(&self) -> f64 {
-        todo!("arm work")
+        let (s, c) = NATURAL_OUTWARD_TILT.sin_cos();
+        // Right-arm anatomical frame: down is −z, away from the body is −y.
+        let preferred = DVec3::new(0.0, -s, -c);
+        preferred.dot(self.v).atan2(preferred.dot(self.u))
     }
 
     /// Up to `max` feasible swivel angles spaced `spacing` apart, the one nearest `reference`
     /// first, then alternately farther on either side.
+    ///
+    /// The angles are `reference + k·spacing` (wrapped into `(−π, π]`) that are feasible,
+    /// ordered by `|k|` (positive `k` first on ties). A feasible interval too narrow to hold
+    /// a grid angle contributes its point nearest `reference` instead, so no posture family is
+    /// lost to the spacing. A non-positive or non-finite spacing yields the feasible swivel
+    /// nearest `reference` alone.
     pub fn alternatives(&self, reference: f64, spacing: f64, max: usize) -> Vec<f64> {
-        let _ = (reference, spacing, max);
-        todo!("arm work")
+        if max == 0 || !reference.is_finite() {
+            return Vec::new();
+        }
+        let reference = wrap_angle(reference);
+        let intervals = self.feasible_intervals();
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return nearest_feasible(&intervals, reference)
+                .into_iter()
+                .collect();
+        }
+        // (|offset|, offset) candidates, offsets relative to the reference.
+        let mut found: Vec<(f64, f64)> = Vec::new();
+        let kmax = (PI / spacing).floor();
+        for iv in &intervals {
+            // The interval in offsets from the reference, split where the offset wraps.
+            let start = angle_diff(iv.start, reference);
+            let end = start + iv.width();
+            let pieces = if end > PI {
+                [(start, PI), (-PI, end - TAU)]
+            } else {
+                [(start, end), (1.0, 0.0)]
+            };
+            for (lo, hi) in pieces {
+                if lo > hi {
+                    continue;
+                }
+                let k_lo = (lo / spacing).ceil().max(-kmax);
+                let k_hi = (hi / spacing).floor().min(kmax);
+                if k_lo > k_hi {
+                    // No grid angle inside: its point nearest the reference.
+                    let o = 0.0_f64.clamp(lo, hi);
+                    found.push((o.abs(), o));
+                    continue;
+                }
+                // Grid angles in |k| order from the end nearest zero, at most `max` of them.
+                let (near, step) = if k_lo >= 0.0 {
+                    (k_lo, 1.0)
+                } else if k_hi <= 0.0 {
+                    (k_hi, -1.0)
+                } else {
+                    (0.0, 0.0)
+                };
+                let mut taken = 0usize;
+                if step == 0.0 {
+                    // Zero inside: 0, 1, −1, 2, −2, ...
+                    let mut k = 0.0;
+                    while taken < max && (k <= k_hi || -k >= k_lo) {
+                        if k <= k_hi {
+                            found.push((k * spacing, k * spacing));
+                            taken += 1;
+                        }
+                        if k > 0.0 && -k >= k_lo && taken < max {
+                            found.push((k * spacing, -k * spacing));
+                            taken += 1;
+                        }
+                        k += 1.0;
+                    }
+                } else {
+                    let mut k = near;
+                    while taken < max && k >= k_lo && k <= k_hi {
+                        found.push(((k * spacing).abs(), k * spacing));
+                        taken += 1;
+                        k += step;
+                    }
+                }
+            }
+        }
+        found.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
+        let mut out: Vec<f64> = Vec::with_capacity(max.min(found.len()));
+        for (_, offset) in found {
+            let phi = wrap_angle(reference + offset);
+            if out.iter().all(|p| angle_diff(*p, phi).abs() > 1e-12) {
+                out.push(phi);
+                if out.len() == max {
+                    break;
+                }
+            }
+        }
+        out
     }
 
     /// The default solution: nearest `previous`'s swivel when given, else the natural swivel;
     /// moved to the nearest feasible swivel when that one breaks a limit.
+    ///
+    /// For position goals the hand keeps `previous`'s `q4..q6` (see the module docs). The
+    /// returned posture is always within the limits.
     pub fn solve(&self, previous: Option<&ArmPosture>) -> Result<ArmPosture, IkError> {
-        let _ = previous;
-        todo!("arm work")
+        let hand = match (previous, self.wrist_rows.is_some()) {
+            (Some(p), false) if p.is_finite() => std::array::from_fn(|i| {
+                let l = self.model.limits[4 + i];
+                p.0[4 + i].clamp(l.lower, l.upper)
+            }),
+            _ => self.hand,
+        };
+        let previous = previous.filter(|p| p.is_finite());
+        let phi = match previous {
+            Some(p) => self.swivel_of(p),
+            None => self.natural_swivel(),
+        };
+        let (q, violation) = self.evaluate(phi, hand, previous);
+        if violation <= LIMIT_EPS {
+            return Ok(self.model.clamp(&q));
+        }
+        // The preferred swivel breaks a limit: go to the nearest feasible one.
+        let intervals = self.feasible_intervals();
+        let target = nearest_feasible(&intervals, phi).ok_or(IkError::NoFeasibleSwivel)?;
+        let iv = intervals
+            .iter()
+            .find(|iv| iv.contains(target, 0.0))
+            .copied()
+            .unwrap_or(SwivelInterval {
+                start: target,
+                end: target,
+            });
+        // The end itself sits on a limit; step a hair inside so rounding cannot fall out.
+        let nudge = (0.5 * iv.width()).min(1e-9);
+        let inside = if target <= iv.start {
+            target + nudge
+        } else if target >= iv.end {
+            target - nudge
+        } else {
+            target
+        };
+        for candidate in [inside, target] {
+            let (q, violation) = self.evaluate(candidate, hand, previous);
+            if violation <= LIMIT_EPS {
+                return Ok(self.model.clamp(&q));
+            }
+        }
+        Err(IkError::NoFeasibleSwivel)
     }
+}
+
+/// The feasible swivel nearest `phi` (circularly): `phi` itself when inside an interval, else
+/// the nearest interval end.
+fn nearest_feasible(intervals: &[SwivelInterval], phi: f64) -> Option<f64> {
+    let mut best: Option<(f64, f64)> = None;
+    for iv in intervals {
+        if iv.contains(phi, 0.0) {
+            return Some(phi);
+        }
+        for end in [iv.start, iv.end] {
+            let d = angle_diff(end, phi).abs();
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, end));
+            }
+        }
+    }
+    best.map(|(_, e)| e)
 }
 
 impl ArmModel {
@@ -186,5 +949,57 @@ impl ArmModel {
         previous: Option<&ArmPosture>,
     ) -> Result<ArmPosture, IkError> {
         ReachIk::new(self, goal)?.solve(previous)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmSide;
+
+    #[test]
+    fn wrap_angle_maps_into_the_half_open_circle() {
+        for a in [-7.0, -PI, -1.0, 0.0, 1.0, PI, 4.0, 100.0] {
+            let w = wrap_angle(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            assert!(((a - w) / TAU - ((a - w) / TAU).round()).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn fit_picks_the_representative_inside_the_limits() {
+        let l = JointLimit::new(-1.0, 3.1);
+        assert_eq!(fit(0.5, l), (0.5, 0.0));
+        let (a, v) = fit(3.0 - TAU, l);
+        assert!((a - 3.0).abs() < 1e-12 && v == 0.0);
+        let (_, v) = fit(-2.0, l);
+        assert!((v - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn trig_roots_solve_the_equation() {
+        let t = Trig {
+            a: 0.3,
+            b: -0.7,
+            c: 0.2,
+        };
+        let mut r = Roots::new();
+        t.push_roots(&mut r);
+        assert_eq!(r.len, 2);
+        for phi in r.as_mut_slice() {
+            let (s, c) = phi.sin_cos();
+            assert!(t.at(c, s).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn elbow_circle_puts_phi_zero_lowest() {
+        let arm = ArmModel::human(ArmSide::Right);
+        let ik = ReachIk::new(&arm, &IkGoal::Position(DVec3::new(0.4, -0.1, -0.1))).unwrap();
+        let low = ik.elbow_position(0.0).z;
+        for i in 1..64 {
+            let phi = -PI + TAU * i as f64 / 64.0;
+            assert!(ik.elbow_position(phi).z >= low - 1e-12);
+        }
     }
 }
