@@ -44,7 +44,7 @@ fn main() {
             IkGoal::Position(s + DVec3::new(0.05, -0.45, 0.0)),
         ),
         (
-            "forward, palm down",
+            "hand pointing forward, palm up",
             IkGoal::Pose {
                 position: s + DVec3::new(0.40, -0.05, -0.20),
                 orientation: DQuat::from_rotation_y(-std::f64::consts::FRAC_PI_2),

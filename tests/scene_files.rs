@@ -206,9 +206,12 @@ fn left_arm_file_gives_the_mirrored_model() {
     assert_eq!(back.arm, scene.arm);
 }
 
+/// One change to a valid scene's JSON.
+type Edit = Box<dyn FnOnce(&mut serde_json::Value)>;
+
 #[test]
 fn malformed_files_name_the_field_and_the_value() {
-    let cases: Vec<(&str, Box<dyn FnOnce(&mut serde_json::Value)>, &str, &str)> = vec![
+    let cases: Vec<(&str, Edit, &str, &str)> = vec![
         (
             "short half extents",
             Box::new(|v| v["obstacles"][1]["half_extents"] = serde_json::json!([1, 2])),

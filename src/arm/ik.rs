@@ -211,7 +211,7 @@ impl Trig {
 
     /// The roots in `(−π, π]`, pushed onto `out`.
     fn push_roots(&self, out: &mut Roots) {
-        let r = self.a.hypot(self.b);
+        let r = (self.a * self.a + self.b * self.b).sqrt();
         if r < 1e-14 {
             return;
         }
@@ -379,6 +379,58 @@ fn pick(
     }
 }
 
+/// A joint's limit range as an arc of directions, for telling whether `atan2(y, x)` has a
+/// 2π-representative within the limits without computing the angle: the direction `(x, y)` must
+/// be within half the range of the range's middle direction.
+#[derive(Clone, Copy, Debug)]
+struct LimitArc {
+    cos_mid: f64,
+    sin_mid: f64,
+    /// `cos` of half the range (plus the rounding allowance); `None` for a full circle.
+    cos_half: Option<f64>,
+}
+
+impl LimitArc {
+    fn new(limit: JointLimit) -> Self {
+        let half = 0.5 * (limit.upper - limit.lower) + LIMIT_EPS;
+        let (sin_mid, cos_mid) = (0.5 * (limit.upper + limit.lower)).sin_cos();
+        Self {
+            cos_mid,
+            sin_mid,
+            cos_half: (half < PI).then(|| half.cos()),
+        }
+    }
+
+    fn contains(&self, y: f64, x: f64) -> bool {
+        match self.cos_half {
+            None => true,
+            Some(cos_half) => {
+                x * self.cos_mid + y * self.sin_mid >= cos_half * (x * x + y * y).sqrt()
+            }
+        }
+    }
+}
+
+/// Whether some Euler branch of the frame (columns `x`, `y`, `z`) keeps the shoulder within
+/// its arcs (`[q0, q1, q2]`).
+fn shoulder_fits(x: DVec3, y: DVec3, z: DVec3, arcs: &[LimitArc; 3]) -> bool {
+    let c1 = (x.y * x.y + y.y * y.y).sqrt();
+    (arcs[1].contains(z.y, c1) && arcs[0].contains(-z.x, z.z) && arcs[2].contains(x.y, y.y))
+        || (arcs[1].contains(z.y, -c1)
+            && arcs[0].contains(z.x, -z.z)
+            && arcs[2].contains(-x.y, -y.y))
+}
+
+/// Whether some Euler branch of the wrist rotation (rows `r0`, `r1`, `r2`) keeps the wrist
+/// within its arcs (`[q4, q5, q6]`).
+fn wrist_fits(r0: DVec3, r1: DVec3, r2: DVec3, arcs: &[LimitArc; 3]) -> bool {
+    let c5 = (r2.y * r2.y + r2.z * r2.z).sqrt();
+    (arcs[1].contains(r2.x, c5) && arcs[0].contains(r1.x, r0.x) && arcs[2].contains(r2.y, r2.z))
+        || (arcs[1].contains(r2.x, -c5)
+            && arcs[0].contains(-r1.x, -r0.x)
+            && arcs[2].contains(-r2.y, -r2.z))
+}
+
 /// Decomposes the upper-arm frame (columns `x`, `y`, `z`) as `Ry(−q0)·Rx(−q1)·Rz(q2)`.
 fn shoulder_angles(
     x: DVec3,
@@ -389,7 +441,7 @@ fn shoulder_angles(
 ) -> ([f64; 3], f64) {
     // R_sh entries: R02 = −sin q0 cos q1, R12 = sin q1, R22 = cos q0 cos q1,
     // R10 = cos q1 sin q2, R11 = cos q1 cos q2.
-    let c1 = x.y.hypot(y.y);
+    let c1 = (x.y * x.y + y.y * y.y).sqrt();
     if c1 < GIMBAL_EPS {
         // q1 = ±π/2: q0 and q2 turn about the same axis. Keep q2 at its limit-clamped zero
         // and give the rest to q0, from the first column of R_sh·Rz(−q2) = (cos a, 0, −sin a)
@@ -402,8 +454,13 @@ fn shoulder_angles(
         return fit3([q0, q1, q2], limits);
     }
     let first = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
+    let first = fit3(first, limits);
+    if first.1 <= LIMIT_EPS && prefer.is_none() {
+        // The common case: the principal branch fits and nothing asks for another.
+        return first;
+    }
     let second = [z.x.atan2(-z.z), z.y.atan2(-c1), (-x.y).atan2(-y.y)];
-    pick(fit3(first, limits), fit3(second, limits), prefer)
+    pick(first, fit3(second, limits), prefer)
 }
 
 /// Decomposes the wrist rotation `R_w` (rows `r0`, `r1`, `r2`) as `Rz(q4)·Ry(−q5)·Rx(q6)`.
@@ -416,7 +473,7 @@ fn wrist_angles(
 ) -> ([f64; 3], f64) {
     // R20 = sin q5, R21 = cos q5 sin q6, R22 = cos q5 cos q6, R10 = sin q4 cos q5,
     // R00 = cos q4 cos q5.
-    let c5 = r2.y.hypot(r2.z);
+    let c5 = (r2.y * r2.y + r2.z * r2.z).sqrt();
     if c5 < GIMBAL_EPS {
         // q5 = ±π/2: q4 and q6 turn about the same axis. Keep q6 at its limit-clamped zero;
         // column 1 of R_w·Rx(−q6) = Rz(q4)·Ry(−q5)·(0,1,0) = (−sin q4, cos q4, 0).
@@ -429,8 +486,13 @@ fn wrist_angles(
         return fit3([q4, q5, q6], limits);
     }
     let first = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
+    let first = fit3(first, limits);
+    if first.1 <= LIMIT_EPS && prefer.is_none() {
+        // The common case: the principal branch fits and nothing asks for another.
+        return first;
+    }
     let second = [(-r1.x).atan2(-r0.x), r2.x.atan2(-c5), (-r2.y).atan2(-r2.z)];
-    pick(fit3(first, limits), fit3(second, limits), prefer)
+    pick(first, fit3(second, limits), prefer)
 }
 
 /// Twice the area of the triangle with sides `a`, `b`, `c`, accurate for the needle-like
@@ -684,6 +746,26 @@ impl<'a> ReachIk<'a> {
         (violation <= LIMIT_EPS).then(|| self.model.clamp(&q))
     }
 
+    /// Whether the posture at `phi` is within limits; the same verdict as
+    /// [`ReachIk::feasible_posture`] away from limit crossings, without computing angles.
+    fn fits(&self, phi: f64, shoulder: &[LimitArc; 3], wrist: Option<&[LimitArc; 3]>) -> bool {
+        let (s, c) = phi.sin_cos();
+        if !shoulder_fits(
+            self.xs.at(c, s),
+            self.ys.at(c, s),
+            self.zs.at(c, s),
+            shoulder,
+        ) {
+            return false;
+        }
+        match (&self.wrist_rows, wrist) {
+            (Some(rows), Some(arcs)) => {
+                wrist_fits(rows[0].at(c, s), rows[1].at(c, s), rows[2].at(c, s), arcs)
+            }
+            _ => true,
+        }
+    }
+
     /// Candidate swivel angles where some joint meets a limit or a branch can switch.
     fn limit_crossings(&self, roots: &mut Roots) {
         let limits = &self.model.limits;
@@ -737,13 +819,18 @@ impl<'a> ReachIk<'a> {
         self.limit_crossings(&mut roots);
         let cuts = roots.as_mut_slice();
         cuts.sort_by(f64::total_cmp);
+        let limits = &self.model.limits;
+        let shoulder_arcs = [0, 1, 2].map(|i| LimitArc::new(limits[i]));
+        let wrist_arcs = self
+            .wrist_rows
+            .is_some()
+            .then(|| [4, 5, 6].map(|i| LimitArc::new(limits[i])));
         for pair in cuts.windows(2) {
             let (lo, hi) = (pair[0], pair[1]);
             if hi - lo <= 1e-13 {
                 continue;
             }
-            let (_, violation) = self.evaluate(0.5 * (lo + hi), self.hand, None);
-            if violation > LIMIT_EPS {
+            if !self.fits(0.5 * (lo + hi), &shoulder_arcs, wrist_arcs.as_ref()) {
                 continue;
             }
             match out.last_mut() {

@@ -17,7 +17,7 @@ pub mod ik;
 mod kinematics;
 mod model;
 
-pub use ik::{IkError, IkGoal, ReachIk, SwivelInterval};
+pub use ik::{ElbowCircle, IkError, IkGoal, ReachIk, SwivelInterval};
 pub use kinematics::ArmPose;
 pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JOINT_NAMES, JointLimit};
 

@@ -463,7 +463,11 @@ fn start(
     let derived = match field.opt_key("derived")? {
         Some(d) if !d.value.is_null() => Some(DerivedPositions {
             elbow: d.key("elbow")?.vec3()?,
-            wrist: d.key("wrist_position")?.vec3()?,
+            // The shared scenes call it `wrist_position`; accept a plain `wrist` too.
+            wrist: match d.opt_key("wrist")? {
+                Some(w) if d.opt_key("wrist_position")?.is_none() => w.vec3()?,
+                _ => d.key("wrist_position")?.vec3()?,
+            },
             hand_tip: d.key("hand_tip")?.vec3()?,
         }),
         _ => None,
