@@ -476,3 +476,126 @@ fn natural_swivel_puts_the_elbow_down_and_out() {
     // The hand continues the forearm for a position goal.
     assert_eq!(&q.0[4..], &[0.0, 0.0, 0.0]);
 }
+
+#[test]
+fn gimbal_locked_shoulder_and_wrist_still_reproduce_the_pose() {
+    // q1 = π/2 aligns the flexion and rotation axes; q5 = π/2 (allowed by a wider wrist
+    // limit here) aligns pronation and deviation. The decomposition must still land exactly.
+    let mut limits = ArmModel::HUMAN_LIMITS;
+    limits[5] = bevy_reach::arm::JointLimit::new(-2.0, 2.0);
+    let arm = scene_arm().with_limits(limits);
+    let mut rng = SplitMix64::new(9);
+    for i in 0..500 {
+        let mut q = random_posture(&arm, &mut rng);
+        if i % 2 == 0 {
+            q.0[1] = std::f64::consts::FRAC_PI_2;
+        } else {
+            q.0[5] = std::f64::consts::FRAC_PI_2;
+        }
+        let pose = arm.forward(&q);
+        let goal = IkGoal::Pose {
+            position: pose.wrist,
+            orientation: pose.hand_rotation,
+        };
+        let ik = ReachIk::new(&arm, &goal).unwrap();
+        let at_gimbal = ik.posture(ik.swivel_of(&q));
+        let got = arm.forward(&at_gimbal);
+        assert!(
+            got.wrist.distance(pose.wrist) < 1e-6,
+            "{q:?} -> {at_gimbal:?}"
+        );
+        assert!(
+            got.elbow.distance(pose.elbow) < 1e-6,
+            "{q:?} -> {at_gimbal:?}"
+        );
+        assert!(
+            angle_between(got.hand_rotation, pose.hand_rotation) < 1e-6,
+            "{q:?} -> {at_gimbal:?}"
+        );
+        let sol = ik.solve(None).unwrap();
+        assert!(arm.within_limits(&sol, 1e-12));
+        assert!(arm.forward(&sol).wrist.distance(pose.wrist) < 1e-6);
+    }
+}
+
+#[test]
+fn arbitrary_pose_goals_have_interval_ends_matching_a_scan() {
+    // Goals not built from a posture: random positions and hand orientations, so intervals
+    // are often empty, split or narrow.
+    let arm = scene_arm();
+    let mut rng = SplitMix64::new(10);
+    let samples = 4000;
+    let step = TAU / samples as f64;
+    let mut nonempty = 0;
+    for _ in 0..120 {
+        let dir = DVec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        )
+        .normalize();
+        let position = arm.shoulder + dir * rng.range(0.2, 0.56);
+        let orientation = DQuat::from_xyzw(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        )
+        .normalize();
+        let Ok(ik) = ReachIk::new(
+            &arm,
+            &IkGoal::Pose {
+                position,
+                orientation,
+            },
+        ) else {
+            continue;
+        };
+        let intervals = ik.feasible_intervals();
+        if !intervals.is_empty() {
+            nonempty += 1;
+        }
+        let ends: Vec<f64> = intervals
+            .iter()
+            .flat_map(|iv| [iv.start, iv.end])
+            .filter(|e| (e.abs() - PI).abs() > 1e-12)
+            .collect();
+        let scanned = scanned_ends(&ik, samples);
+        for s in &scanned {
+            let nearest = ends
+                .iter()
+                .map(|e| (e - s).abs())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest < 1e-6, "scan end {s} vs closed form {ends:?}");
+        }
+        for iv in intervals.iter().filter(|iv| iv.width() >= 2.0 * step) {
+            for e in [iv.start, iv.end] {
+                if (e.abs() - PI).abs() <= 1e-12 {
+                    continue;
+                }
+                let nearest = scanned
+                    .iter()
+                    .map(|s| (e - s).abs())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    nearest < 1e-6,
+                    "closed-form end {e} missing from scan {scanned:?}"
+                );
+            }
+        }
+        match ik.solve(None) {
+            Ok(q) => {
+                assert!(!intervals.is_empty());
+                assert!(arm.within_limits(&q, 1e-12));
+            }
+            Err(e) => {
+                assert_eq!(e, IkError::NoFeasibleSwivel);
+                assert!(intervals.is_empty());
+            }
+        }
+    }
+    assert!(
+        nonempty > 5,
+        "only {nonempty} random pose goals were feasible"
+    );
+}

@@ -36,7 +36,11 @@
 //! (`sin q1 = sin θ`; `−z_s.x·cos θ − z_s.z·sin θ = 0` for `q0`; likewise for the others; plus
 //! the gimbal points `sin q1 = ±1`, `sin q5 = ±1` where a branch can switch). Their roots, in
 //! closed form, cut `[−π, π]` into pieces that are wholly feasible or wholly not; one test at
-//! each piece's midpoint classifies it, so interval ends are exact to rounding (~1e-15 rad).
+//! each piece's midpoint (direction-in-arc tests, no angles computed) classifies it, so
+//! interval ends are exact to rounding (~1e-15 rad). At a gimbal point the two coupled joints
+//! share one rotation freely ([`ReachIk::posture`] then picks the split that fits both
+//! limits), so such a point can be feasible while its neighbourhood is not; it is returned as
+//! a single-point interval.
 //!
 //! ## Natural swivel
 //! [`ReachIk::natural_swivel`] points the elbow down and slightly out: φ is the swivel whose
@@ -206,6 +210,21 @@ impl Trig {
             a: k1 * t1.a + k2 * t2.a,
             b: k1 * t1.b + k2 * t2.b,
             c: k1 * t1.c + k2 * t2.c + k0,
+        }
+    }
+
+    /// Where a sine (`self` = sin q1 or sin q5) reaches ±1, the gimbal points where an Euler
+    /// branch can switch. These are tangencies, which root finding handles badly, so they are
+    /// taken as the extremes of the curve (`atan2(b, a)` and opposite) when those reach ±1.
+    fn push_gimbal_points(&self, cuts: &mut Roots, gimbal: &mut Roots) {
+        let r = (self.a * self.a + self.b * self.b).sqrt();
+        let top = self.b.atan2(self.a);
+        for (phi, extreme, target) in [(top, self.c + r, 1.0), (top + PI, self.c - r, -1.0)] {
+            if (extreme - target).abs() <= 1e-9 {
+                let phi = wrap_angle(phi);
+                cuts.push(phi);
+                gimbal.push(phi);
+            }
         }
     }
 
@@ -431,6 +450,40 @@ fn wrist_fits(r0: DVec3, r1: DVec3, r2: DVec3, arcs: &[LimitArc; 3]) -> bool {
             && arcs[2].contains(-r2.y, -r2.z))
 }
 
+/// At gimbal lock the first and third angles of a decomposition turn about one axis, so only
+/// a combination is fixed: `first_for(third)` = `first_for(0) ± third`. Picks the third angle
+/// (nearest zero) for which both fit their limits, or its clamped zero when none does.
+fn gimbal_free_angle(
+    first_for: impl Fn(f64) -> f64,
+    first_limit: JointLimit,
+    third_limit: JointLimit,
+) -> f64 {
+    let f0 = first_for(0.0);
+    let slope = if angle_diff(first_for(1.0), f0) > 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    let mut best: Option<f64> = None;
+    for k in -3..=3 {
+        let shift = TAU * k as f64 - f0;
+        // third ∈ slope·([lower, upper] + 2πk − f0)
+        let (a, b) = (
+            slope * (first_limit.lower + shift),
+            slope * (first_limit.upper + shift),
+        );
+        let lo = a.min(b).max(third_limit.lower);
+        let hi = a.max(b).min(third_limit.upper);
+        if lo <= hi {
+            let t = 0.0_f64.clamp(lo, hi);
+            if best.is_none_or(|b| t.abs() < b.abs()) {
+                best = Some(t);
+            }
+        }
+    }
+    best.unwrap_or_else(|| 0.0_f64.clamp(third_limit.lower, third_limit.upper))
+}
+
 /// Decomposes the upper-arm frame (columns `x`, `y`, `z`) as `Ry(−q0)·Rx(−q1)·Rz(q2)`.
 fn shoulder_angles(
     x: DVec3,
@@ -443,15 +496,16 @@ fn shoulder_angles(
     // R10 = cos q1 sin q2, R11 = cos q1 cos q2.
     let c1 = (x.y * x.y + y.y * y.y).sqrt();
     if c1 < GIMBAL_EPS {
-        // q1 = ±π/2: q0 and q2 turn about the same axis. Keep q2 at its limit-clamped zero
-        // and give the rest to q0, from the first column of R_sh·Rz(−q2) = (cos a, 0, −sin a)
-        // with a = −q0.
-        let q2 = 0.0_f64.clamp(limits[2].lower, limits[2].upper);
-        let (s2, c2) = q2.sin_cos();
-        let col0 = x * c2 - y * s2;
-        let q0 = -(-col0.z).atan2(col0.x);
+        // q1 = ±π/2: q0 and q2 turn about the same axis. Given q2, the first column of
+        // R_sh·Rz(−q2) = (cos a, 0, −sin a) with a = −q0 gives q0.
+        let q0_for = |q2: f64| {
+            let (s2, c2) = q2.sin_cos();
+            let col0 = x * c2 - y * s2;
+            -(-col0.z).atan2(col0.x)
+        };
+        let q2 = gimbal_free_angle(q0_for, limits[0], limits[2]);
         let q1 = z.y.atan2(0.0);
-        return fit3([q0, q1, q2], limits);
+        return fit3([q0_for(q2), q1, q2], limits);
     }
     let first = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
     let first = fit3(first, limits);
@@ -475,15 +529,17 @@ fn wrist_angles(
     // R00 = cos q4 cos q5.
     let c5 = (r2.y * r2.y + r2.z * r2.z).sqrt();
     if c5 < GIMBAL_EPS {
-        // q5 = ±π/2: q4 and q6 turn about the same axis. Keep q6 at its limit-clamped zero;
-        // column 1 of R_w·Rx(−q6) = Rz(q4)·Ry(−q5)·(0,1,0) = (−sin q4, cos q4, 0).
-        let q6 = 0.0_f64.clamp(limits[2].lower, limits[2].upper);
-        let (s6, c6) = q6.sin_cos();
-        let m01 = r0.y * c6 - r0.z * s6;
-        let m11 = r1.y * c6 - r1.z * s6;
-        let q4 = (-m01).atan2(m11);
+        // q5 = ±π/2: q4 and q6 turn about the same axis. Given q6, column 1 of
+        // R_w·Rx(−q6) = Rz(q4)·Ry(−q5)·(0,1,0) = (−sin q4, cos q4, 0) gives q4.
+        let q4_for = |q6: f64| {
+            let (s6, c6) = q6.sin_cos();
+            let m01 = r0.y * c6 - r0.z * s6;
+            let m11 = r1.y * c6 - r1.z * s6;
+            (-m01).atan2(m11)
+        };
+        let q6 = gimbal_free_angle(q4_for, limits[0], limits[2]);
         let q5 = r2.x.atan2(0.0);
-        return fit3([q4, q5, q6], limits);
+        return fit3([q4_for(q6), q5, q6], limits);
     }
     let first = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
     let first = fit3(first, limits);
@@ -767,7 +823,7 @@ impl<'a> ReachIk<'a> {
     }
 
     /// Candidate swivel angles where some joint meets a limit or a branch can switch.
-    fn limit_crossings(&self, roots: &mut Roots) {
+    fn limit_crossings(&self, roots: &mut Roots, gimbal: &mut Roots) {
         let limits = &self.model.limits;
         let (zx, zy, zz) = (self.zs.x(), self.zs.y(), self.zs.z());
         let (xy, yy) = (self.xs.y(), self.ys.y());
@@ -782,8 +838,7 @@ impl<'a> ReachIk<'a> {
             let (s, c) = theta.sin_cos();
             Trig::combine(c, xy, -s, yy, 0.0).push_roots(roots);
         }
-        Trig::combine(1.0, zy, 0.0, zy, -1.0).push_roots(roots);
-        Trig::combine(1.0, zy, 0.0, zy, 1.0).push_roots(roots);
+        zy.push_gimbal_points(roots, gimbal);
         if let Some([r0, r1, r2]) = &self.wrist_rows {
             let (r00, r10, r20, r21, r22) = (r0.x(), r1.x(), r2.x(), r2.y(), r2.z());
             for theta in [limits[5].lower, limits[5].upper] {
@@ -797,8 +852,7 @@ impl<'a> ReachIk<'a> {
                 let (s, c) = theta.sin_cos();
                 Trig::combine(c, r10, -s, r00, 0.0).push_roots(roots);
             }
-            Trig::combine(1.0, r20, 0.0, r20, -1.0).push_roots(roots);
-            Trig::combine(1.0, r20, 0.0, r20, 1.0).push_roots(roots);
+            r20.push_gimbal_points(roots, gimbal);
         }
     }
 
@@ -814,9 +868,10 @@ impl<'a> ReachIk<'a> {
     pub fn feasible_intervals_into(&self, out: &mut Vec<SwivelInterval>) {
         out.clear();
         let mut roots = Roots::new();
+        let mut gimbal = Roots::new();
         roots.push(-PI);
         roots.push(PI);
-        self.limit_crossings(&mut roots);
+        self.limit_crossings(&mut roots, &mut gimbal);
         let cuts = roots.as_mut_slice();
         cuts.sort_by(f64::total_cmp);
         let limits = &self.model.limits;
@@ -837,6 +892,24 @@ impl<'a> ReachIk<'a> {
                 Some(last) if lo - last.end <= 1e-13 => last.end = hi,
                 _ => out.push(SwivelInterval { start: lo, end: hi }),
             }
+        }
+        // At a gimbal point the two coupled joints share their rotation freely, so it can be
+        // feasible while its neighbourhood is not: a single-point interval.
+        let mut added = false;
+        for &phi in gimbal.as_mut_slice().iter() {
+            if out.iter().any(|iv| iv.contains(phi, 1e-12)) {
+                continue;
+            }
+            if self.evaluate(phi, self.hand, None).1 <= LIMIT_EPS {
+                out.push(SwivelInterval {
+                    start: phi,
+                    end: phi,
+                });
+                added = true;
+            }
+        }
+        if added {
+            out.sort_by(|a, b| a.start.total_cmp(&b.start));
         }
     }
 
