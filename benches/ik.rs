@@ -41,6 +41,24 @@ fn ik(c: &mut Criterion) {
             black_box(arm.solve_ik(black_box(&positions[i]), None))
         })
     });
+    // The fast path alone: goals whose natural swivel is within limits (no interval search).
+    let natural: Vec<IkGoal> = positions
+        .iter()
+        .filter(|g| {
+            ReachIk::new(&arm, g)
+                .map(|ik| ik.feasible_posture(ik.natural_swivel()).is_some())
+                .unwrap_or(false)
+        })
+        .copied()
+        .collect();
+    let n = natural.len();
+    let mut i = 0;
+    c.bench_function("ik/position_solve_natural_swivel_feasible", |b| {
+        b.iter(|| {
+            i = (i + 1) % n;
+            black_box(arm.solve_ik(black_box(&natural[i]), None))
+        })
+    });
     let mut i = 0;
     c.bench_function("ik/pose_solve", |b| {
         b.iter(|| {

@@ -72,7 +72,8 @@ pub(super) fn scene(scene: &SceneFile) -> String {
             out,
             "   {{\"name\": {}, \"axis\": {}, \"through\": \"{}\", \"lower\": {}, \"upper\": {}}}",
             text(joint.name),
-            dvec3(joint.axis),
+            // `+ 0.0` turns the mirrored axes' −0.0 components into plain zeros.
+            dvec3(joint.axis + DVec3::ZERO),
             THROUGH[i],
             num(joint.limit.lower),
             num(joint.limit.upper)
