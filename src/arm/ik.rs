@@ -190,6 +190,11 @@ const GIMBAL_EPS: f64 = 1e-9;
 /// Outward tilt of the natural elbow direction from straight down.
 const NATURAL_OUTWARD_TILT: f64 = 20.0 * PI / 180.0;
 
+/// The natural elbow direction in the right-arm anatomical frame: down (−z) tilted by
+/// [`NATURAL_OUTWARD_TILT`] away from the body (−y), i.e. `(0, −sin 20°, −cos 20°)`.
+const NATURAL_ELBOW_DIRECTION: DVec3 =
+    DVec3::new(0.0, -0.342_020_143_325_668_7, -0.939_692_620_785_908_4);
+
 /// `a·cos φ + b·sin φ + c`: how every rotation entry of the arm depends on the swivel.
 #[derive(Clone, Copy, Debug, Default)]
 struct Trig {
@@ -767,6 +772,17 @@ impl<'a> ReachIk<'a> {
     /// limit violation (0 within limits).
     fn evaluate(&self, phi: f64, hand: [f64; 3], prefer: Option<&ArmPosture>) -> (ArmPosture, f64) {
         let (s, c) = phi.sin_cos();
+        self.evaluate_at(s, c, hand, prefer)
+    }
+
+    /// [`Self::evaluate`] at the swivel whose sine and cosine are `s` and `c`.
+    fn evaluate_at(
+        &self,
+        s: f64,
+        c: f64,
+        hand: [f64; 3],
+        prefer: Option<&ArmPosture>,
+    ) -> (ArmPosture, f64) {
         let (x, y, z) = (self.xs.at(c, s), self.ys.at(c, s), self.zs.at(c, s));
         let limits = &self.model.limits;
         let prefer_sh = prefer.map(|p| [p.0[0], p.0[1], p.0[2]]);
@@ -935,10 +951,22 @@ impl<'a> ReachIk<'a> {
 
     /// The natural swivel, documented in the module docs.
     pub fn natural_swivel(&self) -> f64 {
-        let (s, c) = NATURAL_OUTWARD_TILT.sin_cos();
-        // Right-arm anatomical frame: down is −z, away from the body is −y.
-        let preferred = DVec3::new(0.0, -s, -c);
-        preferred.dot(self.v).atan2(preferred.dot(self.u))
+        let (s, c) = self.natural_sin_cos();
+        s.atan2(c)
+    }
+
+    /// Sine and cosine of the natural swivel, without trigonometry (the solve fast path).
+    fn natural_sin_cos(&self) -> (f64, f64) {
+        let (pu, pv) = (
+            NATURAL_ELBOW_DIRECTION.dot(self.u),
+            NATURAL_ELBOW_DIRECTION.dot(self.v),
+        );
+        let r = (pu * pu + pv * pv).sqrt();
+        if r > 1e-12 {
+            (pv / r, pu / r)
+        } else {
+            (0.0, 1.0)
+        }
     }
 
     /// Up to `max` feasible swivel angles spaced `spacing` apart, the one nearest `reference`
@@ -1045,14 +1073,15 @@ impl<'a> ReachIk<'a> {
             _ => self.hand,
         };
         let previous = previous.filter(|p| p.is_finite());
-        let phi = match previous {
-            Some(p) => self.swivel_of(p),
-            None => self.natural_swivel(),
+        let (s, c) = match previous {
+            Some(p) => self.swivel_of(p).sin_cos(),
+            None => self.natural_sin_cos(),
         };
-        let (q, violation) = self.evaluate(phi, hand, previous);
+        let (q, violation) = self.evaluate_at(s, c, hand, previous);
         if violation <= LIMIT_EPS {
             return Ok(self.model.clamp(&q));
         }
+        let phi = s.atan2(c);
         // The preferred swivel breaks a limit: go to the nearest feasible one.
         let intervals = self.feasible_intervals();
         let target = nearest_feasible(&intervals, phi).ok_or(IkError::NoFeasibleSwivel)?;
@@ -1150,6 +1179,12 @@ mod tests {
             let (s, c) = phi.sin_cos();
             assert!(t.at(c, s).abs() < 1e-14);
         }
+    }
+
+    #[test]
+    fn natural_elbow_direction_is_down_tilted_twenty_degrees_out() {
+        let (s, c) = NATURAL_OUTWARD_TILT.sin_cos();
+        assert!(NATURAL_ELBOW_DIRECTION.abs_diff_eq(DVec3::new(0.0, -s, -c), 1e-15));
     }
 
     #[test]
