@@ -187,11 +187,8 @@ const LIMIT_EPS: f64 = 1e-9;
 /// locked and the rotation about the coincident axes is given to one joint.
 const GIMBAL_EPS: f64 = 1e-9;
 
-/// Outward tilt of the natural elbow direction from straight down.
-const NATURAL_OUTWARD_TILT: f64 = 20.0 * PI / 180.0;
-
 /// The natural elbow direction in the right-arm anatomical frame: down (−z) tilted by
-/// [`NATURAL_OUTWARD_TILT`] away from the body (−y), i.e. `(0, −sin 20°, −cos 20°)`.
+/// [`ReachIk::NATURAL_OUTWARD_TILT`] away from the body (−y), i.e. `(0, −sin 20°, −cos 20°)`.
 const NATURAL_ELBOW_DIRECTION: DVec3 =
     DVec3::new(0.0, -0.342_020_143_325_668_7, -0.939_692_620_785_908_4);
 
@@ -593,6 +590,9 @@ pub struct ReachIk<'a> {
 }
 
 impl<'a> ReachIk<'a> {
+    /// Outward tilt (rad) of the natural elbow direction from straight down: 20°.
+    pub const NATURAL_OUTWARD_TILT: f64 = 20.0 * PI / 180.0;
+
     /// Sets up the elbow circle for `goal`, or says why it does not exist.
     pub fn new(model: &'a ArmModel, goal: &IkGoal) -> Result<Self, IkError> {
         model.validate().map_err(IkError::InvalidModel)?;
@@ -1183,7 +1183,7 @@ mod tests {
 
     #[test]
     fn natural_elbow_direction_is_down_tilted_twenty_degrees_out() {
-        let (s, c) = NATURAL_OUTWARD_TILT.sin_cos();
+        let (s, c) = ReachIk::NATURAL_OUTWARD_TILT.sin_cos();
         assert!(NATURAL_ELBOW_DIRECTION.abs_diff_eq(DVec3::new(0.0, -s, -c), 1e-15));
     }
 
