@@ -873,7 +873,9 @@ impl<'a> ReachIk<'a> {
     }
 
     /// The swivel angles at which every joint is within its limits, as sorted, disjoint
-    /// intervals (ends exact to 1e-6 rad).
+    /// intervals (ends exact to 1e-6 rad; in practice to rounding). An interval through ±π
+    /// comes as two, `[a, π]` and `[−π, b]`; a feasible gimbal point with infeasible
+    /// neighbours comes as `[φ, φ]` (see the module docs).
     pub fn feasible_intervals(&self) -> Vec<SwivelInterval> {
         let mut out = Vec::new();
         self.feasible_intervals_into(&mut out);
