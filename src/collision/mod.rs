@@ -7,15 +7,23 @@
 //! *collects* verdicts when they arrive, so a GPU backend can keep a batch in flight across
 //! frames of readback latency; CPU backends simply answer at once.
 //!
-//! SKELETON: types and the trait are frozen; the collision work fills in the bodies.
+//! Obstacles live in a [`CollisionScene`]: local-frame geometry shared through `Arc`, a BVH per
+//! mesh ([`TriangleBvh`]) built once, world bounds refreshed on every move.
 
+pub mod accuracy;
+mod bvh;
 pub mod depth;
+pub mod distance;
 pub mod exact;
 mod scene;
 
-pub use depth::{DepthBackend, DepthSettings};
+pub use bvh::{Aabb, TriangleBvh};
+pub use depth::{DepthBackend, DepthSettings, LinkDepthMap, LinkView};
 pub use exact::ExactBackend;
-pub use scene::{CollisionScene, Obstacle, ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh};
+pub use scene::{
+    CollisionScene, Obstacle, ObstacleId, ObstacleKind, ObstacleShape, SPHERE_SUBDIVISIONS,
+    TriangleMesh, box_mesh, circumscribed_icosphere, icosphere,
+};
 
 use bevy::math::{DVec3, Vec3};
 

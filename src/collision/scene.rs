@@ -1,10 +1,17 @@
 //! The obstacle scene: boxes, spheres and triangle meshes with poses and a spatial index.
 //!
-//! SKELETON: the collision work fills in the bodies and the index.
+//! Every obstacle keeps its geometry in its local frame, shared through `Arc`: a mesh's BVH is
+//! built once, at insertion, and a move only updates the pose and the world bounds. Queries
+//! transform themselves into each obstacle's local frame. Boxes and spheres stay exact
+//! primitives for the exact backend and also carry a tessellation (12 triangles, an
+//! icosphere) for the depth backends, which only draw triangles.
 
 use std::sync::Arc;
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Mat3, Quat, Vec3};
+
+use super::bvh::{Aabb, TriangleBvh};
+use super::KindFilter;
 
 /// What an obstacle is to the character.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -86,10 +93,111 @@ pub struct Obstacle {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ObstacleId(pub u32);
 
+/// Subdivision level of the icosphere that stands for a sphere in depth maps: 1280 triangles,
+/// scaled to circumscribe the sphere ([`circumscribed_icosphere`]), so a depth map never
+/// misses a contact the exact sphere has and overshoots it by under 0.8 % of the radius.
+pub const SPHERE_SUBDIVISIONS: u32 = 3;
+
+/// Geometry derived once per shape and shared between every copy and pose of it.
+#[derive(Debug)]
+pub(crate) struct ObstacleGeometry {
+    /// The triangles depth backends draw (the mesh itself, or the primitive's tessellation).
+    pub(crate) render: Arc<TriangleMesh>,
+    /// BVH over `render`, local frame.
+    pub(crate) bvh: TriangleBvh,
+    /// Local bounding sphere centre and radius.
+    pub(crate) sphere_center: Vec3,
+    pub(crate) sphere_radius: f32,
+}
+
+impl ObstacleGeometry {
+    fn of(shape: &ObstacleShape) -> Self {
+        let render = match shape {
+            ObstacleShape::Box { half_extents } => Arc::new(box_mesh(*half_extents)),
+            ObstacleShape::Sphere { radius } => {
+                Arc::new(circumscribed_icosphere(*radius, SPHERE_SUBDIVISIONS))
+            }
+            ObstacleShape::Mesh(mesh) => mesh.clone(),
+        };
+        let bvh = TriangleBvh::build(&render);
+        let (sphere_center, sphere_radius) = match shape {
+            ObstacleShape::Box { half_extents } => (Vec3::ZERO, half_extents.length()),
+            ObstacleShape::Sphere { radius } => (Vec3::ZERO, *radius),
+            ObstacleShape::Mesh(mesh) => {
+                let b = bvh.bounds();
+                let c = if mesh.vertices().is_empty() {
+                    Vec3::ZERO
+                } else {
+                    b.center()
+                };
+                let r = mesh
+                    .vertices()
+                    .iter()
+                    .map(|v| v.distance(c))
+                    .fold(0.0, f32::max);
+                (c, r)
+            }
+        };
+        Self {
+            render,
+            bvh,
+            sphere_center,
+            sphere_radius,
+        }
+    }
+}
+
+/// One obstacle with its cached geometry and world placement.
+#[derive(Clone, Debug)]
+pub(crate) struct SceneEntry {
+    pub(crate) id: ObstacleId,
+    pub(crate) obstacle: Obstacle,
+    pub(crate) geometry: Arc<ObstacleGeometry>,
+    /// Local-to-world rotation as a matrix (cheaper to apply than the quaternion).
+    pub(crate) rotation: Mat3,
+    /// World box around the obstacle's triangles (for boxes and spheres: around the shape).
+    pub(crate) world_aabb: Aabb,
+    /// World bounding-sphere centre (radius in `geometry`).
+    pub(crate) world_center: Vec3,
+}
+
+impl SceneEntry {
+    fn place(&mut self) {
+        self.rotation = Mat3::from_quat(self.obstacle.rotation.normalize());
+        let t = self.obstacle.translation;
+        self.world_aabb = match self.obstacle.shape {
+            ObstacleShape::Sphere { radius } => Aabb {
+                min: t - Vec3::splat(radius),
+                max: t + Vec3::splat(radius),
+            },
+            _ => self.geometry.bvh.bounds().transformed(&self.rotation, t),
+        };
+        self.world_center = self.rotation * self.geometry.sphere_center + t;
+    }
+
+    /// A world point in the obstacle's local frame.
+    pub(crate) fn to_local(&self, p: Vec3) -> Vec3 {
+        self.rotation.transpose() * (p - self.obstacle.translation)
+    }
+
+    /// Whether a filter admits this obstacle.
+    pub(crate) fn passes(&self, filter: KindFilter) -> bool {
+        match filter {
+            KindFilter::All => true,
+            KindFilter::EnvironmentOnly => self.obstacle.kind == ObstacleKind::Environment,
+        }
+    }
+}
+
 /// The obstacles the arm must avoid.
+///
+/// Cloning is cheap: geometry and BVHs are shared.
 #[derive(Clone, Debug, Default)]
 pub struct CollisionScene {
     epoch: u64,
+    next_id: u32,
+    /// Sorted by id (ids only grow), so lookups are binary searches.
+    entries: Vec<SceneEntry>,
 }
 
 impl CollisionScene {
@@ -98,39 +206,79 @@ impl CollisionScene {
         Self::default()
     }
 
+    /// A scene holding `obstacles`, ids in order from 0.
+    pub fn from_obstacles(obstacles: impl IntoIterator<Item = Obstacle>) -> Self {
+        let mut s = Self::new();
+        for o in obstacles {
+            s.insert(o);
+        }
+        s
+    }
+
+    fn index(&self, id: ObstacleId) -> Option<usize> {
+        self.entries.binary_search_by_key(&id, |e| e.id).ok()
+    }
+
     /// Adds an obstacle.
     pub fn insert(&mut self, obstacle: Obstacle) -> ObstacleId {
-        let _ = obstacle;
-        todo!("collision work")
+        let id = ObstacleId(self.next_id);
+        self.next_id += 1;
+        // A mesh already in the scene (same `Arc`) shares its BVH instead of building another.
+        let shared = match &obstacle.shape {
+            ObstacleShape::Mesh(mesh) => self.entries.iter().find_map(|e| match &e.obstacle.shape {
+                ObstacleShape::Mesh(m) if Arc::ptr_eq(m, mesh) => Some(e.geometry.clone()),
+                _ => None,
+            }),
+            _ => None,
+        };
+        let geometry = shared.unwrap_or_else(|| Arc::new(ObstacleGeometry::of(&obstacle.shape)));
+        let mut entry = SceneEntry {
+            id,
+            obstacle,
+            geometry,
+            rotation: Mat3::IDENTITY,
+            world_aabb: Aabb::EMPTY,
+            world_center: Vec3::ZERO,
+        };
+        entry.place();
+        self.entries.push(entry);
+        self.epoch += 1;
+        id
     }
 
     /// Removes an obstacle; returns it if it existed.
     pub fn remove(&mut self, id: ObstacleId) -> Option<Obstacle> {
-        let _ = id;
-        todo!("collision work")
+        let i = self.index(id)?;
+        self.epoch += 1;
+        Some(self.entries.remove(i).obstacle)
     }
 
     /// Moves an obstacle without touching its geometry. Returns `false` for an unknown id.
     pub fn set_pose(&mut self, id: ObstacleId, translation: Vec3, rotation: Quat) -> bool {
-        let _ = (id, translation, rotation);
-        todo!("collision work")
+        let Some(i) = self.index(id) else {
+            return false;
+        };
+        let e = &mut self.entries[i];
+        e.obstacle.translation = translation;
+        e.obstacle.rotation = rotation;
+        e.place();
+        self.epoch += 1;
+        true
     }
 
     /// One obstacle.
     pub fn get(&self, id: ObstacleId) -> Option<&Obstacle> {
-        let _ = id;
-        todo!("collision work")
+        self.index(id).map(|i| &self.entries[i].obstacle)
     }
 
     /// Every obstacle with its id.
     pub fn iter(&self) -> impl Iterator<Item = (ObstacleId, &Obstacle)> {
-        let _ = self;
-        std::iter::empty()
+        self.entries.iter().map(|e| (e.id, &e.obstacle))
     }
 
     /// Number of obstacles.
     pub fn len(&self) -> usize {
-        todo!("collision work")
+        self.entries.len()
     }
 
     /// Whether the scene has no obstacles.
@@ -140,11 +288,235 @@ impl CollisionScene {
 
     /// Total triangle count of mesh obstacles (boxes count 12, spheres as tessellated).
     pub fn triangle_count(&self) -> usize {
-        todo!("collision work")
+        self.entries.iter().map(|e| e.geometry.bvh.len()).sum()
     }
 
     /// Changes on every insert, remove and move.
     pub fn epoch(&self) -> u64 {
         self.epoch
+    }
+
+    /// The triangles depth backends draw for an obstacle, in its local frame (a mesh itself,
+    /// or the tessellation of a box or sphere); what a GPU backend uploads.
+    pub fn render_mesh(&self, id: ObstacleId) -> Option<&Arc<TriangleMesh>> {
+        self.index(id).map(|i| &self.entries[i].geometry.render)
+    }
+
+    /// The local-frame BVH over an obstacle's render triangles.
+    pub fn bvh(&self, id: ObstacleId) -> Option<&TriangleBvh> {
+        self.index(id).map(|i| &self.entries[i].geometry.bvh)
+    }
+
+    /// The world box around an obstacle.
+    pub fn world_aabb(&self, id: ObstacleId) -> Option<Aabb> {
+        self.index(id).map(|i| self.entries[i].world_aabb)
+    }
+
+    pub(crate) fn entries(&self) -> &[SceneEntry] {
+        &self.entries
+    }
+}
+
+/// A box's 12 outward-facing triangles.
+pub fn box_mesh(half_extents: Vec3) -> TriangleMesh {
+    let h = half_extents;
+    let vertices = (0..8)
+        .map(|i| {
+            Vec3::new(
+                if i & 1 == 0 { -h.x } else { h.x },
+                if i & 2 == 0 { -h.y } else { h.y },
+                if i & 4 == 0 { -h.z } else { h.z },
+            )
+        })
+        .collect();
+    let quads = [
+        [0, 2, 3, 1], // -z
+        [4, 5, 7, 6], // +z
+        [0, 1, 5, 4], // -y
+        [2, 6, 7, 3], // +y
+        [0, 4, 6, 2], // -x
+        [1, 3, 7, 5], // +x
+    ];
+    let triangles = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    TriangleMesh::new(vertices, triangles).expect("box indices are in range")
+}
+
+/// An icosphere of `20·4^subdivisions` outward-facing triangles with vertices on the sphere.
+pub fn icosphere(radius: f32, subdivisions: u32) -> TriangleMesh {
+    let t = (1.0 + 5f32.sqrt()) / 2.0;
+    let mut vertices: Vec<Vec3> = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ]
+    .iter()
+    .map(|p| Vec3::from_array(*p).normalize())
+    .collect();
+    let mut triangles: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdivisions {
+        let mut midpoints = std::collections::HashMap::new();
+        let mut mid = |a: u32, b: u32, vertices: &mut Vec<Vec3>| -> u32 {
+            *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let p = ((vertices[a as usize] + vertices[b as usize]) * 0.5).normalize();
+                vertices.push(p);
+                vertices.len() as u32 - 1
+            })
+        };
+        let mut next = Vec::with_capacity(triangles.len() * 4);
+        for [a, b, c] in triangles {
+            let ab = mid(a, b, &mut vertices);
+            let bc = mid(b, c, &mut vertices);
+            let ca = mid(c, a, &mut vertices);
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        triangles = next;
+    }
+    for v in &mut vertices {
+        *v *= radius;
+    }
+    TriangleMesh::new(vertices, triangles).expect("icosphere indices are in range")
+}
+
+/// An icosphere scaled so that every face plane lies at least `radius` from the centre: the
+/// mesh contains the sphere it stands for.
+pub fn circumscribed_icosphere(radius: f32, subdivisions: u32) -> TriangleMesh {
+    let unit = icosphere(1.0, subdivisions);
+    let v = unit.vertices();
+    let inner = unit
+        .triangles()
+        .iter()
+        .map(|t| {
+            let (a, b, c) = (v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]);
+            (b - a).cross(c - a).normalize().dot(a)
+        })
+        .fold(1.0, f32::min);
+    let scale = radius / inner * (1.0 + 1e-6);
+    let vertices = v.iter().map(|p| *p * scale).collect();
+    TriangleMesh::new(vertices, unit.triangles().to_vec()).expect("same indices")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn signed_volume(m: &TriangleMesh) -> f32 {
+        let v = m.vertices();
+        m.triangles()
+            .iter()
+            .map(|t| {
+                v[t[0] as usize].dot(v[t[1] as usize].cross(v[t[2] as usize])) / 6.0
+            })
+            .sum()
+    }
+
+    fn cube(x: f32) -> Obstacle {
+        Obstacle {
+            name: "cube".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::splat(0.1),
+            },
+            translation: Vec3::new(x, 0.0, 0.0),
+            rotation: Quat::IDENTITY,
+        }
+    }
+
+    #[test]
+    fn tessellations_are_closed_and_face_outwards() {
+        let b = box_mesh(Vec3::new(1.0, 2.0, 3.0));
+        assert_eq!(b.triangles().len(), 12);
+        assert!((signed_volume(&b) - 48.0).abs() < 1e-4);
+        let exact = 4.0 / 3.0 * std::f32::consts::PI;
+        let s = icosphere(1.0, SPHERE_SUBDIVISIONS);
+        assert_eq!(s.triangles().len(), 1280);
+        let v = signed_volume(&s);
+        assert!(v > 0.98 * exact && v < exact, "volume {v}");
+        let c = circumscribed_icosphere(1.0, SPHERE_SUBDIVISIONS);
+        let v = signed_volume(&c);
+        assert!(v > exact && v < 1.02 * exact, "volume {v}");
+        let far = c.vertices().iter().map(|p| p.length()).fold(0.0, f32::max);
+        assert!(far < 1.008, "vertex radius {far}");
+    }
+
+    #[test]
+    fn ids_stay_valid_across_removals_and_every_change_bumps_the_epoch() {
+        let mut s = CollisionScene::new();
+        let a = s.insert(cube(0.0));
+        let b = s.insert(cube(1.0));
+        let c = s.insert(cube(2.0));
+        let e = s.epoch();
+        assert_eq!(s.remove(b).map(|o| o.translation.x), Some(1.0));
+        assert!(s.epoch() > e);
+        assert!(s.get(b).is_none() && s.remove(b).is_none());
+        assert_eq!(s.get(c).unwrap().translation.x, 2.0);
+        let e = s.epoch();
+        assert!(s.set_pose(a, Vec3::new(5.0, 0.0, 0.0), Quat::IDENTITY));
+        assert!(s.epoch() > e);
+        assert!(!s.set_pose(b, Vec3::ZERO, Quat::IDENTITY));
+        assert_eq!(s.len(), 2);
+        assert_eq!(s.triangle_count(), 24);
+        let d = s.insert(cube(3.0));
+        assert!(d > c);
+        assert_eq!(s.iter().map(|(id, _)| id).collect::<Vec<_>>(), vec![a, c, d]);
+    }
+
+    #[test]
+    fn moving_a_mesh_shares_its_geometry_and_moves_its_world_box() {
+        let mesh = Arc::new(icosphere(0.5, 3));
+        let mut s = CollisionScene::new();
+        let id = s.insert(Obstacle {
+            name: "ball".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Mesh(mesh.clone()),
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+        });
+        let before = s.entries()[0].geometry.clone();
+        s.set_pose(id, Vec3::new(0.0, 0.0, 2.0), Quat::from_rotation_x(0.3));
+        assert!(Arc::ptr_eq(&before, &s.entries()[0].geometry));
+        let b = s.world_aabb(id).unwrap();
+        assert!((b.center() - Vec3::new(0.0, 0.0, 2.0)).length() < 0.05);
+        let copy = s.insert(Obstacle {
+            name: "ball2".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Mesh(mesh),
+            translation: Vec3::X,
+            rotation: Quat::IDENTITY,
+        });
+        assert!(Arc::ptr_eq(&before, &s.entries()[1].geometry));
+        assert!(s.render_mesh(copy).is_some());
     }
 }

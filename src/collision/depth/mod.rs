@@ -1,0 +1,375 @@
+//! The paper's per-link depth-map collision check (§3.2.3), in software.
+//!
+//! For each link a perspective camera sits on the link's axis at the proximal joint, looking
+//! at the distal joint, *inside* the capsule. Every ray from it leaves the capsule exactly once
+//! (the capsule is convex), so the link's own depth map — per pixel, the depth of the capsule's
+//! interior surface — depends only on the link's length, the radius and the settings, and is
+//! computed once and cached ([`LinkDepthMap`]). An obstacle fragment nearer than that surface
+//! in some pixel lies inside the capsule: a collision.
+//!
+//! Obstacles are drawn by a software rasterizer ([`raster`]) after culling through each
+//! mesh's BVH against the view's planes (frustum, and the capsule's square prism around the
+//! axis). Since the test is "some fragment is nearer than the link map", fragments are compared
+//! as they are drawn and the check stops at the first hit: no buffer is cleared or read back.
+//! [`DepthBackend::obstacle_depth_map`] renders the classic z-buffer for inspection and tests.
+//!
+//! ## The blind zone and its fix
+//! A camera at the joint with a 45° field of view cannot see the capsule's back cap nor the
+//! part of the cylinder within `r / tan(22.5°) ≈ 2.4 r` of the joint (the paper's zones Z1,
+//! Z2: about 28 % of an upper arm's volume and 40 % of a hand's). Two settings fix it:
+//! [`DepthSettings::camera_setback`] moves the camera back along the axis (clamped to the
+//! radius, so the camera stays inside the capsule and a single far map with a standard
+//! z-buffer stays valid — what the GPU backend copies), and [`DepthSettings::reverse_view`]
+//! adds a second camera at the distal joint looking back, whose far region covers the first
+//! camera's blind zone and vice versa. [`blind_zone_fraction`] measures what stays unchecked.
+//! The default uses both: 0.04 m setback and the reverse view, leaving under 0.1 % of each of
+//! the shared arm's links unchecked.
+
+pub mod raster;
+mod view;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use bevy::math::{Mat3, Vec3};
+
+pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
+
+use super::{
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
+    CollisionVerdict, KindFilter,
+};
+use crate::random::SplitMix64;
+use raster::{Projection, draw_triangle};
+
+/// Settings shared by the CPU and GPU depth backends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthSettings {
+    /// Depth map width and height in pixels (square).
+    pub resolution: u32,
+    /// Full field of view of each link camera, radians.
+    pub fov: f32,
+    /// Blind-zone fix: how far (m) the camera is moved back along the link axis behind the
+    /// proximal joint, with the near plane following; 0 gives the paper's original set-up.
+    /// Clamped to the capsule radius so the camera stays inside the capsule.
+    pub camera_setback: f32,
+    /// Blind-zone fix: also look back from the distal joint towards the proximal one (a
+    /// second view per link, same set-up mirrored), which sees the first view's blind zone.
+    pub reverse_view: bool,
+}
+
+impl Default for DepthSettings {
+    /// 100×100 pixels and 45° as in the paper, with the blind-zone fix on.
+    fn default() -> Self {
+        Self {
+            resolution: 100,
+            fov: 45f32.to_radians(),
+            camera_setback: 0.04,
+            reverse_view: true,
+        }
+    }
+}
+
+impl DepthSettings {
+    /// The paper's original set-up: one camera per link at the proximal joint, no fix.
+    pub fn paper() -> Self {
+        Self {
+            camera_setback: 0.0,
+            reverse_view: false,
+            ..Self::default()
+        }
+    }
+
+    /// Builder: the resolution.
+    pub fn with_resolution(mut self, resolution: u32) -> Self {
+        self.resolution = resolution;
+        self
+    }
+
+    /// The setback actually used for a capsule of `radius`: never outside the capsule.
+    pub fn effective_setback(&self, radius: f32) -> f32 {
+        self.camera_setback.clamp(0.0, radius.max(0.0))
+    }
+
+    /// Views drawn per link.
+    pub fn views_per_link(&self) -> u32 {
+        1 + self.reverse_view as u32
+    }
+}
+
+/// The fraction of a capsule's volume that no view of a link checks: points outside every
+/// view's frustum or nearer than its near plane. Estimated from `samples` seeded uniform points
+/// of the capsule.
+pub fn blind_zone_fraction(length: f32, radius: f32, settings: &DepthSettings, samples: u32) -> f32 {
+    let seg = super::LinkSegment {
+        start: Vec3::ZERO,
+        end: Vec3::new(0.0, 0.0, length),
+    };
+    let views = LinkView::for_link(seg, radius, settings);
+    let mut rng = SplitMix64::new(0x5EED_B11D);
+    let (mut inside, mut blind) = (0u32, 0u32);
+    while inside < samples {
+        let p = Vec3::new(
+            rng.range(-radius as f64, radius as f64) as f32,
+            rng.range(-radius as f64, radius as f64) as f32,
+            rng.range(-radius as f64, (length + radius) as f64) as f32,
+        );
+        let axial = p.z.clamp(0.0, length);
+        if (p - Vec3::new(0.0, 0.0, axial)).length() > radius {
+            continue;
+        }
+        inside += 1;
+        let seen = views.iter().flatten().any(|v| {
+            let q = v.to_view(p);
+            let t = v.tan_half_fov();
+            q.z >= v.near && q.x.abs() <= q.z * t && q.y.abs() <= q.z * t
+        });
+        if !seen {
+            blind += 1;
+        }
+    }
+    blind as f32 / samples.max(1) as f32
+}
+
+/// Key of a cached link map: the link length in 0.1 mm steps and the radius's bits. Lengths
+/// computed from posed joints wobble in the last float bits; 0.1 mm buckets absorb that.
+type MapKey = (u32, u32);
+
+fn map_key(length: f32, radius: f32) -> MapKey {
+    ((length * 1e4).round() as u32, radius.to_bits())
+}
+
+/// The paper's depth-map backend on the CPU.
+#[derive(Clone, Debug)]
+pub struct DepthBackend {
+    scene: CollisionScene,
+    settings: DepthSettings,
+    filter: KindFilter,
+    maps: HashMap<MapKey, Arc<LinkDepthMap>>,
+    next_id: u64,
+    ready: Vec<(CheckId, CollisionVerdict)>,
+    stats: CheckStats,
+}
+
+impl DepthBackend {
+    /// A backend checking against `scene` with `settings`.
+    pub fn new(scene: CollisionScene, settings: DepthSettings) -> Self {
+        Self {
+            scene,
+            settings,
+            filter: KindFilter::All,
+            maps: HashMap::new(),
+            next_id: 0,
+            ready: Vec::new(),
+            stats: CheckStats::default(),
+        }
+    }
+
+    /// Builder: which obstacle kinds to check against.
+    pub fn with_filter(mut self, filter: KindFilter) -> Self {
+        self.filter = filter;
+        self
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &DepthSettings {
+        &self.settings
+    }
+
+    /// Changes the settings (dropping the cached link maps).
+    pub fn set_settings(&mut self, settings: DepthSettings) {
+        self.settings = settings;
+        self.maps.clear();
+    }
+
+    /// The link's own depth map for a capsule of `length` and `radius`, computed on first use
+    /// and cached (for the quantised length, see [`LinkDepthMap`]).
+    pub fn link_depth_map(&mut self, length: f32, radius: f32) -> Arc<LinkDepthMap> {
+        let key = map_key(length, radius);
+        let s = self.settings;
+        self.maps
+            .entry(key)
+            .or_insert_with(|| {
+                Arc::new(LinkDepthMap::new(
+                    key.0 as f32 * 1e-4,
+                    radius,
+                    s.resolution,
+                    s.fov,
+                    s.effective_setback(radius),
+                ))
+            })
+            .clone()
+    }
+
+    /// The depth verdict for one posture.
+    pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
+        self.stats.checks += 1;
+        let r = capsules.radius;
+        for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
+            let length = (seg.end - seg.start).length();
+            if !(length > 1e-6 && r > 0.0) {
+                continue;
+            }
+            let map = self.link_depth_map(length, r);
+            for view in LinkView::for_link(seg, r, &self.settings).into_iter().flatten() {
+                self.stats.links += 1;
+                if self.view_collides(&view, r, &map) {
+                    return CollisionVerdict {
+                        colliding: true,
+                        link: Some(link),
+                        clearance: None,
+                    };
+                }
+            }
+        }
+        CollisionVerdict::FREE
+    }
+
+    /// Draws the obstacles into one view, calling `fragment(pixel, 1/z)` per fragment until it
+    /// returns `true`. `disc_scale` restricts fragments as in [`raster::draw_triangle`].
+    fn draw_view(
+        &self,
+        view: &LinkView,
+        radius: f32,
+        disc_scale: Option<f32>,
+        stats: &mut CheckStats,
+        mut fragment: impl FnMut(usize, f32) -> bool,
+    ) -> bool {
+        let planes = view.culling_planes(radius);
+        let proj = Projection::new(self.settings.resolution, view.tan_half_fov(), view.near);
+        let basis_t = Mat3::from_cols(view.right, view.up, view.forward).transpose();
+        let t = view.tan_half_fov();
+        for e in self.scene.entries() {
+            if !e.passes(self.filter) {
+                continue;
+            }
+            let bvh = &e.geometry.bvh;
+            if planes.iter().any(|(n, d)| e.world_aabb.outside_plane(*n, *d)) {
+                stats.triangles_culled += bvh.len() as u64;
+                continue;
+            }
+            // Planes and the view transform in the obstacle's local frame.
+            let rot = e.rotation;
+            let trans = e.obstacle.translation;
+            let local: [(Vec3, f32); 10] = planes.map(|(n, d)| {
+                let nl = rot.transpose() * n;
+                (nl, d + n.dot(trans))
+            });
+            let m = basis_t * rot;
+            let off = basis_t * (trans - view.eye);
+            let mut drawn = 0u64;
+            let mut culled = 0u64;
+            let mut pruned = 0u64;
+            let mut pixels = 0u64;
+            let hit = bvh.traverse(
+                |b| !local.iter().any(|(n, d)| b.outside_plane(*n, *d)),
+                |tris| {
+                    for tri in tris {
+                        let v = tri.map(|p| m * p + off);
+                        // Per-triangle rejects: every vertex beyond one view-space plane.
+                        let all = |f: &dyn Fn(Vec3) -> bool| v.iter().all(|p| f(*p));
+                        if all(&|p| p.z < view.near)
+                            || all(&|p| p.z > view.far)
+                            || all(&|p| p.x > radius)
+                            || all(&|p| p.x < -radius)
+                            || all(&|p| p.y > radius)
+                            || all(&|p| p.y < -radius)
+                            || all(&|p| p.x > p.z * t)
+                            || all(&|p| p.x < -p.z * t)
+                            || all(&|p| p.y > p.z * t)
+                            || all(&|p| p.y < -p.z * t)
+                        {
+                            culled += 1;
+                            continue;
+                        }
+                        drawn += 1;
+                        if draw_triangle(&v, &proj, disc_scale, &mut pixels, &mut fragment) {
+                            return true;
+                        }
+                    }
+                    false
+                },
+                &mut pruned,
+            );
+            stats.triangles_drawn += drawn;
+            stats.triangles_culled += culled + pruned;
+            stats.pixels_compared += pixels;
+            if hit {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether an obstacle is nearer than the link's interior surface in some pixel.
+    fn view_collides(&mut self, view: &LinkView, radius: f32, map: &LinkDepthMap) -> bool {
+        let inv = map.inverse_depths();
+        let disc = radius * Projection::new(self.settings.resolution, view.tan_half_fov(), 1.0).scale;
+        let mut stats = self.stats;
+        // Fragment 1/z above the map's 1/z: nearer than the interior surface.
+        let hit = self.draw_view(view, radius, Some(disc), &mut stats, |pixel, w| {
+            w > inv[pixel]
+        });
+        self.stats = stats;
+        hit
+    }
+
+    /// The classic obstacle depth map of one view: per pixel the nearest obstacle's view depth
+    /// (`f32::INFINITY` where none), drawn with a z-buffer after the same culling. For
+    /// inspection, and to show that comparing while drawing gives the same verdict.
+    pub fn obstacle_depth_map(&self, view: &LinkView, radius: f32) -> Vec<f32> {
+        let n = self.settings.resolution as usize;
+        let mut zbuf = vec![f32::INFINITY; n * n];
+        let mut stats = CheckStats::default();
+        self.draw_view(view, radius, None, &mut stats, |pixel, w| {
+            let z = 1.0 / w;
+            if z < zbuf[pixel] {
+                zbuf[pixel] = z;
+            }
+            false
+        });
+        zbuf
+    }
+}
+
+impl CollisionBackend for DepthBackend {
+    fn name(&self) -> &str {
+        "depth"
+    }
+
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        let id = CheckId(self.next_id);
+        self.next_id += 1;
+        let verdict = self.check(capsules);
+        self.ready.push((id, verdict));
+        id
+    }
+
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        verdicts.append(&mut self.ready);
+    }
+
+    fn in_flight(&self) -> usize {
+        self.ready.len()
+    }
+
+    fn scene(&self) -> &CollisionScene {
+        &self.scene
+    }
+
+    fn scene_mut(&mut self) -> &mut CollisionScene {
+        &mut self.scene
+    }
+
+    fn is_synchronous(&self) -> bool {
+        true
+    }
+
+    fn stats(&self) -> CheckStats {
+        self.stats
+    }
+
+    fn reset_stats(&mut self) {
+        self.stats = CheckStats::default();
+    }
+}

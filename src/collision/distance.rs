@@ -1,0 +1,450 @@
+//! Closed-form distance queries between a segment (a capsule's axis) and points, boxes and
+//! triangles, in the obstacle's local frame. The exact backend is built from these; they are
+//! tested against dense sampling.
+
+use bevy::math::Vec3;
+
+use super::bvh::{Aabb, TriangleBvh};
+
+/// Parameter in `[0, 1]` of the point of segment `a + t·d` nearest `p`.
+pub fn segment_param_nearest(p: Vec3, a: Vec3, d: Vec3) -> f32 {
+    let dd = d.length_squared();
+    if dd <= f32::MIN_POSITIVE {
+        return 0.0;
+    }
+    ((p - a).dot(d) / dd).clamp(0.0, 1.0)
+}
+
+/// Squared distance from `p` to the segment `a + t·d`, `t ∈ [0, 1]`.
+pub fn point_segment_distance_squared(p: Vec3, a: Vec3, d: Vec3) -> f32 {
+    let t = segment_param_nearest(p, a, d);
+    (a + d * t - p).length_squared()
+}
+
+/// Squared distance from segment `o + t·d` (`t ∈ [0, 1]`) to the box `|x_i| ≤ h_i`.
+///
+/// Along the segment the squared distance is a convex piecewise quadratic whose pieces change
+/// where the segment crosses a face plane; each piece is minimised in closed form.
+pub fn segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
+    let mut ts = [0f32; 8];
+    let mut n = 0;
+    ts[n] = 0.0;
+    n += 1;
+    for i in 0..3 {
+        if d[i] != 0.0 {
+            for bound in [-h[i], h[i]] {
+                let t = (bound - o[i]) / d[i];
+                if t > 0.0 && t < 1.0 {
+                    ts[n] = t;
+                    n += 1;
+                }
+            }
+        }
+    }
+    ts[n] = 1.0;
+    n += 1;
+    let ts = &mut ts[..n];
+    // Insertion sort: at most 8 values.
+    for i in 1..ts.len() {
+        let mut j = i;
+        while j > 0 && ts[j - 1] > ts[j] {
+            ts.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let mut best = f32::INFINITY;
+    for w in ts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let m = 0.5 * (a + b);
+        // Which face bound each coordinate is clamped to on this piece.
+        let mut qa = 0.0;
+        let mut qb = 0.0;
+        let mut bounds = [0f32; 3];
+        let mut active = [false; 3];
+        for i in 0..3 {
+            let v = o[i] + d[i] * m;
+            if v > h[i] {
+                bounds[i] = h[i];
+                active[i] = true;
+            } else if v < -h[i] {
+                bounds[i] = -h[i];
+                active[i] = true;
+            }
+            if active[i] {
+                qa += d[i] * d[i];
+                qb += d[i] * (o[i] - bounds[i]);
+            }
+        }
+        let t = if qa > 0.0 {
+            (-qb / qa).clamp(a, b)
+        } else {
+            a
+        };
+        let mut s = 0.0;
+        for i in 0..3 {
+            if active[i] {
+                let e = o[i] + d[i] * t - bounds[i];
+                s += e * e;
+            }
+        }
+        best = best.min(s);
+        if best == 0.0 {
+            break;
+        }
+    }
+    best
+}
+
+/// Signed distance of a point to the box `|x_i| ≤ h_i` (negative inside).
+pub fn point_box_signed_distance(p: Vec3, h: Vec3) -> f32 {
+    let q = p.abs() - h;
+    q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+}
+
+/// Smallest signed distance from the segment `o + t·d` to the box: the Euclidean distance
+/// when apart, minus the deepest penetration of the axis when it enters the box.
+pub fn segment_box_signed_distance(o: Vec3, d: Vec3, h: Vec3) -> f32 {
+    let sq = segment_box_distance_squared(o, d, h);
+    if sq > 0.0 {
+        return sq.sqrt();
+    }
+    // The box's signed distance is convex, so along the segment golden-section search finds
+    // its minimum; 40 steps shrink the bracket below 1e-8 of the segment.
+    minimise_convex(|t| point_box_signed_distance(o + d * t, h))
+}
+
+/// Minimum over `[0, 1]` of a convex function, by golden-section search.
+fn minimise_convex(f: impl Fn(f32) -> f32) -> f32 {
+    const INV_PHI: f32 = 0.618_034;
+    let (mut a, mut b) = (0f32, 1f32);
+    let mut c = b - (b - a) * INV_PHI;
+    let mut d = a + (b - a) * INV_PHI;
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..40 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - (b - a) * INV_PHI;
+            fc = f(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + (b - a) * INV_PHI;
+            fd = f(d);
+        }
+    }
+    fc.min(fd).min(f(0.0)).min(f(1.0))
+}
+
+/// Point of triangle `abc` nearest `p` (Ericson, Real-Time Collision Detection §5.1.5).
+pub fn closest_point_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return a + ab * v;
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return a + ac * w;
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return b + (c - b) * w;
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    a + ab * v + ac * w
+}
+
+/// Squared distance between segments `p1 q1` and `p2 q2` (Ericson §5.1.9).
+pub fn segment_segment_distance_squared(p1: Vec3, q1: Vec3, p2: Vec3, q2: Vec3) -> f32 {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.length_squared();
+    let e = d2.length_squared();
+    let f = d2.dot(r);
+    const EPS: f32 = 1e-12;
+    let (s, t);
+    if a <= EPS && e <= EPS {
+        return r.length_squared();
+    }
+    if a <= EPS {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(r);
+        if e <= EPS {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > EPS * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    (p1 + d1 * s - (p2 + d2 * t)).length_squared()
+}
+
+/// Where the line `o + t·d` meets triangle `tri` (Möller–Trumbore), as its parameter `t`.
+pub fn line_triangle_hit(o: Vec3, d: Vec3, tri: &[Vec3; 3]) -> Option<f32> {
+    let e1 = tri[1] - tri[0];
+    let e2 = tri[2] - tri[0];
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
+    if det.abs() < 1e-20 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let tv = o - tri[0];
+    let u = tv.dot(pv) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let qv = tv.cross(e1);
+    let v = d.dot(qv) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    Some(e2.dot(qv) * inv)
+}
+
+/// Squared distance between segment `a b` and triangle `tri`.
+pub fn segment_triangle_distance_squared(a: Vec3, b: Vec3, tri: &[Vec3; 3]) -> f32 {
+    if let Some(t) = line_triangle_hit(a, b - a, tri)
+        && (0.0..=1.0).contains(&t)
+    {
+        return 0.0;
+    }
+    let [p, q, r] = *tri;
+    let mut best = (closest_point_on_triangle(a, p, q, r) - a).length_squared();
+    best = best.min((closest_point_on_triangle(b, p, q, r) - b).length_squared());
+    best = best.min(segment_segment_distance_squared(a, b, p, q));
+    best = best.min(segment_segment_distance_squared(a, b, q, r));
+    best.min(segment_segment_distance_squared(a, b, r, p))
+}
+
+/// Squared distance from a point to an AABB.
+fn point_aabb_distance_squared(p: Vec3, b: &Aabb) -> f32 {
+    (b.min - p).max(p - b.max).max(Vec3::ZERO).length_squared()
+}
+
+/// Squared distance from segment `a b` to the mesh surface, exact where it is below `limit_sq`
+/// (otherwise some value at or above it).
+pub fn mesh_segment_distance_squared(bvh: &TriangleBvh, a: Vec3, b: Vec3, limit_sq: f32) -> f32 {
+    let seg_box = Aabb::from_points([a, b]);
+    let mut best = limit_sq;
+    bvh.traverse_nearest(
+        &mut best,
+        |node| node.gap_squared(&seg_box),
+        |tris, best| {
+            for t in tris {
+                let tb = Aabb::from_points(*t);
+                if tb.gap_squared(&seg_box) >= *best {
+                    continue;
+                }
+                let d = segment_triangle_distance_squared(a, b, t);
+                if d < *best {
+                    *best = d;
+                }
+            }
+        },
+    );
+    best
+}
+
+/// Squared distance from a point to the mesh surface.
+pub fn mesh_point_distance_squared(bvh: &TriangleBvh, p: Vec3) -> f32 {
+    let mut best = f32::INFINITY;
+    bvh.traverse_nearest(
+        &mut best,
+        |node| point_aabb_distance_squared(p, node),
+        |tris, best| {
+            for t in tris {
+                let d = (closest_point_on_triangle(p, t[0], t[1], t[2]) - p).length_squared();
+                if d < *best {
+                    *best = d;
+                }
+            }
+        },
+    );
+    best
+}
+
+/// Direction of the parity rays: skewed so that rays rarely graze the edges of axis-aligned
+/// geometry.
+const PARITY_DIRECTION: Vec3 = Vec3::new(0.577_215_7, 0.612_372_4, 0.540_302_3);
+
+/// Whether `p` lies inside the closed mesh: a ray from it crosses the surface an odd number of
+/// times.
+pub fn mesh_contains(bvh: &TriangleBvh, p: Vec3) -> bool {
+    if !bvh.bounds().contains(p) {
+        return false;
+    }
+    let d = PARITY_DIRECTION;
+    let inv = d.recip();
+    let mut crossings = 0u32;
+    let mut skipped = 0;
+    bvh.traverse(
+        |b| ray_hits_aabb(p, inv, b),
+        |tris| {
+            for t in tris {
+                if let Some(s) = line_triangle_hit(p, d, t)
+                    && s > 0.0
+                {
+                    crossings += 1;
+                }
+            }
+            false
+        },
+        &mut skipped,
+    );
+    crossings % 2 == 1
+}
+
+/// Slab test of the ray `o + t·d`, `t ≥ 0`, given `1/d`.
+fn ray_hits_aabb(o: Vec3, inv_d: Vec3, b: &Aabb) -> bool {
+    let t1 = (b.min - o) * inv_d;
+    let t2 = (b.max - o) * inv_d;
+    let tmin = t1.min(t2).max_element();
+    let tmax = t1.max(t2).min_element();
+    tmax >= tmin.max(0.0)
+}
+
+/// Points along the axis sampled to measure how deep a segment lies inside a mesh.
+const DEPTH_SAMPLES: usize = 17;
+
+/// Signed distance from segment `a b` to a closed mesh: the distance to the surface when the
+/// segment is outside; when part of it is inside (the ray parity test), minus the deepest
+/// inside point's distance to the surface, measured at evenly spaced points of the axis (a
+/// lower bound on the depth, and always negative). Exact when positive and below `limit`.
+pub fn mesh_segment_signed_distance(bvh: &TriangleBvh, a: Vec3, b: Vec3, limit: f32) -> f32 {
+    let lim = limit.max(0.0);
+    let d_sq = mesh_segment_distance_squared(bvh, a, b, lim * lim);
+    let touches = d_sq == 0.0;
+    if !touches && !mesh_contains(bvh, a) {
+        return d_sq.sqrt();
+    }
+    // Part of the axis is inside (or on) the surface.
+    let mut depth = 0f32;
+    for i in 0..DEPTH_SAMPLES {
+        let p = a.lerp(b, i as f32 / (DEPTH_SAMPLES - 1) as f32);
+        if mesh_contains(bvh, p) {
+            depth = depth.max(mesh_point_distance_squared(bvh, p).sqrt());
+        }
+    }
+    -depth.max(f32::MIN_POSITIVE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::SplitMix64;
+
+    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
+        Vec3::new(
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+        )
+    }
+
+    fn sampled<F: Fn(Vec3) -> f32>(a: Vec3, b: Vec3, f: F) -> f32 {
+        (0..=4000)
+            .map(|i| f(a.lerp(b, i as f32 / 4000.0)))
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    #[test]
+    fn segment_box_signed_distance_matches_dense_sampling() {
+        let mut rng = SplitMix64::new(11);
+        for _ in 0..2000 {
+            let h = Vec3::new(
+                rng.range(0.01, 0.5) as f32,
+                rng.range(0.01, 0.5) as f32,
+                rng.range(0.01, 0.5) as f32,
+            );
+            let a = rv(&mut rng, 0.8);
+            let b = rv(&mut rng, 0.8);
+            let exact = segment_box_signed_distance(a, b - a, h);
+            let brute = sampled(a, b, |p| point_box_signed_distance(p, h));
+            // Sampling overestimates the minimum by at most half the sample spacing.
+            let slack = (b - a).length() / 4000.0 + 1e-5;
+            assert!(exact <= brute + 1e-5, "{exact} > {brute}");
+            assert!(exact >= brute - slack, "{exact} < {brute}");
+        }
+    }
+
+    #[test]
+    fn segment_triangle_distance_matches_dense_sampling() {
+        let mut rng = SplitMix64::new(5);
+        for _ in 0..2000 {
+            let tri = [rv(&mut rng, 0.5), rv(&mut rng, 0.5), rv(&mut rng, 0.5)];
+            let a = rv(&mut rng, 0.8);
+            let b = rv(&mut rng, 0.8);
+            let exact = segment_triangle_distance_squared(a, b, &tri).sqrt();
+            let brute = sampled(a, b, |p| {
+                (closest_point_on_triangle(p, tri[0], tri[1], tri[2]) - p).length()
+            });
+            let slack = (b - a).length() / 4000.0 + 1e-4;
+            assert!(exact <= brute + 1e-4, "{exact} > {brute}");
+            assert!(exact >= brute - slack, "{exact} < {brute}");
+        }
+    }
+
+    #[test]
+    fn closest_point_on_triangle_is_no_farther_than_any_sampled_triangle_point() {
+        let mut rng = SplitMix64::new(9);
+        for _ in 0..300 {
+            let tri = [rv(&mut rng, 0.5), rv(&mut rng, 0.5), rv(&mut rng, 0.5)];
+            let p = rv(&mut rng, 1.0);
+            let c = (closest_point_on_triangle(p, tri[0], tri[1], tri[2]) - p).length();
+            for i in 0..=30 {
+                for j in 0..=(30 - i) {
+                    let (u, v) = (i as f32 / 30.0, j as f32 / 30.0);
+                    let q = tri[0] + (tri[1] - tri[0]) * u + (tri[2] - tri[0]) * v;
+                    assert!(c <= (q - p).length() + 1e-5);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! The software depth-map backend: link maps, detection, the blind-zone fix, the fused
+//! compare-while-drawing path against a classic z-buffer, and statistics.
+
+use std::sync::Arc;
+
+use bevy::math::{Quat, Vec3};
+use bevy_reach::collision::depth::blind_zone_fraction;
+use bevy_reach::collision::{
+    ArmCapsules, ArmLink, CollisionBackend, CollisionScene, DepthBackend, DepthSettings,
+    LinkDepthMap, LinkSegment, LinkView, Obstacle, ObstacleKind, ObstacleShape, icosphere,
+};
+
+fn sphere(center: Vec3, radius: f32) -> Obstacle {
+    Obstacle {
+        name: "ball".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Sphere { radius },
+        translation: center,
+        rotation: Quat::IDENTITY,
+    }
+}
+
+fn cuboid(center: Vec3, half: Vec3, rotation: Quat) -> Obstacle {
+    Obstacle {
+        name: "box".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Box { half_extents: half },
+        translation: center,
+        rotation,
+    }
+}
+
+/// An L-shaped arm: upper arm down −z, forearm along +x, hand along +x.
+fn arm() -> ArmCapsules {
+    let s = Vec3::ZERO;
+    let e = Vec3::new(0.0, 0.0, -0.3);
+    let w = e + Vec3::new(0.27, 0.0, 0.0);
+    let h = w + Vec3::new(0.19, 0.0, 0.0);
+    ArmCapsules {
+        links: [
+            LinkSegment { start: s, end: e },
+            LinkSegment { start: e, end: w },
+            LinkSegment { start: w, end: h },
+        ],
+        radius: 0.045,
+    }
+}
+
+#[test]
+fn link_map_is_the_capsule_interior_surface() {
+    let (l, r) = (0.3, 0.045);
+    let map = LinkDepthMap::new(l, r, 100, 45f32.to_radians(), 0.0);
+    // Near the centre the ray leaves through the far cap, just short of its tip.
+    let c = map.depth(50, 50);
+    assert!(c > l + r - 1e-3 && c <= l + r, "centre {c}");
+    // At a corner the ray leaves through the cylinder wall: lateral distance r.
+    let t = (22.5f32.to_radians()).tan() * (99.5 / 50.0 - 1.0);
+    let corner = map.depth(99, 99);
+    assert!((corner * t * 2f32.sqrt() - r).abs() < 1e-5, "corner {corner}");
+    // Symmetric under the capsule's symmetry (roll does not matter).
+    assert!((map.depth(10, 30) - map.depth(30, 10)).abs() < 1e-6);
+    assert!((map.depth(10, 30) - map.depth(89, 69)).abs() < 1e-6);
+}
+
+#[test]
+fn penetrating_obstacles_are_found_on_the_right_link_and_clear_ones_are_not() {
+    let settings = DepthSettings::default();
+    // A ball poking 1 cm into the middle of the forearm from above.
+    let mid = Vec3::new(0.135, 0.0, -0.3);
+    let mut d = DepthBackend::new(
+        CollisionScene::from_obstacles([sphere(mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 - 0.01), 0.03)]),
+        settings,
+    );
+    let v = d.check_now(&arm()).unwrap();
+    assert!(v.colliding);
+    assert_eq!(v.link, Some(ArmLink::Forearm));
+    // The same ball 5 mm clear.
+    let mut d = DepthBackend::new(
+        CollisionScene::from_obstacles([sphere(mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 + 0.005), 0.03)]),
+        settings,
+    );
+    assert!(!d.check_now(&arm()).unwrap().colliding);
+    // A big box swallowing the hand's tip (the box's faces cut through the hand).
+    let mut d = DepthBackend::new(
+        CollisionScene::from_obstacles([cuboid(
+            Vec3::new(0.5, 0.0, -0.3),
+            Vec3::splat(0.05),
+            Quat::from_rotation_z(0.3),
+        )]),
+        settings,
+    );
+    assert_eq!(d.check(&arm()).link, Some(ArmLink::Hand));
+}
+
+#[test]
+fn paper_setup_misses_the_blind_zone_and_the_fix_sees_it() {
+    // A small ball poking 8 mm into the forearm from below, 7 cm past the elbow: outside the
+    // 45° cone of the forearm camera at the elbow, and clear of the upper arm.
+    let p = Vec3::new(0.07, 0.0, -0.3 - 0.045 - 0.01 + 0.008);
+    let scene = CollisionScene::from_obstacles([sphere(p, 0.01)]);
+    let mut paper = DepthBackend::new(scene.clone(), DepthSettings::paper());
+    assert!(!paper.check(&arm()).colliding);
+    let mut fixed = DepthBackend::new(scene, DepthSettings::default());
+    assert!(fixed.check(&arm()).colliding);
+
+    let s = DepthSettings::default();
+    for length in [0.30, 0.27, 0.19] {
+        let before = blind_zone_fraction(length, 0.045, &DepthSettings::paper(), 100_000);
+        let after = blind_zone_fraction(length, 0.045, &s, 100_000);
+        assert!(before > 0.2, "paper blind zone {before} for {length}");
+        assert!(after < 0.002, "fixed blind zone {after} for {length}");
+    }
+}
+
+#[test]
+fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
+    let mesh = Arc::new(icosphere(0.08, 3));
+    let mut scene = CollisionScene::new();
+    let ball = scene.insert(Obstacle {
+        name: "mesh ball".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Mesh(mesh),
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    });
+    scene.insert(cuboid(
+        Vec3::new(0.2, 0.1, -0.35),
+        Vec3::new(0.1, 0.04, 0.02),
+        Quat::from_rotation_x(0.4),
+    ));
+    let settings = DepthSettings::default().with_resolution(64);
+    let mut d = DepthBackend::new(scene, settings);
+    let caps = arm();
+    let (mut hits, mut misses) = (0, 0);
+    for i in 0..120 {
+        let a = i as f32 * 0.37;
+        let c = Vec3::new(0.15 + 0.2 * a.cos(), 0.12 * a.sin(), -0.3 + 0.1 * (a * 0.7).sin());
+        d.scene_mut().set_pose(ball, c, Quat::from_rotation_y(a));
+        let fused = d.check(&caps).colliding;
+        let mut buffered = false;
+        for seg in caps.links {
+            let length = (seg.end - seg.start).length();
+            let map = d.link_depth_map(length, caps.radius);
+            for view in LinkView::for_link(seg, caps.radius, &settings).into_iter().flatten() {
+                let zbuf = d.obstacle_depth_map(&view, caps.radius);
+                buffered |= zbuf.iter().zip(map.depths()).any(|(e, a)| e < a);
+            }
+        }
+        assert_eq!(fused, buffered, "pose {i}");
+        if fused {
+            hits += 1;
+        } else {
+            misses += 1;
+        }
+    }
+    assert!(hits > 10 && misses > 10, "{hits} hits, {misses} misses");
+}
+
+#[test]
+fn statistics_count_culled_drawn_triangles_and_compared_pixels() {
+    let scene = CollisionScene::from_obstacles([
+        sphere(Vec3::new(2.0, 2.0, 2.0), 0.2),
+        cuboid(Vec3::new(0.3, 0.0, -0.3), Vec3::new(0.02, 0.3, 0.3), Quat::IDENTITY),
+    ]);
+    let total = scene.triangle_count() as u64;
+    let mut d = DepthBackend::new(scene, DepthSettings::default());
+    assert!(d.check(&arm()).colliding);
+    let s = d.stats();
+    assert_eq!(s.checks, 1);
+    assert!(s.links >= 1);
+    assert!(s.triangles_drawn >= 1 && s.pixels_compared >= 1);
+    // The far sphere is culled whole in every view drawn.
+    assert!(s.triangles_culled >= 1280, "{s:?}");
+    assert!(s.triangles_drawn + s.triangles_culled <= total * s.links);
+    d.reset_stats();
+    assert_eq!(d.stats().checks, 0);
+}

@@ -1,0 +1,235 @@
+//! The exact backend against brute force: dense points on the capsule axis and analytic point
+//! distances, on random boxes, spheres and meshes.
+
+use std::sync::Arc;
+
+use bevy::math::{Quat, Vec3};
+use bevy_reach::collision::{
+    ArmCapsules, ArmLink, CollisionBackend, CollisionScene, ExactBackend, KindFilter,
+    LinkSegment, Obstacle, ObstacleKind, ObstacleShape, box_mesh, icosphere,
+};
+use bevy_reach::random::SplitMix64;
+
+fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
+    Vec3::new(
+        rng.range(-s, s) as f32,
+        rng.range(-s, s) as f32,
+        rng.range(-s, s) as f32,
+    )
+}
+
+fn random_rotation(rng: &mut SplitMix64) -> Quat {
+    Quat::from_euler(
+        bevy::math::EulerRot::XYZ,
+        rng.range(-3.2, 3.2) as f32,
+        rng.range(-3.2, 3.2) as f32,
+        rng.range(-3.2, 3.2) as f32,
+    )
+}
+
+fn obstacle(shape: ObstacleShape, t: Vec3, r: Quat) -> Obstacle {
+    Obstacle {
+        name: "o".into(),
+        kind: ObstacleKind::Environment,
+        shape,
+        translation: t,
+        rotation: r,
+    }
+}
+
+fn box_sdf(p: Vec3, h: Vec3) -> f32 {
+    let q = p.abs() - h;
+    q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+}
+
+/// Minimum of a point distance over 2001 points of the axis, minus the radius.
+fn brute(seg: LinkSegment, radius: f32, f: impl Fn(Vec3) -> f32) -> f32 {
+    (0..=2000)
+        .map(|i| f(seg.start.lerp(seg.end, i as f32 / 2000.0)))
+        .fold(f32::INFINITY, f32::min)
+        - radius
+}
+
+#[test]
+fn capsule_box_and_sphere_clearances_match_brute_force_sampling() {
+    let mut rng = SplitMix64::new(42);
+    for case in 0..1500 {
+        let t = rv(&mut rng, 0.3);
+        let r = random_rotation(&mut rng);
+        let sphere = case % 3 == 0;
+        let h = Vec3::new(
+            rng.range(0.02, 0.3) as f32,
+            rng.range(0.02, 0.3) as f32,
+            rng.range(0.02, 0.3) as f32,
+        );
+        let shape = if sphere {
+            ObstacleShape::Sphere { radius: h.x }
+        } else {
+            ObstacleShape::Box { half_extents: h }
+        };
+        let backend = ExactBackend::new(CollisionScene::from_obstacles([obstacle(shape, t, r)]));
+        let seg = LinkSegment {
+            start: rv(&mut rng, 0.6),
+            end: rv(&mut rng, 0.6),
+        };
+        let radius = 0.045;
+        let exact = backend.link_clearance(seg, radius);
+        let expected = brute(seg, radius, |p| {
+            let local = r.inverse() * (p - t);
+            if sphere {
+                local.length() - h.x
+            } else {
+                box_sdf(local, h)
+            }
+        });
+        let slack = (seg.end - seg.start).length() / 2000.0 + 1e-4;
+        assert!(
+            exact <= expected + 1e-4 && exact >= expected - slack,
+            "case {case}: exact {exact}, sampled {expected}"
+        );
+    }
+}
+
+#[test]
+fn capsule_mesh_clearance_matches_brute_force_outside_and_is_negative_inside() {
+    let mut rng = SplitMix64::new(7);
+    let mut inside_cases = 0;
+    for case in 0..600 {
+        let t = rv(&mut rng, 0.2);
+        let r = random_rotation(&mut rng);
+        let h = Vec3::new(
+            rng.range(0.05, 0.3) as f32,
+            rng.range(0.05, 0.3) as f32,
+            rng.range(0.05, 0.3) as f32,
+        );
+        let mesh = Arc::new(box_mesh(h));
+        let backend = ExactBackend::new(CollisionScene::from_obstacles([obstacle(
+            ObstacleShape::Mesh(mesh),
+            t,
+            r,
+        )]));
+        // Half the cases: short segments, often entirely inside the box.
+        let c = rv(&mut rng, 0.4);
+        let d = rv(&mut rng, if case % 2 == 0 { 0.05 } else { 0.4 });
+        let seg = LinkSegment {
+            start: c - d,
+            end: c + d,
+        };
+        let radius = 0.03;
+        let exact = backend.link_clearance(seg, radius);
+        let expected = brute(seg, radius, |p| box_sdf(r.inverse() * (p - t), h));
+        if expected > -radius + 1e-4 {
+            // The axis stays outside: the mesh distance is exact.
+            let slack = (seg.end - seg.start).length() / 2000.0 + 1e-4;
+            assert!(
+                exact <= expected + 1e-4 && exact >= expected - slack,
+                "case {case}: exact {exact}, sampled {expected}"
+            );
+        } else {
+            // The axis is inside: penetrating, never deeper than the truth.
+            inside_cases += 1;
+            assert!(exact <= -radius, "case {case}: {exact} should be at most {}", -radius);
+            assert!(exact >= expected - 1e-4, "case {case}: {exact} deeper than {expected}");
+        }
+    }
+    assert!(inside_cases > 50, "only {inside_cases} inside cases");
+}
+
+#[test]
+fn segment_entirely_inside_a_closed_mesh_counts_as_penetrating() {
+    let scene = CollisionScene::from_obstacles([obstacle(
+        ObstacleShape::Mesh(Arc::new(icosphere(0.5, 3))),
+        Vec3::new(1.0, 0.0, 0.0),
+        Quat::IDENTITY,
+    )]);
+    let backend = ExactBackend::new(scene);
+    let seg = LinkSegment {
+        start: Vec3::new(0.95, 0.0, 0.0),
+        end: Vec3::new(1.05, 0.0, 0.0),
+    };
+    let c = backend.link_clearance(seg, 0.01);
+    assert!(c < -0.4, "clearance {c}");
+}
+
+fn caps(points: [Vec3; 4], radius: f32) -> ArmCapsules {
+    ArmCapsules {
+        links: [
+            LinkSegment {
+                start: points[0],
+                end: points[1],
+            },
+            LinkSegment {
+                start: points[1],
+                end: points[2],
+            },
+            LinkSegment {
+                start: points[2],
+                end: points[3],
+            },
+        ],
+        radius,
+    }
+}
+
+#[test]
+fn verdict_reports_the_penetrating_link_and_the_minimum_clearance() {
+    let mut scene = CollisionScene::new();
+    let cube = scene.insert(obstacle(
+        ObstacleShape::Box {
+            half_extents: Vec3::splat(0.1),
+        },
+        Vec3::new(0.0, 0.0, -0.6),
+        Quat::IDENTITY,
+    ));
+    let mut backend = ExactBackend::new(scene);
+    let arm = caps(
+        [
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, -0.3),
+            Vec3::new(0.0, 0.0, -0.45),
+            Vec3::new(0.0, 0.0, -0.55),
+        ],
+        0.04,
+    );
+    let v = backend.check_now(&arm).unwrap();
+    assert!(v.colliding);
+    assert_eq!(v.link, Some(ArmLink::Hand));
+    // The hand's tip is 0.05 inside the box top (z = −0.5): clearance −0.05 − 0.04.
+    assert!((v.clearance.unwrap() + 0.09).abs() < 1e-5, "{v:?}");
+    // Moving the cube away frees the arm and bumps the epoch.
+    let e = backend.epoch();
+    backend
+        .scene_mut()
+        .set_pose(cube, Vec3::new(0.0, 0.0, -0.9), Quat::IDENTITY);
+    assert!(backend.epoch() > e);
+    let v = backend.check_now(&arm).unwrap();
+    assert!(!v.colliding && v.link.is_none());
+    assert!((v.clearance.unwrap() - (0.8 - 0.55 - 0.04)).abs() < 1e-5, "{v:?}");
+    assert_eq!(backend.stats().checks, 2);
+}
+
+#[test]
+fn environment_only_filter_ignores_the_body() {
+    let mut torso = obstacle(
+        ObstacleShape::Box {
+            half_extents: Vec3::splat(0.2),
+        },
+        Vec3::ZERO,
+        Quat::IDENTITY,
+    );
+    torso.kind = ObstacleKind::Body;
+    let scene = CollisionScene::from_obstacles([torso]);
+    let arm = caps(
+        [
+            Vec3::new(0.1, 0.0, 0.0),
+            Vec3::new(0.1, 0.0, -0.3),
+            Vec3::new(0.1, 0.0, -0.5),
+            Vec3::new(0.1, 0.0, -0.6),
+        ],
+        0.04,
+    );
+    assert!(ExactBackend::new(scene.clone()).check(&arm).colliding);
+    let mut env_only = ExactBackend::new(scene).with_filter(KindFilter::EnvironmentOnly);
+    let v = env_only.check(&arm);
+    assert!(!v.colliding && v.clearance == Some(f32::INFINITY));
+}
