@@ -24,6 +24,8 @@ pub struct AccuracyReport {
     pub worst_false_negative_depth: f32,
     /// Depth says colliding, exact says free (clearance > 0).
     pub false_positives: u64,
+    /// Largest exact clearance (m) among the false positives: how far from touching they are.
+    pub worst_false_positive_clearance: f32,
 }
 
 impl AccuracyReport {
@@ -38,6 +40,8 @@ impl AccuracyReport {
         }
         if depth_colliding && exact_clearance > 0.0 {
             self.false_positives += 1;
+            self.worst_false_positive_clearance =
+                self.worst_false_positive_clearance.max(exact_clearance);
         }
     }
 }

@@ -275,7 +275,15 @@ pub fn mesh_segment_distance_squared(bvh: &TriangleBvh, a: Vec3, b: Vec3, limit_
     let mut best = limit_sq;
     bvh.traverse_nearest(
         &mut best,
-        |node| node.gap_squared(&seg_box),
+        |node| {
+            // The exact segment-box distance: much tighter than box gaps for a long
+            // diagonal axis, and cheap next to the triangle tests it saves.
+            if node.gap_squared(&seg_box) >= limit_sq {
+                return limit_sq;
+            }
+            let c = node.center();
+            segment_box_distance_squared(a - c, b - a, node.half_extents())
+        },
         |tris, best| {
             for t in tris {
                 let tb = Aabb::from_points(*t);

@@ -75,62 +75,80 @@ impl ExactBackend {
 
     /// Signed distance from one capsule to the nearest obstacle.
     pub fn link_clearance(&self, segment: LinkSegment, radius: f32) -> f32 {
+        let seg_box = Aabb::from_points([segment.start, segment.end]);
         let mut best = f32::INFINITY;
         for e in self.scene.entries() {
-            if e.passes(self.filter) {
-                best = best.min(entry_clearance(e, segment, radius, best, &mut 0));
+            if e.passes(self.filter) && lower_bound(e, segment, &seg_box) - radius < best {
+                best = best.min(exact_clearance(e, segment, radius, best));
             }
         }
         best
     }
 
     /// The smallest clearance over links and obstacles, and the link that has it.
+    ///
+    /// Every (link, obstacle) pair first gets a cheap lower bound; pairs are then measured in
+    /// the order of their bounds, and the search stops once the next bound is no better than
+    /// the best clearance found, so most pairs never reach exact geometry.
     fn nearest(&self, capsules: &ArmCapsules, pairs: &mut u64) -> (f32, ArmLink) {
         let r = capsules.radius;
-        let mut best = f32::INFINITY;
-        let mut best_link = ArmLink::UpperArm;
-        for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
-            for e in self.scene.entries() {
+        let entries = self.scene.entries();
+        let mut stack = [(0f32, 0u32, 0u8); 96];
+        let mut heap = Vec::new();
+        let mut n = 0;
+        for (li, seg) in capsules.links.iter().enumerate() {
+            let seg_box = Aabb::from_points([seg.start, seg.end]);
+            for (ei, e) in entries.iter().enumerate() {
                 if !e.passes(self.filter) {
                     continue;
                 }
-                let c = entry_clearance(e, seg, r, best, pairs);
-                if c < best {
-                    best = c;
-                    best_link = link;
+                let item = (lower_bound(e, *seg, &seg_box) - r, ei as u32, li as u8);
+                if n < stack.len() {
+                    stack[n] = item;
+                } else {
+                    heap.push(item);
                 }
+                n += 1;
+            }
+        }
+        let mut best = f32::INFINITY;
+        let mut best_link = ArmLink::UpperArm;
+        let order: &mut [(f32, u32, u8)] = if n <= stack.len() {
+            &mut stack[..n]
+        } else {
+            heap.extend_from_slice(&stack);
+            &mut heap
+        };
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for &(lb, ei, li) in order.iter() {
+            if lb >= best {
+                break;
+            }
+            *pairs += 1;
+            let c = exact_clearance(&entries[ei as usize], capsules.links[li as usize], r, best);
+            if c < best {
+                best = c;
+                best_link = ArmLink::ALL[li as usize];
             }
         }
         (best, best_link)
     }
 }
 
-/// Clearance of one capsule to one obstacle, exact when below `best` (otherwise a value at or
-/// above it, after cheap bounds have shown it cannot be the nearest).
-fn entry_clearance(
-    e: &SceneEntry,
-    seg: LinkSegment,
-    radius: f32,
-    best: f32,
-    pairs: &mut u64,
-) -> f32 {
-    let d = seg.end - seg.start;
-    // Bounding sphere: its distance is a lower bound on the signed distance (inside points
-    // lie no deeper than the sphere's surface).
-    let sphere = point_segment_distance_squared(e.world_center, seg.start, d).sqrt()
-        - e.geometry.sphere_radius
-        - radius;
-    if sphere >= best {
-        return sphere;
-    }
-    let gap = Aabb::from_points([seg.start, seg.end])
-        .gap_squared(&e.world_aabb)
+/// A cheap lower bound on the signed distance from a segment to an obstacle: the larger of
+/// the bounding-sphere and world-box gaps (inside points lie no deeper than the bounding
+/// sphere's surface, so the sphere bound holds for penetration too).
+fn lower_bound(e: &SceneEntry, seg: LinkSegment, seg_box: &Aabb) -> f32 {
+    let sphere = point_segment_distance_squared(e.world_center, seg.start, seg.end - seg.start)
         .sqrt()
-        - radius;
-    if gap >= best {
-        return gap;
-    }
-    *pairs += 1;
+        - e.geometry.sphere_radius;
+    let gap = seg_box.gap_squared(&e.world_aabb).sqrt();
+    sphere.max(gap)
+}
+
+/// Exact clearance of one capsule to one obstacle, exact when below `best` (meshes stop
+/// refining above it).
+fn exact_clearance(e: &SceneEntry, seg: LinkSegment, radius: f32, best: f32) -> f32 {
     let a = e.to_local(seg.start);
     let b = e.to_local(seg.end);
     let axis = match &e.obstacle.shape {

@@ -284,7 +284,7 @@ fn monitor() -> Vec<Obstacle> {
         Vec3::new(cx - 0.004, cy, cz),
         Vec3::new(0.006, w - t - 0.0005, h - t - 0.0005),
         Quat::IDENTITY,
-        [2, 64, 40],
+        [2, 40, 24],
     );
     // Back housing: a tapered shell behind the panel, a squashed solid of revolution about
     // the x axis (built about z, then rotated).
@@ -326,7 +326,7 @@ fn monitor() -> Vec<Obstacle> {
     base.revolve(
         Vec3::new(cx + 0.04, cy, DESK_SURFACE),
         &base_profile,
-        96,
+        64,
         (0.8, 1.2),
     );
     vec![
@@ -400,11 +400,11 @@ fn thermos() -> Vec<Obstacle> {
     let base = Vec3::new(0.5, -0.38, DESK_SURFACE);
     let mut body = MeshBuilder::default();
     let mut profile = vec![(0.0, 0.0), (0.036, 0.0), (0.039, 0.002)];
-    for i in 0..=40 {
+    for i in 0..=24 {
         // Slight waist and ribbing along the body.
-        let h = 0.005 + 0.18 * i as f32 / 40.0;
-        let rib = if i % 8 == 4 { 0.0008 } else { 0.0 };
-        profile.push((0.04 - 0.002 * (PI * i as f32 / 40.0).sin() + rib, h));
+        let h = 0.005 + 0.18 * i as f32 / 24.0;
+        let rib = if i % 6 == 3 { 0.0008 } else { 0.0 };
+        profile.push((0.04 - 0.002 * (PI * i as f32 / 24.0).sin() + rib, h));
     }
     for i in 1..=8 {
         // Shoulder narrowing to the neck.
@@ -413,7 +413,7 @@ fn thermos() -> Vec<Obstacle> {
     }
     profile.push((0.03, 0.215));
     profile.push((0.0, 0.215));
-    body.revolve(base, &profile, 128, (1.0, 1.0));
+    body.revolve(base, &profile, 96, (1.0, 1.0));
     let mut lid = MeshBuilder::default();
     let mut lid_profile = vec![(0.0, 0.215), (0.033, 0.215)];
     for i in 0..=12 {
@@ -426,7 +426,7 @@ fn thermos() -> Vec<Obstacle> {
         lid_profile.push((0.024 + 0.01 * a.cos(), 0.244 + 0.006 * a.sin()));
     }
     lid_profile.push((0.0, 0.25));
-    lid.revolve(base, &lid_profile, 128, (1.0, 1.0));
+    lid.revolve(base, &lid_profile, 96, (1.0, 1.0));
     vec![body.obstacle("thermos", env), lid.obstacle("thermos_lid", env)]
 }
 
@@ -449,7 +449,7 @@ fn teacup() -> Vec<Obstacle> {
             (0.04, 0.006),
             (0.0, 0.006),
         ],
-        128,
+        96,
         (1.0, 1.0),
     );
     let mut cup = MeshBuilder::default();
@@ -465,7 +465,7 @@ fn teacup() -> Vec<Obstacle> {
         profile.push((0.027 + 0.015 * s.powf(0.7) - 0.001, 0.018 + 0.07 * s));
     }
     profile.push((0.0, 0.018));
-    cup.revolve(base, &profile, 128, (1.0, 1.0));
+    cup.revolve(base, &profile, 96, (1.0, 1.0));
     let mut handle = MeshBuilder::default();
     handle.torus(
         base + Vec3::new(0.0, -0.052, 0.052),

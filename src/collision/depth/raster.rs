@@ -3,7 +3,7 @@
 //! z-buffer or compares fragments against a link's depth map as it draws (stopping at the
 //! first hit, which avoids clearing and reading back a buffer at all).
 
-use bevy::math::{Vec2, Vec3};
+use bevy::math::{DVec2, Vec3};
 
 /// Projection of one square view onto its pixel grid.
 #[derive(Clone, Copy, Debug)]
@@ -30,11 +30,13 @@ impl Projection {
     }
 }
 
-/// Screen-space vertex: pixel position and `1/z`.
+/// Screen-space vertex: pixel position and `1/z`, in `f64`: a triangle clipped at the near
+/// plane projects to coordinates far outside the image, and in `f32` the edge functions and
+/// the `1/z` plane lose whole pixels (and millimetres of depth) to cancellation there.
 #[derive(Clone, Copy, Debug)]
 struct ScreenVertex {
-    p: Vec2,
-    w: f32,
+    p: DVec2,
+    w: f64,
 }
 
 /// Draws a view-space triangle. `disc_scale`, when given, restricts the fragments to the disc
@@ -73,15 +75,14 @@ pub(crate) fn draw_triangle(
     let z_min = poly[..n].iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
     let disc = disc_scale.map(|s| {
         let r = s / z_min + 0.5;
-        r * r
+        (r * r, s)
     });
+    let (center, scale) = (proj.center as f64, proj.scale as f64);
     let sv = |p: Vec3| {
+        let p = p.as_dvec3();
         let w = 1.0 / p.z;
         ScreenVertex {
-            p: Vec2::new(
-                proj.center + p.x * w * proj.scale,
-                proj.center + p.y * w * proj.scale,
-            ),
+            p: DVec2::new(center + p.x * w * scale, center + p.y * w * scale),
             w,
         }
     };
@@ -100,11 +101,12 @@ pub(crate) fn draw_triangle(
 fn draw_screen_triangle(
     mut v: [ScreenVertex; 3],
     proj: &Projection,
-    disc_sq: Option<f32>,
+    disc: Option<(f32, f32)>,
     fragments: &mut u64,
     fragment: &mut impl FnMut(usize, f32) -> bool,
 ) -> bool {
-    let edge = |a: Vec2, b: Vec2, p: Vec2| (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
+    let edge =
+        |a: DVec2, b: DVec2, p: DVec2| (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
     let mut area = edge(v[0].p, v[1].p, v[2].p);
     if area < 0.0 {
         v.swap(1, 2);
@@ -114,6 +116,7 @@ fn draw_screen_triangle(
         return false;
     }
     let n = proj.resolution as i64;
+    let center = proj.center as f64;
     let lo = v[0].p.min(v[1].p).min(v[2].p);
     let hi = v[0].p.max(v[1].p).max(v[2].p);
     // Pixel centres at i + 0.5 inside the bounding box.
@@ -121,9 +124,9 @@ fn draw_screen_triangle(
     let mut x1 = ((hi.x - 0.5).floor() as i64).min(n - 1);
     let mut y0 = ((lo.y - 0.5).ceil() as i64).max(0);
     let mut y1 = ((hi.y - 0.5).floor() as i64).min(n - 1);
-    if let Some(r2) = disc_sq {
-        let r = r2.sqrt();
-        let c = proj.center;
+    if let Some((r2, _)) = disc {
+        let r = r2.sqrt() as f64;
+        let c = center;
         x0 = x0.max(((c - r - 0.5).ceil()) as i64);
         x1 = x1.min(((c + r - 0.5).floor()) as i64);
         y0 = y0.max(((c - r - 0.5).ceil()) as i64);
@@ -135,7 +138,7 @@ fn draw_screen_triangle(
     // Edge functions e_i(p) = A_i x + B_i y + C_i, positive inside; barycentric weight of
     // vertex i is e_i / area, and 1/z interpolates linearly in screen space.
     let inv_area = 1.0 / area;
-    let coeffs = |a: Vec2, b: Vec2| {
+    let coeffs = |a: DVec2, b: DVec2| {
         let ea = -(b.y - a.y);
         let eb = b.x - a.x;
         (ea, eb, -(ea * a.x + eb * a.y))
@@ -149,18 +152,8 @@ fn draw_screen_triangle(
     let wb = (e[0].1 * v[0].w + e[1].1 * v[1].w + e[2].1 * v[2].w) * inv_area;
     let wc = (e[0].2 * v[0].w + e[1].2 * v[1].w + e[2].2 * v[2].w) * inv_area;
     for y in y0..=y1 {
-        let py = y as f32 + 0.5;
+        let py = y as f64 + 0.5;
         let (mut xs, mut xe) = (x0, x1);
-        if let Some(r2) = disc_sq {
-            let dy = py - proj.center;
-            let rem = r2 - dy * dy;
-            if rem < 0.0 {
-                continue;
-            }
-            let h = rem.sqrt();
-            xs = xs.max((proj.center - h - 0.5).ceil() as i64);
-            xe = xe.min((proj.center + h - 0.5).floor() as i64);
-        }
         // Narrow the span to where every edge function is non-negative on this row.
         for (ea, eb, ec) in e {
             let base = eb * py + ec;
@@ -172,15 +165,33 @@ fn draw_screen_triangle(
                 xe = xs - 1;
             }
         }
+        if xs > xe {
+            continue;
+        }
+        if let Some((_, scale)) = disc {
+            // Inside the capsule a fragment's lateral distance z·ρ is at most r, so its pixel
+            // lies within r·scale·(1/z) of the centre; 1/z is linear along the row, so its
+            // larger end value bounds the whole span.
+            let w_max = (wa * (xs as f64 + 0.5)).max(wa * (xe as f64 + 0.5)) + wb * py + wc;
+            let r = scale as f64 * w_max + 0.5;
+            let dy = py - center;
+            let rem = r * r - dy * dy;
+            if w_max <= 0.0 || rem < 0.0 {
+                continue;
+            }
+            let h = rem.sqrt();
+            xs = xs.max((center - h - 0.5).ceil() as i64);
+            xe = xe.min((center + h - 0.5).floor() as i64);
+        }
         let row = y as usize * proj.resolution;
         for x in xs..=xe {
-            let px = x as f32 + 0.5;
+            let px = x as f64 + 0.5;
             if e.iter().any(|(ea, eb, ec)| ea * px + eb * py + ec < 0.0) {
                 continue;
             }
             *fragments += 1;
             let w = wa * px + wb * py + wc;
-            if fragment(row + x as usize, w) {
+            if fragment(row + x as usize, w as f32) {
                 return true;
             }
         }
