@@ -17,8 +17,11 @@ use std::sync::Arc;
 use bevy::math::{DVec3, Quat, Vec3};
 
 use super::{SceneFile, SceneGoal};
-use crate::arm::{ArmModel, ArmPosture, ArmSide};
-use crate::collision::{Obstacle, ObstacleKind, ObstacleShape, TriangleMesh};
+use crate::arm::{ArmModel, ArmPosture, ArmSide, IkGoal, ReachIk};
+use crate::collision::{
+    ArmCapsules, CollisionScene, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+    TriangleMesh,
+};
 
 /// The arm's shoulder, as in `desk.json`.
 pub const SHOULDER: DVec3 = DVec3::new(0.0, -0.2, 1.05);
@@ -516,8 +519,46 @@ pub fn desk30k() -> SceneFile {
     )
 }
 
+/// Where the committed scene files live, relative to the crate root.
+pub const TASK_A_PATH: &str = "assets/scenes/desk30k.json";
+
+/// The committed Task B file, relative to the crate root.
+pub const TASK_B_PATH: &str = "assets/scenes/desk30k_task_b.json";
+
+/// Task B's start: the arm with its wrist at the thermos goal, as an IK solve there gives it,
+/// choosing among the swivel angles (every 0.05 rad of the feasible ones) and a few wrist
+/// flexions the posture with the largest exact clearance. Rounded to 1e-6 rad like the shared
+/// scenes. `None` if no such posture is collision-free.
+pub fn task_b_start() -> Option<ArmPosture> {
+    let arm = arm();
+    let scene = CollisionScene::from_obstacles(obstacles());
+    let exact = ExactBackend::new(scene);
+    let mut best: Option<(f32, ArmPosture)> = None;
+    for flexion in [0.0, -0.4, 0.4, -0.8, 0.8] {
+        let Ok(ik) = ReachIk::new(&arm, &IkGoal::Position(THERMOS_GOAL)) else {
+            return None;
+        };
+        let ik = ik.with_hand_angles([0.0, flexion, 0.0]);
+        for phi in ik.alternatives(ik.natural_swivel(), 0.05, 128) {
+            let Some(q) = ik.feasible_posture(phi) else {
+                continue;
+            };
+            let q = ArmPosture(q.0.map(|a| (a * 1e6).round() / 1e6));
+            if !arm.within_limits(&q, 0.0) {
+                continue;
+            }
+            let caps = ArmCapsules::from_pose(&arm.forward(&q), arm.link_radius);
+            let c = exact.clearance(&caps);
+            if c > 0.0 && best.is_none_or(|(b, _)| c > b) {
+                best = Some((c, q));
+            }
+        }
+    }
+    best.map(|(_, q)| q)
+}
+
 /// Task B of the Figure 4 scene: from the thermos goal (`start`, a collision-free posture
-/// with the wrist there) to the teacup's handle.
+/// with the wrist there, e.g. [`task_b_start`]) to the teacup's handle.
 pub fn desk30k_task_b(start: ArmPosture) -> SceneFile {
     scene_file(
         "desk30k_task_b",
@@ -531,7 +572,6 @@ pub fn desk30k_task_b(start: ArmPosture) -> SceneFile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::CollisionScene;
 
     #[test]
     fn scene_has_thirty_thousand_triangles_and_is_deterministic() {
