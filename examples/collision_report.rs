@@ -21,7 +21,10 @@ fn main() {
         .unwrap_or(100_000);
     let mut scenes: Vec<(String, ArmModel, CollisionScene)> = Vec::new();
     for name in ["cube", "desk"] {
-        let path = format!("{}/../shared/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/../shared/scenes/{name}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
         match SceneFile::load(&path) {
             Ok(f) => scenes.push((
                 name.to_string(),
@@ -54,21 +57,14 @@ fn main() {
     for (name, arm, scene) in &scenes {
         let truth = exact_samples(arm, scene, samples, 2024);
         let exact_colliding = truth.iter().filter(|t| t.1 < 0.0).count();
-        // The four set-ups in parallel (one thread each).
-        let rows: Vec<_> = std::thread::scope(|s| {
-            let handles: Vec<_> = setups
-                .iter()
-                .map(|(label, settings)| {
-                    let truth = &truth;
-                    s.spawn(move || {
-                        let t = Instant::now();
-                        let r = depth_accuracy(scene, *settings, truth);
-                        (label, r, t.elapsed().as_secs_f64() / samples as f64 * 1e6)
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().unwrap()).collect()
-        });
+        let rows: Vec<_> = setups
+            .iter()
+            .map(|(label, settings)| {
+                let t = Instant::now();
+                let r = depth_accuracy(scene, *settings, &truth);
+                (label, r, t.elapsed().as_secs_f64() / samples as f64 * 1e6)
+            })
+            .collect();
         for (label, r, us) in rows {
             println!(
                 "{:<8} {:>8} {:<10} {:>9} {:>6} {:>13.2} {:>6} {:>10.1}",
@@ -105,7 +101,12 @@ fn main() {
     for (label, s) in variants {
         let f: Vec<String> = [("upper", 0.30), ("fore", 0.27), ("hand", 0.19)]
             .iter()
-            .map(|(n, l)| format!("{n} {:.3}%", 100.0 * blind_zone_fraction(*l, 0.045, &s, 400_000)))
+            .map(|(n, l)| {
+                format!(
+                    "{n} {:.3}%",
+                    100.0 * blind_zone_fraction(*l, 0.045, &s, 400_000)
+                )
+            })
             .collect();
         println!("  {label:<34} {}", f.join("  "));
     }

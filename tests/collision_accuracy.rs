@@ -12,7 +12,10 @@ use bevy_reach::scene::{SceneFile, SceneFrame, figure4};
 const SAMPLES: usize = 100_000;
 
 fn shared(name: &str) -> (ArmModel, CollisionScene) {
-    let path = format!("{}/../shared/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/../shared/scenes/{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let file = SceneFile::load(path).unwrap();
     (
         file.arm_model(SceneFrame::File),
@@ -43,10 +46,22 @@ fn fixed_depth_maps_miss_nothing_deeper_than_5_mm_and_the_paper_setup_does() {
         let fixed: AccuracyReport = depth_accuracy(&scene, DepthSettings::default(), &truth);
         println!("{name}: fixed {fixed:?}");
         // The sample is not vacuous: plenty of postures collide.
-        assert!(fixed.exact_colliding > SAMPLES as u64 / 10, "{name}: {fixed:?}");
-        assert!(fixed.worst_false_negative_depth <= 0.005, "{name}: {fixed:?}");
-        assert!(fixed.false_negatives <= SAMPLES as u64 / 1000, "{name}: {fixed:?}");
-        assert!(fixed.false_positives <= SAMPLES as u64 / 1000, "{name}: {fixed:?}");
+        assert!(
+            fixed.exact_colliding > SAMPLES as u64 / 10,
+            "{name}: {fixed:?}"
+        );
+        assert!(
+            fixed.worst_false_negative_depth <= 0.005,
+            "{name}: {fixed:?}"
+        );
+        assert!(
+            fixed.false_negatives <= SAMPLES as u64 / 1000,
+            "{name}: {fixed:?}"
+        );
+        assert!(
+            fixed.false_positives <= SAMPLES as u64 / 1000,
+            "{name}: {fixed:?}"
+        );
         let paper = depth_accuracy(&scene, DepthSettings::paper(), &truth[..SAMPLES / 4]);
         println!("{name}: paper {paper:?}");
         paper_worst = paper_worst.max(paper.worst_false_negative_depth);

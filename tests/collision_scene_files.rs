@@ -19,7 +19,11 @@ fn committed_task_a_file_equals_the_generator_output() {
     );
     let parsed = SceneFile::parse(&text).unwrap();
     let scene = parsed.collision_scene(SceneFrame::File);
-    assert!(scene.triangle_count() >= 30_000, "{}", scene.triangle_count());
+    assert!(
+        scene.triangle_count() >= 30_000,
+        "{}",
+        scene.triangle_count()
+    );
     // Task A starts free.
     let arm = parsed.arm_model(SceneFrame::File);
     let caps = ArmCapsules::from_pose(&arm.forward(&parsed.start), arm.link_radius);

@@ -16,14 +16,22 @@
 //! ## The blind zone and its fix
 //! A camera at the joint with a 45° field of view cannot see the capsule's back cap nor the
 //! part of the cylinder within `r / tan(22.5°) ≈ 2.4 r` of the joint (the paper's zones Z1,
-//! Z2: about 28 % of an upper arm's volume and 40 % of a hand's). Two settings fix it:
+//! Z2: 26 % of the shared arm's upper arm volume, 38 % of its hand's). Two settings fix it:
 //! [`DepthSettings::camera_setback`] moves the camera back along the axis (clamped to the
 //! radius, so the camera stays inside the capsule and a single far map with a standard
 //! z-buffer stays valid — what the GPU backend copies), and [`DepthSettings::reverse_view`]
 //! adds a second camera at the distal joint looking back, whose far region covers the first
 //! camera's blind zone and vice versa. [`blind_zone_fraction`] measures what stays unchecked.
-//! The default uses both: 0.04 m setback and the reverse view, leaving under 0.1 % of each of
-//! the shared arm's links unchecked.
+//! The default uses both: 0.04 m setback and the reverse view, which leaves no measurable
+//! part of the shared arm's links unchecked (setback alone still leaves 15–22 %, the reverse
+//! view alone 0.45 % of the hand). Over 100,000 random postures per scene the fixed set-up at
+//! 100×100 misses no contact deeper than 2 mm, the paper's misses contacts up to 19 mm deep
+//! (`examples/collision_report.rs`).
+//!
+//! Drawing is also scissored: each triangle is clipped to the capsule's square prism before it
+//! is projected, and each row's span to the pixels where a fragment at that row's depths can
+//! lie inside the capsule, so a big desk triangle beside the arm costs a few pixels, not the
+//! whole image.
 
 pub mod raster;
 mod view;
@@ -36,11 +44,11 @@ use bevy::math::{Mat3, Vec3};
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
 use super::{
-    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
-    CollisionVerdict, KindFilter,
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    KindFilter,
 };
 use crate::random::SplitMix64;
-use raster::{Projection, draw_triangle};
+use raster::{Projection, Scissor, draw_triangle};
 
 /// Settings shared by the CPU and GPU depth backends.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,7 +108,12 @@ impl DepthSettings {
 /// The fraction of a capsule's volume that no view of a link checks: points outside every
 /// view's frustum or nearer than its near plane. Estimated from `samples` seeded uniform points
 /// of the capsule.
-pub fn blind_zone_fraction(length: f32, radius: f32, settings: &DepthSettings, samples: u32) -> f32 {
+pub fn blind_zone_fraction(
+    length: f32,
+    radius: f32,
+    settings: &DepthSettings,
+    samples: u32,
+) -> f32 {
     let seg = super::LinkSegment {
         start: Vec3::ZERO,
         end: Vec3::new(0.0, 0.0, length),
@@ -211,7 +224,10 @@ impl DepthBackend {
                 continue;
             }
             let map = self.link_depth_map(length, r);
-            for view in LinkView::for_link(seg, r, &self.settings).into_iter().flatten() {
+            for view in LinkView::for_link(seg, r, &self.settings)
+                .into_iter()
+                .flatten()
+            {
                 self.stats.links += 1;
                 if self.view_collides(&view, r, &map) {
                     return CollisionVerdict {
@@ -226,12 +242,12 @@ impl DepthBackend {
     }
 
     /// Draws the obstacles into one view, calling `fragment(pixel, 1/z)` per fragment until it
-    /// returns `true`. `disc_scale` restricts fragments as in [`raster::draw_triangle`].
+    /// returns `true`; `scissor` restricts drawing to where the capsule can be.
     fn draw_view(
         &self,
         view: &LinkView,
         radius: f32,
-        disc_scale: Option<f32>,
+        scissor: Option<Scissor>,
         stats: &mut CheckStats,
         mut fragment: impl FnMut(usize, f32) -> bool,
     ) -> bool {
@@ -244,7 +260,10 @@ impl DepthBackend {
                 continue;
             }
             let bvh = &e.geometry.bvh;
-            if planes.iter().any(|(n, d)| e.world_aabb.outside_plane(*n, *d)) {
+            if planes
+                .iter()
+                .any(|(n, d)| e.world_aabb.outside_plane(*n, *d))
+            {
                 stats.triangles_culled += bvh.len() as u64;
                 continue;
             }
@@ -283,7 +302,7 @@ impl DepthBackend {
                             continue;
                         }
                         drawn += 1;
-                        if draw_triangle(&v, &proj, disc_scale, &mut pixels, &mut fragment) {
+                        if draw_triangle(&v, &proj, scissor, &mut pixels, &mut fragment) {
                             return true;
                         }
                     }
@@ -304,10 +323,13 @@ impl DepthBackend {
     /// Whether an obstacle is nearer than the link's interior surface in some pixel.
     fn view_collides(&mut self, view: &LinkView, radius: f32, map: &LinkDepthMap) -> bool {
         let inv = map.inverse_depths();
-        let disc = radius * Projection::new(self.settings.resolution, view.tan_half_fov(), 1.0).scale;
+        let scissor = Scissor {
+            radius,
+            far: view.far,
+        };
         let mut stats = self.stats;
         // Fragment 1/z above the map's 1/z: nearer than the interior surface.
-        let hit = self.draw_view(view, radius, Some(disc), &mut stats, |pixel, w| {
+        let hit = self.draw_view(view, radius, Some(scissor), &mut stats, |pixel, w| {
             w > inv[pixel]
         });
         self.stats = stats;

@@ -39,39 +39,76 @@ struct ScreenVertex {
     w: f64,
 }
 
-/// Draws a view-space triangle. `disc_scale`, when given, restricts the fragments to the disc
-/// around the image centre of radius `disc_scale / z_min` pixels (outside it nothing at this
-/// triangle's depths can lie inside the capsule). `fragment(pixel, 1/z)` returns `true` to
-/// stop; so does this function. `fragments` counts the fragments produced.
+/// What part of the view can hold a collision: the capsule's square prism around the axis
+/// (`|x|, |y| ≤ radius`) up to the far plane, and within it the disc of pixels where a fragment
+/// at depth `z` can lie inside the capsule (`radius · scale / z` pixels from the centre).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Scissor {
+    pub(crate) radius: f32,
+    pub(crate) far: f32,
+}
+
+/// Most vertices a triangle clipped by the near plane and the scissor's five planes can have.
+const MAX_CLIPPED: usize = 3 + 6;
+
+/// Clips a convex polygon against `n·p + d ≥ 0` (Sutherland–Hodgman), in place.
+fn clip(poly: &mut [Vec3; MAX_CLIPPED], len: &mut usize, n: Vec3, d: f32) {
+    let mut out = [Vec3::ZERO; MAX_CLIPPED];
+    let mut m = 0;
+    for i in 0..*len {
+        let a = poly[i];
+        let b = poly[(i + 1) % *len];
+        let (da, db) = (n.dot(a) + d, n.dot(b) + d);
+        if da >= 0.0 && m < MAX_CLIPPED {
+            out[m] = a;
+            m += 1;
+        }
+        if (da >= 0.0) != (db >= 0.0) && m < MAX_CLIPPED {
+            out[m] = a + (b - a) * (da / (da - db));
+            m += 1;
+        }
+    }
+    *poly = out;
+    *len = m;
+}
+
+/// Draws a view-space triangle, clipped at the near plane and, with a `scissor`, to the part
+/// that can lie inside the capsule (a much smaller polygon, nearer the axis, for the big
+/// triangles of floors and desks). `fragment(pixel, 1/z)` returns `true` to stop; so does this
+/// function. `fragments` counts the fragments produced.
 pub(crate) fn draw_triangle(
     tri: &[Vec3; 3],
     proj: &Projection,
-    disc_scale: Option<f32>,
+    scissor: Option<Scissor>,
     fragments: &mut u64,
     fragment: &mut impl FnMut(usize, f32) -> bool,
 ) -> bool {
-    // Clip against the near plane (Sutherland–Hodgman on one plane: at most 4 vertices).
-    let mut poly = [Vec3::ZERO; 4];
-    let mut n = 0;
-    for i in 0..3 {
-        let a = tri[i];
-        let b = tri[(i + 1) % 3];
-        let (ina, inb) = (a.z >= proj.near, b.z >= proj.near);
-        if ina {
-            poly[n] = a;
-            n += 1;
-        }
-        if ina != inb {
-            let t = (proj.near - a.z) / (b.z - a.z);
-            let mut p = a + (b - a) * t;
-            p.z = proj.near;
-            poly[n] = p;
-            n += 1;
+    let mut poly = [Vec3::ZERO; MAX_CLIPPED];
+    poly[..3].copy_from_slice(tri);
+    let mut n = 3;
+    clip(&mut poly, &mut n, Vec3::Z, -proj.near);
+    if let Some(s) = scissor {
+        for (normal, d) in [
+            (Vec3::NEG_Z, s.far),
+            (Vec3::NEG_X, s.radius),
+            (Vec3::X, s.radius),
+            (Vec3::NEG_Y, s.radius),
+            (Vec3::Y, s.radius),
+        ] {
+            if n < 3 {
+                break;
+            }
+            clip(&mut poly, &mut n, normal, d);
         }
     }
     if n < 3 {
         return false;
     }
+    for p in &mut poly[..n] {
+        // Rounding in the intersection must not leave a vertex behind the camera.
+        p.z = p.z.max(proj.near);
+    }
+    let disc_scale = scissor.map(|s| s.radius * proj.scale);
     let z_min = poly[..n].iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
     let disc = disc_scale.map(|s| {
         let r = s / z_min + 0.5;
@@ -105,14 +142,13 @@ fn draw_screen_triangle(
     fragments: &mut u64,
     fragment: &mut impl FnMut(usize, f32) -> bool,
 ) -> bool {
-    let edge =
-        |a: DVec2, b: DVec2, p: DVec2| (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
+    let edge = |a: DVec2, b: DVec2, p: DVec2| (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
     let mut area = edge(v[0].p, v[1].p, v[2].p);
     if area < 0.0 {
         v.swap(1, 2);
         area = -area;
     }
-    if !(area > 1e-12) {
+    if area.is_nan() || area <= 1e-12 {
         return false;
     }
     let n = proj.resolution as i64;

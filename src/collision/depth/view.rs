@@ -49,7 +49,7 @@ impl LinkView {
     ) -> Option<LinkView> {
         let axis = to - from;
         let length = axis.length();
-        if !(length > 1e-6) || !axis.is_finite() {
+        if length.is_nan() || length <= 1e-6 || !axis.is_finite() {
             return None;
         }
         let forward = axis / length;
