@@ -1,9 +1,10 @@
 //! Time per three-link collision check: the depth backend at 100×100 and 600×600 (paper set-up
 //! and the default blind-zone fix) and the exact backend, on the shared desk and cube scenes
 //! and on the 30k-triangle Figure 4 scene. Postures are seeded random ones within the joint
-//! limits: "mixed" as drawn (about a quarter collide, which a depth check answers early), and
-//! "free" only those the exact backend finds collision-free (every view drawn in full: the
-//! depth backend's worst case, and the planner's common one).
+//! limits: "mixed" as drawn (about a quarter collide, which a depth check answers early),
+//! "free" only those the exact backend finds collision-free (every view drawn in full), and
+//! "near" free ones within 2 cm of an obstacle (triangles inside the links' view volumes but
+//! outside the capsules: the depth backend's worst case, and a planner's common one).
 //!
 //! `cargo bench --bench collision` (one core, release).
 
@@ -41,12 +42,12 @@ fn scenes() -> Vec<(&'static str, ArmModel, CollisionScene)> {
     out
 }
 
-/// 512 mixed postures and 512 free ones.
-fn postures(arm: &ArmModel, scene: &CollisionScene) -> (Vec<ArmCapsules>, Vec<ArmCapsules>) {
+/// 512 mixed postures, 512 free ones and 256 free ones near obstacles.
+fn postures(arm: &ArmModel, scene: &CollisionScene) -> [Vec<ArmCapsules>; 3] {
     let exact = ExactBackend::new(scene.clone());
     let mut rng = SplitMix64::new(99);
-    let (mut mixed, mut free) = (Vec::new(), Vec::new());
-    while mixed.len() < 512 || free.len() < 512 {
+    let (mut mixed, mut free, mut near) = (Vec::new(), Vec::new(), Vec::new());
+    while mixed.len() < 512 || free.len() < 512 || near.len() < 256 {
         let q = random_posture(arm, &mut rng);
         let caps = ArmCapsules::from_pose(&arm.forward(&q), arm.link_radius);
         let c = exact.clearance(&caps);
@@ -56,14 +57,17 @@ fn postures(arm: &ArmModel, scene: &CollisionScene) -> (Vec<ArmCapsules>, Vec<Ar
         if c > 0.0 && free.len() < 512 {
             free.push(caps);
         }
+        if c > 0.0 && c < 0.02 && near.len() < 256 {
+            near.push(caps);
+        }
     }
-    (mixed, free)
+    [mixed, free, near]
 }
 
 fn bench(c: &mut Criterion) {
     for (name, arm, scene) in scenes() {
-        let (mixed, free) = postures(&arm, &scene);
-        for (set, caps) in [("mixed", &mixed), ("free", &free)] {
+        let [mixed, free, near] = postures(&arm, &scene);
+        for (set, caps) in [("mixed", &mixed), ("free", &free), ("near", &near)] {
             let mut exact = ExactBackend::new(scene.clone());
             let mut i = 0;
             c.bench_function(&format!("exact/{name}/{set}"), |b| {

@@ -87,9 +87,9 @@ impl ExactBackend {
 
     /// The smallest clearance over links and obstacles, and the link that has it.
     ///
-    /// Every (link, obstacle) pair first gets a cheap lower bound; pairs are then measured in
-    /// the order of their bounds, and the search stops once the next bound is no better than
-    /// the best clearance found, so most pairs never reach exact geometry.
+    /// Every (link, obstacle) pair first gets a cheap lower bound; the pair with the smallest
+    /// bound is measured first, and after it only pairs whose bound beats the best clearance
+    /// found, so most pairs never reach exact geometry.
     fn nearest(&self, capsules: &ArmCapsules, pairs: &mut u64) -> (f32, ArmLink) {
         let r = capsules.radius;
         let entries = self.scene.entries();
@@ -113,22 +113,33 @@ impl ExactBackend {
         }
         let mut best = f32::INFINITY;
         let mut best_link = ArmLink::UpperArm;
-        let order: &mut [(f32, u32, u8)] = if n <= stack.len() {
-            &mut stack[..n]
+        let bounds: &[(f32, u32, u8)] = if n <= stack.len() {
+            &stack[..n]
         } else {
             heap.extend_from_slice(&stack);
-            &mut heap
+            &heap
         };
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        for &(lb, ei, li) in order.iter() {
-            if lb >= best {
-                break;
+        // The pair with the smallest bound first (it usually is the nearest), then every other
+        // pair whose bound still beats the best clearance found.
+        let Some(first) = (0..bounds.len()).min_by(|&a, &b| bounds[a].0.total_cmp(&bounds[b].0))
+        else {
+            return (best, best_link);
+        };
+        let mut measure = |(lb, ei, li): (f32, u32, u8)| {
+            if lb < best {
+                *pairs += 1;
+                let c =
+                    exact_clearance(&entries[ei as usize], capsules.links[li as usize], r, best);
+                if c < best {
+                    best = c;
+                    best_link = ArmLink::ALL[li as usize];
+                }
             }
-            *pairs += 1;
-            let c = exact_clearance(&entries[ei as usize], capsules.links[li as usize], r, best);
-            if c < best {
-                best = c;
-                best_link = ArmLink::ALL[li as usize];
+        };
+        measure(bounds[first]);
+        for (i, b) in bounds.iter().enumerate() {
+            if i != first {
+                measure(*b);
             }
         }
         (best, best_link)

@@ -7,7 +7,8 @@
 //! computed once and cached ([`LinkDepthMap`]). An obstacle fragment nearer than that surface
 //! in some pixel lies inside the capsule: a collision.
 //!
-//! Obstacles are drawn by a software rasterizer ([`raster`]) after culling through each
+//! Obstacles are drawn by a software rasterizer (near-plane clipping, edge functions,
+//! perspective-correct `1/z`) after culling through each
 //! mesh's BVH against the view's planes (frustum, and the capsule's square prism around the
 //! axis). Since the test is "some fragment is nearer than the link map", fragments are compared
 //! as they are drawn and the check stops at the first hit: no buffer is cleared or read back.
@@ -33,7 +34,7 @@
 //! lie inside the capsule, so a big desk triangle beside the arm costs a few pixels, not the
 //! whole image.
 
-pub mod raster;
+mod raster;
 mod view;
 
 use std::collections::HashMap;
