@@ -1,15 +1,54 @@
 //! The reach planner: a best-first search over a lazily discretised workspace for the wrist,
 //! IK postures at each cell, collision checks through [`CollisionBackend`].
 //!
-//! SKELETON: the public API below is what the plugin builds on; the planner work fills in the
-//! bodies and may add items.
+//! ## Modes
+//! [`PlannerMode::Paper`] is the paper's §3.2 procedure (steps 3–8), kept as the baseline: a
+//! greedy best-first walk over the six face neighbours with backtracking, one IK posture per
+//! cell, node-only collision checks. [`PlannerMode::Improved`] is a lazy weighted A* over the
+//! 26-neighbourhood with an obstacle-aware heuristic, several IK postures per cell, bounded
+//! joint steps, rigorous motion checks and shortcut smoothing. Every improvement is a
+//! [`PlannerConfig`] switch, and the paper's search honours the switches that make sense for it
+//! (postures per cell, neighbourhood, motion checks), so each can be measured on its own.
+//!
+//! ## Incremental and asynchronous
+//! [`ReachPlanner::step`] does bounded work and never waits for the collision backend: checks
+//! are queued with a broker ([`motion::CheckBroker`]) that keeps up to `max_in_flight` in
+//! flight and files verdicts as [`CollisionBackend::collect`] delivers them. With a
+//! synchronous (CPU) backend one evaluation runs at a time and finishes within the call; with
+//! an asynchronous one the best open cells are evaluated speculatively in parallel so that a
+//! batch is always in flight while earlier verdicts are read back.
+//!
+//! ## Safety
+//! With `motion_checks` on, the whole joint-space motion between consecutive waypoints is
+//! proven free at the model's real radius (see [`motion`]): samples are checked with capsules
+//! inflated by `safety_margin` (at least 1 mm then) and spaced by a displacement bound. Verdicts
+//! are cached per posture while the backend's epoch is unchanged; when it changes the search
+//! restarts (or, for a found path, [`ReachPlanner::revalidate`] re-checks and repairs it), so
+//! the arm is never sent along a path checked against an old scene.
+//!
+//! ## Failures
+//! Every failure is a [`PlanStatus::Failed`] with a [`PlanFailure`], never a panic: an invalid
+//! model, a non-finite goal, an invalid start and an unreachable goal are found by
+//! [`ReachPlanner::begin`] itself; a start in collision and a goal whose every sampled IK
+//! posture collides (at the inflated radius) by the first steps; then no path, time limit and
+//! node budget with the statistics gathered so far.
 
-use std::time::Duration;
+pub mod grid;
+pub mod motion;
+pub mod search;
+pub mod smoothing;
+
+use std::time::{Duration, Instant};
 
 use bevy::math::{DQuat, DVec3};
 
-use crate::arm::{ArmModel, ArmModelError, ArmPosture, IkError};
+use crate::arm::{ArmModel, ArmModelError, ArmPosture, IkError, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
+
+use grid::WorkspaceGrid;
+use motion::{CheckBroker, CheckRadius, MotionCheck, MotionState, Verdict};
+use search::{AStarSearch, Advance, CoveredPosture, PaperSearch, SearchContext};
+use smoothing::{MIN_JERK_PEAK_RATE, Shortcutter, min_jerk, subdivide};
 
 /// Which search the planner runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -313,7 +352,9 @@ impl Plan {
     pub fn sample(&self, max_joint_step: f64) -> Vec<ArmPosture> {
         let mut out = Vec::new();
         for pair in self.waypoints.windows(2) {
-            let n = (pair[0].max_abs_diff(&pair[1]) / max_joint_step).ceil().max(1.0) as usize;
+            let n = (pair[0].max_abs_diff(&pair[1]) / max_joint_step)
+                .ceil()
+                .max(1.0) as usize;
             for i in 0..n {
                 out.push(pair[0].lerp(&pair[1], i as f64 / n as f64));
             }
@@ -324,7 +365,10 @@ impl Plan {
 
     /// Joint-space path length (rad).
     pub fn joint_length(&self) -> f64 {
-        self.waypoints.windows(2).map(|w| w[0].distance(&w[1])).sum()
+        self.waypoints
+            .windows(2)
+            .map(|w| w[0].distance(&w[1]))
+            .sum()
     }
 
     /// Wrist path length (m) of the executed motion.
@@ -332,10 +376,108 @@ impl Plan {
         let samples = self.sample(0.01);
         samples
             .windows(2)
-            .map(|w| model.wrist_position(&w[0]).distance(model.wrist_position(&w[1])))
+            .map(|w| {
+                model
+                    .wrist_position(&w[0])
+                    .distance(model.wrist_position(&w[1]))
+            })
             .sum()
     }
+
+    /// Path length in the max-norm (rad): the sum over segments of the largest joint change,
+    /// the length the timing runs along (so that it bounds every joint's speed).
+    pub fn max_norm_length(&self) -> f64 {
+        self.waypoints
+            .windows(2)
+            .map(|w| w[0].max_abs_diff(&w[1]))
+            .sum()
+    }
+
+    /// Duration (s) of the minimum-jerk execution ([`Plan::posture_at`]) whose fastest joint
+    /// peaks at `max_joint_speed` rad/s.
+    pub fn min_jerk_duration(&self, max_joint_speed: f64) -> f64 {
+        if !(max_joint_speed.is_finite() && max_joint_speed > 0.0) {
+            return 0.0;
+        }
+        MIN_JERK_PEAK_RATE * self.max_norm_length() / max_joint_speed
+    }
+
+    /// Where along the path (max-norm arc length, rad) a minimum-jerk execution lasting
+    /// `duration` seconds is at time `t`: it starts and ends at rest.
+    fn arc_at(&self, t: f64, duration: f64) -> f64 {
+        let tau = if duration > 0.0 { t / duration } else { 1.0 };
+        self.max_norm_length() * min_jerk(tau)
+    }
+
+    /// The posture at time `t` (s) of the executed motion timed by minimum jerk over
+    /// `duration` seconds: the same joint-space path as [`Plan::sample`], smoothly timed.
+    pub fn posture_at(&self, t: f64, duration: f64) -> ArmPosture {
+        let (segment, frac) = self.locate(self.arc_at(t, duration));
+        match (self.waypoints.get(segment), self.waypoints.get(segment + 1)) {
+            (Some(a), Some(b)) => a.lerp(b, frac),
+            (Some(a), None) => *a,
+            _ => ArmPosture::ZERO,
+        }
+    }
+
+    /// The waypoint index the motion at time `t` has last passed (for
+    /// [`ReachPlanner::revalidate`]'s `from`, use this plus one).
+    pub fn segment_at(&self, t: f64, duration: f64) -> usize {
+        self.locate(self.arc_at(t, duration)).0
+    }
+
+    fn locate(&self, arc: f64) -> (usize, f64) {
+        let mut left = arc.max(0.0);
+        for (i, w) in self.waypoints.windows(2).enumerate() {
+            let len = w[0].max_abs_diff(&w[1]);
+            if left <= len {
+                return (i, if len > 0.0 { left / len } else { 1.0 });
+            }
+            left -= len;
+        }
+        (self.waypoints.len().saturating_sub(1), 0.0)
+    }
 }
+
+/// The search a query runs.
+#[derive(Clone, Debug)]
+enum Search {
+    Paper(PaperSearch),
+    AStar(AStarSearch),
+}
+
+/// The start and goal checks before a search: the start must be free at the model's real
+/// radius, and some goal posture free at the inflated one.
+#[derive(Clone, Debug)]
+struct Prepare {
+    goal_postures: Vec<ArmPosture>,
+    goal_next: usize,
+    goal_free: bool,
+}
+
+/// Re-checking a found path after the obstacles moved.
+#[derive(Clone, Debug)]
+struct Validate {
+    current: ArmPosture,
+    checks: Vec<MotionCheck>,
+    /// The path under test, withheld from [`ReachPlanner::plan`] until it is confirmed.
+    plan: Plan,
+}
+
+/// Where the query's work stands.
+#[derive(Clone, Debug, Default)]
+enum Phase {
+    #[default]
+    Idle,
+    Prepare(Prepare),
+    Search(Box<Search>),
+    Smooth(Box<Shortcutter>),
+    Validate(Validate),
+    Done,
+}
+
+/// Most goal postures sampled to decide that every goal posture collides.
+const MAX_GOAL_SAMPLES: usize = 64;
 
 /// The incremental planner for one arm.
 #[derive(Clone, Debug)]
@@ -345,6 +487,12 @@ pub struct ReachPlanner {
     status: PlanStatus,
     stats: PlanStats,
     plan: Option<Plan>,
+    ctx: Option<SearchContext>,
+    phase: Phase,
+    start: ArmPosture,
+    checks_base: usize,
+    /// Whether the backend of the last step answered at once.
+    synchronous: bool,
 }
 
 impl ReachPlanner {
@@ -356,6 +504,11 @@ impl ReachPlanner {
             status: PlanStatus::Idle,
             stats: PlanStats::default(),
             plan: None,
+            ctx: None,
+            phase: Phase::Idle,
+            start: ArmPosture::ZERO,
+            checks_base: 0,
+            synchronous: true,
         }
     }
 
@@ -376,41 +529,430 @@ impl ReachPlanner {
 
     /// Starts a new query from `start` to `target`, dropping any earlier one.
     pub fn begin(&mut self, start: ArmPosture, target: ReachTarget) {
-        let _ = (start, target);
-        todo!("planner work")
+        self.ctx = None;
+        self.start_query(start, target);
     }
 
     /// The goal changed mid-plan (or mid-motion): continue at once from `current` toward
     /// `target`, reusing what the search has learned.
+    ///
+    /// The grid keeps its anchor, so the cells and their IK postures are the same as before
+    /// and every collision verdict cached while the backend's epoch is unchanged is reused, as
+    /// is the obstacle knowledge of the heuristic.
     pub fn retarget(&mut self, current: ArmPosture, target: ReachTarget) {
-        let _ = (current, target);
-        todo!("planner work")
+        self.start_query(current, target);
+    }
+
+    fn fail(&mut self, failure: PlanFailure) {
+        self.status = PlanStatus::Failed(failure);
+        self.phase = Phase::Done;
+        self.plan = None;
+    }
+
+    /// Validates a query and sets up its first phase; reuses the grid and cache of the current
+    /// query when there is one.
+    fn start_query(&mut self, start: ArmPosture, target: ReachTarget) {
+        self.stats = PlanStats::default();
+        self.plan = None;
+        self.start = start;
+        let config = sanitized(self.config);
+        if let Err(e) = self.model.validate() {
+            return self.fail(PlanFailure::InvalidModel(e));
+        }
+        let finite_goal = target.position.is_finite()
+            && target.tolerance.is_finite()
+            && target.tolerance >= 0.0
+            && target.orientation.is_none_or(|q| q.is_finite());
+        if !finite_goal {
+            return self.fail(PlanFailure::NonFiniteGoal);
+        }
+        if !start.is_finite() || !self.model.within_limits(&start, 1e-9) {
+            return self.fail(PlanFailure::InvalidStart);
+        }
+        let goal = match target.orientation {
+            Some(orientation) => IkGoal::Pose {
+                position: target.position,
+                orientation,
+            },
+            None => IkGoal::Position(target.position),
+        };
+        let ik = match ReachIk::new(&self.model, &goal) {
+            Ok(ik) => ik,
+            Err(e) => return self.fail(PlanFailure::Unreachable(e)),
+        };
+        let natural = match ik.solve(Some(&start)) {
+            Ok(q) => q,
+            Err(e) => return self.fail(PlanFailure::Unreachable(e)),
+        };
+        // Goal postures for the "goal inside an obstacle" test, nearest the start's swivel
+        // first so that a free one is usually found with the first check.
+        let mut goal_postures = vec![natural];
+        let reference = ik.swivel_of(&natural);
+        for phi in ik.alternatives(reference, config.swivel_spacing.max(0.05), MAX_GOAL_SAMPLES) {
+            if let Some(q) = ik.feasible_posture(phi)
+                && goal_postures.iter().all(|g| g.max_abs_diff(&q) > 1e-9)
+            {
+                goal_postures.push(q);
+            }
+        }
+        let start_wrist = self.model.wrist_position(&start);
+        let reuse = self
+            .ctx
+            .take()
+            .filter(|c| c.config == config && c.model == self.model);
+        let ctx = match reuse {
+            Some(mut ctx) => {
+                ctx.target = target;
+                ctx.visited_nodes = 0;
+                ctx.ik_solves = 0;
+                ctx.visited_order.clear();
+                ctx
+            }
+            None => {
+                let grid = WorkspaceGrid::new(&self.model, start_wrist, config.step_size);
+                let margin = if config.motion_checks {
+                    config.safety_margin.max(MIN_MOTION_MARGIN)
+                } else {
+                    config.safety_margin
+                };
+                let broker = CheckBroker::new(self.model.clone(), margin, config.max_in_flight);
+                SearchContext::new(self.model.clone(), config, grid, target, broker)
+            }
+        };
+        self.checks_base = ctx.broker.submitted;
+        self.ctx = Some(ctx);
+        self.phase = Phase::Prepare(Prepare {
+            goal_postures,
+            goal_next: 0,
+            goal_free: false,
+        });
+        self.status = PlanStatus::Searching;
     }
 
     /// Does bounded work: submits checks, takes arrived verdicts, expands nodes.
     pub fn step(&mut self, backend: &mut dyn CollisionBackend, budget: StepBudget) -> &PlanStatus {
-        let _ = (backend, budget);
-        todo!("planner work")
+        if self.status != PlanStatus::Searching || self.ctx.is_none() {
+            return &self.status;
+        }
+        let t0 = Instant::now();
+        self.synchronous = backend.is_synchronous();
+        let parallel = self.parallel_evaluations();
+        if let Phase::Search(search) = &mut self.phase
+            && let Search::AStar(s) = search.as_mut()
+        {
+            s.set_parallel(parallel);
+        }
+        let moved = self
+            .ctx
+            .as_mut()
+            .is_some_and(|ctx| ctx.broker.sync_epoch(backend));
+        if moved {
+            self.on_obstacles_moved();
+        }
+        let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
+        let time_limit = self.config.time_limit;
+        let spent_before = self.stats.elapsed;
+        loop {
+            let Some(ctx) = self.ctx.as_mut() else {
+                break;
+            };
+            ctx.broker.collect(backend);
+            let advance = self.advance_phase();
+            let Some(ctx) = self.ctx.as_mut() else {
+                break;
+            };
+            ctx.broker.flush(backend);
+            let (visited, outstanding) = (ctx.visited_nodes, ctx.broker.outstanding());
+            self.refresh_stats();
+            if self.status != PlanStatus::Searching {
+                break;
+            }
+            let spent = t0.elapsed();
+            if spent_before + spent >= time_limit {
+                self.fail(PlanFailure::TimeLimit);
+                break;
+            }
+            if visited >= self.config.node_budget {
+                self.fail(PlanFailure::NodeBudget);
+                break;
+            }
+            if visited - visited_before >= budget.max_expansions || spent >= budget.max_time {
+                break;
+            }
+            if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {
+                break;
+            }
+        }
+        self.stats.elapsed = spent_before + t0.elapsed();
+        self.refresh_stats();
+        &self.status
+    }
+
+    /// One evaluation at a time when verdicts come at once (the true best-first order);
+    /// otherwise enough to keep a batch in flight while earlier verdicts are read back.
+    fn parallel_evaluations(&self) -> usize {
+        if self.synchronous {
+            1
+        } else {
+            self.config.max_in_flight.max(1)
+        }
+    }
+
+    fn refresh_stats(&mut self) {
+        if let Some(ctx) = &self.ctx {
+            self.stats.visited_nodes = ctx.visited_nodes;
+            self.stats.ik_solves = ctx.ik_solves;
+            self.stats.collision_checks = ctx.broker.submitted - self.checks_base;
+        }
+    }
+
+    /// The backend's epoch changed while working: what was checked is void.
+    fn on_obstacles_moved(&mut self) {
+        let Some(ctx) = self.ctx.as_mut() else {
+            return;
+        };
+        ctx.obstacle_cells.clear();
+        let target = ctx.target;
+        match &self.phase {
+            Phase::Validate(v) => {
+                // Start the validation over against the new scene.
+                let (current, plan) = (v.current, v.plan.clone());
+                let checks = self.validation_checks(&plan, current, 0);
+                self.phase = Phase::Validate(Validate {
+                    current,
+                    checks,
+                    plan,
+                });
+            }
+            Phase::Prepare(_) | Phase::Search(_) | Phase::Smooth(_) => {
+                let stats = self.stats;
+                self.start_query(self.start, target);
+                self.stats = stats;
+            }
+            Phase::Idle | Phase::Done => {}
+        }
+    }
+
+    fn validation_checks(&self, plan: &Plan, current: ArmPosture, from: usize) -> Vec<MotionCheck> {
+        let Some(ctx) = &self.ctx else {
+            return Vec::new();
+        };
+        let motion = ctx.checks_motion();
+        let mut checks = Vec::new();
+        let rest = &plan.waypoints[from.min(plan.waypoints.len())..];
+        if let Some(first) = rest.first() {
+            checks.push(MotionCheck::new(&ctx.bound, current, None, *first, motion));
+        } else {
+            checks.push(MotionCheck::posture(current));
+        }
+        for w in rest.windows(2) {
+            checks.push(MotionCheck::new(&ctx.bound, w[0], None, w[1], motion));
+        }
+        checks
+    }
+
+    /// Advances the current phase by one bounded piece of work.
+    fn advance_phase(&mut self) -> Advance {
+        let Some(ctx) = self.ctx.as_mut() else {
+            return Advance::Stalled;
+        };
+        match &mut self.phase {
+            Phase::Idle | Phase::Done => Advance::Stalled,
+            Phase::Prepare(prep) => {
+                let real = ctx.broker.request_at(&self.start, CheckRadius::Real);
+                let inflated = ctx.broker.request(&self.start);
+                if real == Some(Verdict::Blocked) {
+                    self.fail(PlanFailure::StartInCollision);
+                    return Advance::Progressed;
+                }
+                while !prep.goal_free && prep.goal_next < prep.goal_postures.len() {
+                    match ctx.broker.request(&prep.goal_postures[prep.goal_next]) {
+                        Some(Verdict::Free { .. }) => prep.goal_free = true,
+                        Some(Verdict::Blocked) => prep.goal_next += 1,
+                        None => break,
+                    }
+                }
+                if !prep.goal_free && prep.goal_next >= prep.goal_postures.len() {
+                    self.fail(PlanFailure::GoalInCollision);
+                    return Advance::Progressed;
+                }
+                let (Some(real), Some(inflated), true) = (real, inflated, prep.goal_free) else {
+                    return Advance::Stalled;
+                };
+                // Within the margin of an obstacle (but free) a start can still move away by
+                // its real clearance.
+                let cover = if inflated.is_free() {
+                    inflated.cover()
+                } else {
+                    real.cover()
+                };
+                let start = CoveredPosture {
+                    posture: self.start,
+                    cover,
+                };
+                let wrist = ctx.model.wrist_position(&self.start);
+                if wrist.distance(ctx.target.position) <= ctx.target.tolerance {
+                    self.finish(vec![start]);
+                    return Advance::Progressed;
+                }
+                let search = match ctx.config.mode {
+                    PlannerMode::Paper => Search::Paper(PaperSearch::new(ctx, start)),
+                    PlannerMode::Improved => {
+                        let parallel = if self.synchronous {
+                            1
+                        } else {
+                            ctx.config.max_in_flight
+                        };
+                        Search::AStar(AStarSearch::new(ctx, start, parallel))
+                    }
+                };
+                self.phase = Phase::Search(Box::new(search));
+                Advance::Progressed
+            }
+            Phase::Search(search) => {
+                let advance = match search.as_mut() {
+                    Search::Paper(s) => s.advance(ctx),
+                    Search::AStar(s) => s.advance(ctx),
+                };
+                match advance {
+                    Advance::Found(path) => {
+                        self.stats.solution_nodes = path.len();
+                        if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 {
+                            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
+                        } else {
+                            self.finish(path);
+                        }
+                        Advance::Progressed
+                    }
+                    Advance::Failed(f) => {
+                        self.fail(f);
+                        Advance::Progressed
+                    }
+                    other => other,
+                }
+            }
+            Phase::Smooth(smoother) => {
+                let mut progressed = false;
+                match smoother.advance(&mut ctx.broker, &ctx.bound, &mut progressed) {
+                    Some(path) => {
+                        self.finish(path);
+                        Advance::Progressed
+                    }
+                    None if progressed => Advance::Progressed,
+                    None => Advance::Stalled,
+                }
+            }
+            Phase::Validate(v) => {
+                let mut waiting = false;
+                let mut blocked = false;
+                for check in &mut v.checks {
+                    match check.poll(&mut ctx.broker) {
+                        MotionState::Waiting => waiting = true,
+                        MotionState::Blocked => {
+                            blocked = true;
+                            break;
+                        }
+                        MotionState::Free(_) => {}
+                    }
+                }
+                if blocked {
+                    // Repair: plan again from where the arm is. The old path is withdrawn so
+                    // that nothing executes it meanwhile.
+                    let current = v.current;
+                    let target = ctx.target;
+                    self.start_query(current, target);
+                    Advance::Progressed
+                } else if waiting {
+                    Advance::Stalled
+                } else {
+                    self.plan = Some(v.plan.clone());
+                    self.status = PlanStatus::Found;
+                    self.phase = Phase::Done;
+                    Advance::Progressed
+                }
+            }
+        }
+    }
+
+    fn finish(&mut self, path: Vec<CoveredPosture>) {
+        let postures: Vec<ArmPosture> = path.iter().map(|c| c.posture).collect();
+        if self.stats.solution_nodes == 0 {
+            self.stats.solution_nodes = postures.len();
+        }
+        let max_step = sanitized(self.config).max_joint_step;
+        self.plan = Some(Plan {
+            waypoints: subdivide(&postures, max_step),
+        });
+        self.status = PlanStatus::Found;
+        self.phase = Phase::Done;
     }
 
     /// Runs [`ReachPlanner::step`] until the query ends (for synchronous backends, or to wait on
     /// an asynchronous one).
     pub fn run_to_end(&mut self, backend: &mut dyn CollisionBackend) -> Result<&Plan, PlanFailure> {
-        let _ = backend;
-        todo!("planner work")
+        while self.status == PlanStatus::Searching {
+            self.step(backend, StepBudget::UNLIMITED);
+            if !backend.is_synchronous() {
+                std::thread::yield_now();
+            }
+        }
+        match &self.status {
+            PlanStatus::Found => self.plan.as_ref().ok_or(PlanFailure::NoPath),
+            PlanStatus::Failed(f) => Err(f.clone()),
+            PlanStatus::Idle | PlanStatus::Searching => Err(PlanFailure::NoPath),
+        }
     }
 
     /// Re-checks the rest of the found path from waypoint `from` after obstacles moved; when it
     /// is blocked, replans from `current` toward the same target. Returns whether the path was
     /// still free.
+    ///
+    /// `current` is where the arm is now (on the path, before waypoint `from`): the motion
+    /// from it to waypoint `from` is checked too. With a synchronous backend the answer is
+    /// final; with an asynchronous one the checks are only submitted, this returns `false`
+    /// and the status is [`PlanStatus::Searching`] until [`ReachPlanner::step`] has either
+    /// confirmed the path ([`PlanStatus::Found`] again, same plan) or replaced it. Until the
+    /// path is confirmed, [`ReachPlanner::plan`] is `None`: the arm should hold still.
     pub fn revalidate(
         &mut self,
         current: ArmPosture,
         from: usize,
         backend: &mut dyn CollisionBackend,
     ) -> bool {
-        let _ = (current, from, backend);
-        todo!("planner work")
+        if self.ctx.is_none() {
+            return false;
+        }
+        let Some(plan) = self.plan.take() else {
+            return false;
+        };
+        if let Some(ctx) = self.ctx.as_mut() {
+            ctx.broker.sync_epoch(backend);
+        }
+        let checks = self.validation_checks(&plan, current, from);
+        self.phase = Phase::Validate(Validate {
+            current,
+            checks,
+            plan,
+        });
+        self.status = PlanStatus::Searching;
+        if !backend.is_synchronous() {
+            return false;
+        }
+        while matches!(self.phase, Phase::Validate(_)) {
+            let Some(ctx) = self.ctx.as_mut() else {
+                return false;
+            };
+            ctx.broker.collect(backend);
+            let advance = self.advance_phase();
+            if let Some(ctx) = self.ctx.as_mut() {
+                ctx.broker.flush(backend);
+                if advance == Advance::Stalled && ctx.broker.outstanding() == 0 {
+                    break;
+                }
+            }
+        }
+        self.refresh_stats();
+        self.status == PlanStatus::Found
     }
 
     /// Where the query stands.
@@ -430,6 +972,55 @@ impl ReachPlanner {
 
     /// Centres of the workspace cells visited so far (for debug drawing).
     pub fn visited_cells(&self) -> Vec<DVec3> {
-        todo!("planner work")
+        self.ctx.as_ref().map_or_else(Vec::new, |ctx| {
+            ctx.visited_order
+                .iter()
+                .map(|c| ctx.grid.centre(*c))
+                .collect()
+        })
     }
+
+    /// The best path found so far while searching (start first): the paper's current path,
+    /// or the A* path to the cell nearest the goal. An arm may start along it in "planning and
+    /// execution" fashion; every motion on it has been proven free like a final path's.
+    pub fn partial_path(&self) -> Vec<ArmPosture> {
+        match &self.phase {
+            Phase::Search(search) => match search.as_ref() {
+                Search::Paper(s) => s.current_path(),
+                Search::AStar(s) => s.current_path(),
+            },
+            _ => self
+                .plan
+                .as_ref()
+                .map_or_else(Vec::new, |p| p.waypoints.clone()),
+        }
+    }
+}
+
+/// The smallest safety margin (m) used with motion checks: without one, a backend that does
+/// not measure clearance could prove no motion free at all.
+pub const MIN_MOTION_MARGIN: f64 = 0.001;
+
+/// The settings with unusable values replaced by the improved defaults', so that a bad
+/// setting degrades gracefully instead of panicking or looping.
+fn sanitized(mut config: PlannerConfig) -> PlannerConfig {
+    let defaults = PlannerConfig::improved();
+    if !(config.step_size.is_finite() && config.step_size >= 1e-3) {
+        config.step_size = defaults.step_size;
+    }
+    if !(config.swivel_spacing.is_finite() && config.swivel_spacing > 1e-3) {
+        config.swivel_spacing = defaults.swivel_spacing;
+    }
+    if !(config.max_joint_step.is_finite() && config.max_joint_step > 1e-3) {
+        config.max_joint_step = defaults.max_joint_step;
+    }
+    if !(config.safety_margin.is_finite() && config.safety_margin >= 0.0) {
+        config.safety_margin = defaults.safety_margin;
+    }
+    if !(config.heuristic_weight.is_finite() && config.heuristic_weight >= 0.0) {
+        config.heuristic_weight = defaults.heuristic_weight;
+    }
+    config.postures_per_cell = config.postures_per_cell.max(1);
+    config.max_in_flight = config.max_in_flight.max(1);
+    config
 }

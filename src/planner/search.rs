@@ -1,0 +1,715 @@
+//! The two searches over the workspace grid: the paper's greedy best-first search with
+//! backtracking ([`PaperSearch`]) and the lazy weighted A* ([`AStarSearch`]).
+//!
+//! Both are state machines driven by [`Query::advance`]-style calls: each call does a small,
+//! bounded piece of work (poll the checks in progress, start the next one) and never waits for
+//! the collision backend, so that the planner can be stepped once per frame against a GPU
+//! backend whose verdicts arrive frames later.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use bevy::math::{DVec3, IVec3};
+
+use crate::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
+
+use super::grid::{FastMap, WorkspaceGrid};
+use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
+use super::{Neighbourhood, PlanFailure, PlannerConfig, ReachTarget};
+
+/// One posture on a path with the distance the real arm may move from it and stay free.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoveredPosture {
+    /// The posture.
+    pub posture: ArmPosture,
+    /// Its cover (m), see [`super::motion`].
+    pub cover: f64,
+}
+
+/// What one call into a search achieved.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Advance {
+    /// Work was done; call again.
+    Progressed,
+    /// Nothing can be done until the backend delivers verdicts.
+    Stalled,
+    /// A path reached the goal (start first).
+    Found(Vec<CoveredPosture>),
+    /// The search is over without a path.
+    Failed(PlanFailure),
+}
+
+/// What every search of one query shares: the arm, the settings, the grid, the goal and the
+/// collision broker, plus the figures the statistics report.
+#[derive(Clone, Debug)]
+pub struct SearchContext {
+    /// The arm.
+    pub model: ArmModel,
+    /// The settings.
+    pub config: PlannerConfig,
+    /// The workspace grid (kept across retargets so that cached verdicts stay useful).
+    pub grid: WorkspaceGrid,
+    /// Where the wrist must go.
+    pub target: ReachTarget,
+    /// The motion bound of the arm.
+    pub bound: MotionBound,
+    /// Collision checks.
+    pub broker: CheckBroker,
+    /// Cells tried so far, in order, without repeats (for drawing).
+    pub visited_order: Vec<IVec3>,
+    visited_set: FastMap<IVec3, ()>,
+    /// Cell evaluations started (the paper's visited nodes).
+    pub visited_nodes: usize,
+    /// IK postures computed.
+    pub ik_solves: usize,
+    /// Cells where every posture tried collided, with how often: the obstacle knowledge the
+    /// A* heuristic learns (valid while the backend's epoch is unchanged).
+    pub obstacle_cells: FastMap<IVec3, u8>,
+}
+
+impl SearchContext {
+    /// A context for one query.
+    pub fn new(
+        model: ArmModel,
+        config: PlannerConfig,
+        grid: WorkspaceGrid,
+        target: ReachTarget,
+        broker: CheckBroker,
+    ) -> Self {
+        let bound = MotionBound::new(&model);
+        Self {
+            model,
+            config,
+            grid,
+            target,
+            bound,
+            broker,
+            visited_order: Vec::new(),
+            visited_set: FastMap::default(),
+            visited_nodes: 0,
+            ik_solves: 0,
+            obstacle_cells: FastMap::default(),
+        }
+    }
+
+    /// The IK goal of the target's exact position (and orientation, if any).
+    pub fn goal_ik(&self) -> IkGoal {
+        match self.target.orientation {
+            Some(orientation) => IkGoal::Pose {
+                position: self.target.position,
+                orientation,
+            },
+            None => IkGoal::Position(self.target.position),
+        }
+    }
+
+    fn note_visit(&mut self, cell: IVec3) {
+        self.visited_nodes += 1;
+        if self.visited_set.insert(cell, ()).is_none() {
+            self.visited_order.push(cell);
+        }
+    }
+
+    /// Whether every motion between postures is checked (needs a margin, see
+    /// [`super::motion`]).
+    pub fn checks_motion(&self) -> bool {
+        self.config.motion_checks
+    }
+
+    /// Candidate postures for the wrist at `goal`, continuing from `previous`: the IK solution
+    /// nearest `previous` first, then feasible swivel angles alternately farther on either side,
+    /// at most `postures_per_cell`, each within `max_joint_step` of `previous`.
+    pub fn postures_for(&mut self, goal: &IkGoal, previous: &ArmPosture) -> Vec<ArmPosture> {
+        let mut out = Vec::new();
+        let Ok(ik) = ReachIk::new(&self.model, goal) else {
+            return out;
+        };
+        let wanted = self.config.postures_per_cell.max(1);
+        let max_step = self.config.max_joint_step;
+        let continuous = |q: &ArmPosture| q.max_abs_diff(previous) <= max_step;
+        self.ik_solves += 1;
+        if let Ok(q) = ik.solve(Some(previous))
+            && continuous(&q)
+        {
+            out.push(q);
+        }
+        if wanted > 1 {
+            let phi = ik.swivel_of(previous);
+            // Ask for a few more than needed: the first usually repeats `solve`'s answer.
+            for alt in ik.alternatives(phi, self.config.swivel_spacing, wanted + 1) {
+                if out.len() >= wanted {
+                    break;
+                }
+                let Some(q) = ik.feasible_posture(alt) else {
+                    continue;
+                };
+                self.ik_solves += 1;
+                if continuous(&q) && out.iter().all(|o| o.max_abs_diff(&q) > 1e-9) {
+                    out.push(q);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The paper's search: from the current cell, the nearest-to-goal unvisited face neighbour is
+/// tried (IK → FK → collision check); a free one becomes the new current cell, and when every
+/// neighbour is visited or blocked the path backtracks.
+#[derive(Clone, Debug, Default)]
+pub struct PaperSearch {
+    path: Vec<PaperNode>,
+    visited: FastMap<IVec3, ()>,
+    task: Option<PaperTask>,
+}
+
+#[derive(Clone, Debug)]
+struct PaperNode {
+    cell: IVec3,
+    wrist: DVec3,
+    at: CoveredPosture,
+    goal_tried: bool,
+}
+
+#[derive(Clone, Debug)]
+struct PaperTask {
+    goal: bool,
+    cell: IVec3,
+    wrist: DVec3,
+    from: CoveredPosture,
+    candidates: Vec<ArmPosture>,
+    next: usize,
+    check: MotionCheck,
+}
+
+impl PaperSearch {
+    /// A search from `start` (already checked, with its cover).
+    pub fn new(ctx: &SearchContext, start: CoveredPosture) -> Self {
+        let wrist = ctx.model.wrist_position(&start.posture);
+        let cell = ctx.grid.cell_of(wrist);
+        let mut visited = FastMap::default();
+        visited.insert(cell, ());
+        Self {
+            path: vec![PaperNode {
+                cell,
+                wrist,
+                at: start,
+                goal_tried: false,
+            }],
+            visited,
+            task: None,
+        }
+    }
+
+    /// The current path (start first): the arm's posture so far in "planning and execution".
+    pub fn current_path(&self) -> Vec<ArmPosture> {
+        self.path.iter().map(|n| n.at.posture).collect()
+    }
+
+    fn try_cell(
+        &mut self,
+        ctx: &mut SearchContext,
+        goal: bool,
+        cell: IVec3,
+        wrist: DVec3,
+        from: CoveredPosture,
+    ) {
+        let ik_goal = if goal {
+            ctx.goal_ik()
+        } else {
+            IkGoal::Position(wrist)
+        };
+        // Step 5: IK nearest the previous posture (and, when configured, alternatives).
+        let candidates = ctx.postures_for(&ik_goal, &from.posture);
+        if let Some(q) = candidates.first().copied() {
+            let check = MotionCheck::new(
+                &ctx.bound,
+                from.posture,
+                Some(from.cover),
+                q,
+                ctx.checks_motion(),
+            );
+            self.task = Some(PaperTask {
+                goal,
+                cell,
+                wrist,
+                from,
+                candidates,
+                next: 1,
+                check,
+            });
+        }
+    }
+
+    /// One bounded piece of work.
+    pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
+        if let Some(task) = &mut self.task {
+            // Steps 6–7: FK and the three-link check (and the motion, when configured).
+            match task.check.poll(&mut ctx.broker) {
+                MotionState::Waiting => return Advance::Stalled,
+                MotionState::Free(cover) => {
+                    let task = self.task.take().expect("task present");
+                    let at = CoveredPosture {
+                        posture: task.check.to,
+                        cover,
+                    };
+                    if task.goal {
+                        let mut path: Vec<CoveredPosture> =
+                            self.path.iter().map(|n| n.at).collect();
+                        path.push(at);
+                        return Advance::Found(path);
+                    }
+                    // Step 8: a free posture joins the path; the search goes on from it.
+                    self.path.push(PaperNode {
+                        cell: task.cell,
+                        wrist: task.wrist,
+                        at,
+                        goal_tried: false,
+                    });
+                    return Advance::Progressed;
+                }
+                MotionState::Blocked => {
+                    if let Some(q) = task.candidates.get(task.next).copied() {
+                        task.next += 1;
+                        task.check = MotionCheck::new(
+                            &ctx.bound,
+                            task.from.posture,
+                            Some(task.from.cover),
+                            q,
+                            ctx.checks_motion(),
+                        );
+                        return Advance::Progressed;
+                    }
+                    let task = self.task.take().expect("task present");
+                    if !task.goal {
+                        *ctx.obstacle_cells.entry(task.cell).or_insert(0) += 1;
+                    }
+                    return Advance::Progressed;
+                }
+            }
+        }
+        let neighbourhood = ctx.config.neighbourhood;
+        let goal_radius = ctx.grid.goal_radius(neighbourhood);
+        let goal = ctx.target.position;
+        let Some(top) = self.path.last_mut() else {
+            return Advance::Failed(PlanFailure::NoPath);
+        };
+        // Within a step of the goal, a last IK puts the wrist on the goal itself.
+        if !top.goal_tried && top.wrist.distance(goal) <= goal_radius {
+            top.goal_tried = true;
+            let (cell, from) = (top.cell, top.at);
+            self.try_cell(ctx, true, cell, goal, from);
+            return Advance::Progressed;
+        }
+        // Step 4: the neighbours less the visited ones, nearest the goal first.
+        let (top_cell, from) = (top.cell, top.at);
+        let mut best: Option<(f64, IVec3)> = None;
+        for off in WorkspaceGrid::offsets(neighbourhood) {
+            let cell = top_cell + *off;
+            if self.visited.contains_key(&cell) || !ctx.grid.within_reach(cell) {
+                continue;
+            }
+            let d = ctx.grid.centre(cell).distance(goal);
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, cell));
+            }
+        }
+        let Some((_, cell)) = best else {
+            // Every neighbour visited or blocked: backtrack.
+            self.path.pop();
+            return if self.path.is_empty() {
+                Advance::Failed(PlanFailure::NoPath)
+            } else {
+                Advance::Progressed
+            };
+        };
+        self.visited.insert(cell, ());
+        ctx.note_visit(cell);
+        let wrist = ctx.grid.centre(cell);
+        self.try_cell(ctx, false, cell, wrist, from);
+        Advance::Progressed
+    }
+}
+
+/// An accepted A* node: a cell with the posture the arm has there.
+#[derive(Clone, Debug)]
+struct AStarNode {
+    wrist: DVec3,
+    at: CoveredPosture,
+    parent: Option<u32>,
+    g: f64,
+    h: f64,
+}
+
+/// A cell (or the goal) waiting in the open list, reached from an accepted parent.
+#[derive(Clone, Copy, Debug)]
+struct OpenEntry {
+    f: f64,
+    g: f64,
+    cell: IVec3,
+    parent: u32,
+    goal: bool,
+}
+
+impl PartialEq for OpenEntry {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+
+impl Eq for OpenEntry {}
+
+impl PartialOrd for OpenEntry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OpenEntry {
+    /// `BinaryHeap` is a max-heap: the smallest `f` must compare greatest; ties go to the
+    /// deeper entry (larger `g`), which finishes paths sooner.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.f.total_cmp(&self.f).then(self.g.total_cmp(&other.g))
+    }
+}
+
+/// One open entry being evaluated: its candidate postures and the motion check of the one
+/// being tried.
+#[derive(Clone, Debug)]
+struct AStarTask {
+    entry: OpenEntry,
+    candidates: Vec<ArmPosture>,
+    next: usize,
+    check: MotionCheck,
+    any_node_free: bool,
+}
+
+/// How much a blocked face neighbour adds to a cell's heuristic, in cell sizes: steers the
+/// search away from cells next to what it has found blocked, where motions fail most.
+const BLOCKED_NEIGHBOUR_PENALTY: f64 = 0.5;
+
+/// Lazy weighted A* over the workspace grid.
+///
+/// Entries are pushed with `f = g + w·h` and evaluated (IK, continuity, collision and motion
+/// checks) only when popped: most pushed cells never cost a check. `g` is the wrist's path
+/// length; `h` is the Euclidean distance to the goal plus [`BLOCKED_NEIGHBOUR_PENALTY`] cell
+/// sizes per face neighbour found blocked (learned during the search, so it is free) and, where
+/// the backend measures clearance, a term growing as the parent's clearance drops below a cell
+/// size. The heuristic is not admissible once penalised, which weighted A* gives up anyway;
+/// shortcutting recovers the length.
+#[derive(Clone, Debug)]
+pub struct AStarSearch {
+    nodes: Vec<AStarNode>,
+    closed: FastMap<IVec3, u32>,
+    best_g: FastMap<IVec3, f64>,
+    dead: FastMap<IVec3, ()>,
+    open: BinaryHeap<OpenEntry>,
+    tasks: Vec<AStarTask>,
+    best_node: u32,
+    /// Most evaluations kept going at once (1 with a synchronous backend).
+    parallel: usize,
+}
+
+impl AStarSearch {
+    /// A search from `start` (already checked, with its cover); `parallel` evaluations are
+    /// kept going at once so an asynchronous backend always has a batch in flight.
+    pub fn new(ctx: &SearchContext, start: CoveredPosture, parallel: usize) -> Self {
+        let wrist = ctx.model.wrist_position(&start.posture);
+        let cell = ctx.grid.cell_of(wrist);
+        let mut search = Self {
+            nodes: Vec::new(),
+            closed: FastMap::default(),
+            best_g: FastMap::default(),
+            dead: FastMap::default(),
+            open: BinaryHeap::new(),
+            tasks: Vec::new(),
+            best_node: 0,
+            parallel: parallel.max(1),
+        };
+        let h = wrist.distance(ctx.target.position);
+        search.nodes.push(AStarNode {
+            wrist,
+            at: start,
+            parent: None,
+            g: 0.0,
+            h,
+        });
+        search.closed.insert(cell, 0);
+        search.expand(ctx, 0, cell);
+        search
+    }
+
+    /// Changes how many evaluations are kept going at once.
+    pub fn set_parallel(&mut self, parallel: usize) {
+        self.parallel = parallel.max(1);
+    }
+
+    /// The path to the node nearest the goal so far (start first).
+    pub fn current_path(&self) -> Vec<ArmPosture> {
+        self.chain(self.best_node)
+            .into_iter()
+            .map(|c| c.posture)
+            .collect()
+    }
+
+    fn chain(&self, mut index: u32) -> Vec<CoveredPosture> {
+        let mut out = vec![self.nodes[index as usize].at];
+        while let Some(p) = self.nodes[index as usize].parent {
+            out.push(self.nodes[p as usize].at);
+            index = p;
+        }
+        out.reverse();
+        out
+    }
+
+    fn heuristic(&self, ctx: &SearchContext, cell: IVec3, parent_cover: f64) -> f64 {
+        let step = ctx.grid.step;
+        let mut h = ctx.grid.centre(cell).distance(ctx.target.position);
+        if !ctx.obstacle_cells.is_empty() {
+            let blocked = WorkspaceGrid::offsets(Neighbourhood::Six)
+                .iter()
+                .filter(|o| ctx.obstacle_cells.contains_key(&(cell + **o)))
+                .count();
+            h += BLOCKED_NEIGHBOUR_PENALTY * step * blocked as f64;
+        }
+        let margin = ctx.broker.margin();
+        if parent_cover > margin {
+            // Measured clearance (exact backends): prefer roomier cells.
+            h += 0.5 * (step - (parent_cover - margin)).max(0.0);
+        }
+        h
+    }
+
+    fn expand(&mut self, ctx: &SearchContext, index: u32, cell: IVec3) {
+        let node = &self.nodes[index as usize];
+        let (wrist, g, cover) = (node.wrist, node.g, node.at.cover);
+        let w = ctx.config.heuristic_weight.max(0.0);
+        for off in WorkspaceGrid::offsets(ctx.config.neighbourhood) {
+            let n = cell + *off;
+            if self.closed.contains_key(&n) || self.dead.contains_key(&n) {
+                continue;
+            }
+            if !ctx.grid.within_reach(n) {
+                continue;
+            }
+            let g2 = g + ctx.grid.centre(n).distance(wrist);
+            if self.best_g.get(&n).is_some_and(|b| *b <= g2) {
+                continue;
+            }
+            self.best_g.insert(n, g2);
+            let h = self.heuristic(ctx, n, cover);
+            self.open.push(OpenEntry {
+                f: g2 + w * h,
+                g: g2,
+                cell: n,
+                parent: index,
+                goal: false,
+            });
+        }
+        let to_goal = wrist.distance(ctx.target.position);
+        if to_goal <= ctx.grid.goal_radius(ctx.config.neighbourhood) {
+            self.open.push(OpenEntry {
+                f: g + to_goal,
+                g: g + to_goal,
+                cell,
+                parent: index,
+                goal: true,
+            });
+        }
+    }
+
+    fn start_task(&mut self, ctx: &mut SearchContext, entry: OpenEntry) -> Option<AStarTask> {
+        let parent = self.nodes[entry.parent as usize].at;
+        let goal = if entry.goal {
+            ctx.goal_ik()
+        } else {
+            IkGoal::Position(ctx.grid.centre(entry.cell))
+        };
+        if !entry.goal {
+            ctx.note_visit(entry.cell);
+        }
+        let candidates = ctx.postures_for(&goal, &parent.posture);
+        if candidates.is_empty() {
+            if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
+                // No posture reaches this cell at all, from any parent.
+                self.dead.insert(entry.cell, ());
+            } else if !entry.goal {
+                self.best_g.remove(&entry.cell);
+            }
+            return None;
+        }
+        let check = MotionCheck::new(
+            &ctx.bound,
+            parent.posture,
+            Some(parent.cover),
+            candidates[0],
+            ctx.checks_motion(),
+        );
+        Some(AStarTask {
+            entry,
+            candidates,
+            next: 1,
+            check,
+            any_node_free: false,
+        })
+    }
+
+    /// Polls one task; `Some(result)` when it is settled.
+    fn poll_task(
+        &mut self,
+        ctx: &mut SearchContext,
+        task: &mut AStarTask,
+    ) -> Option<Option<CoveredPosture>> {
+        loop {
+            match task.check.poll(&mut ctx.broker) {
+                MotionState::Waiting => return None,
+                MotionState::Free(cover) => {
+                    return Some(Some(CoveredPosture {
+                        posture: task.check.to,
+                        cover,
+                    }));
+                }
+                MotionState::Blocked => {
+                    if ctx
+                        .broker
+                        .known(&task.check.to)
+                        .is_some_and(|v| v.is_free())
+                    {
+                        task.any_node_free = true;
+                    }
+                    let Some(q) = task.candidates.get(task.next).copied() else {
+                        return Some(None);
+                    };
+                    task.next += 1;
+                    let parent = self.nodes[task.entry.parent as usize].at;
+                    task.check = MotionCheck::new(
+                        &ctx.bound,
+                        parent.posture,
+                        Some(parent.cover),
+                        q,
+                        ctx.checks_motion(),
+                    );
+                }
+            }
+        }
+    }
+
+    /// Settles a task: a free posture becomes a node (or the goal), a blocked cell is learned.
+    fn settle(
+        &mut self,
+        ctx: &mut SearchContext,
+        task: &AStarTask,
+        result: Option<CoveredPosture>,
+    ) -> Option<Vec<CoveredPosture>> {
+        let entry = task.entry;
+        match result {
+            Some(at) if entry.goal => {
+                let mut path = self.chain(entry.parent);
+                path.push(at);
+                Some(path)
+            }
+            Some(at) => {
+                if self.closed.contains_key(&entry.cell) {
+                    return None;
+                }
+                let wrist = ctx.grid.centre(entry.cell);
+                let h = wrist.distance(ctx.target.position);
+                let index = self.nodes.len() as u32;
+                self.nodes.push(AStarNode {
+                    wrist,
+                    at,
+                    parent: Some(entry.parent),
+                    g: entry.g,
+                    h,
+                });
+                if h < self.nodes[self.best_node as usize].h {
+                    self.best_node = index;
+                }
+                self.closed.insert(entry.cell, index);
+                self.expand(ctx, index, entry.cell);
+                None
+            }
+            None => {
+                if !entry.goal {
+                    // Another parent may still reach it; let it be pushed again.
+                    self.best_g.remove(&entry.cell);
+                    if !task.any_node_free {
+                        *ctx.obstacle_cells.entry(entry.cell).or_insert(0) += 1;
+                    }
+                }
+                None
+            }
+        }
+    }
+
+    /// One bounded piece of work: polls the evaluations in progress, starts new ones.
+    pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
+        let mut progressed = false;
+        let mut i = 0;
+        while i < self.tasks.len() {
+            let mut task = self.tasks.swap_remove(i);
+            match self.poll_task(ctx, &mut task) {
+                None => {
+                    self.tasks.push(task);
+                    let last = self.tasks.len() - 1;
+                    self.tasks.swap(i, last);
+                    i += 1;
+                }
+                Some(result) => {
+                    progressed = true;
+                    if let Some(path) = self.settle(ctx, &task, result) {
+                        self.tasks.clear();
+                        return Advance::Found(path);
+                    }
+                }
+            }
+        }
+        // Start the best open entries, as many as the backend has room for.
+        let mut started = 0;
+        while self.tasks.len() < self.parallel && (started == 0 || ctx.broker.room() > 0) {
+            let Some(entry) = self.open.pop() else {
+                break;
+            };
+            if !entry.goal {
+                if self.closed.contains_key(&entry.cell) {
+                    continue;
+                }
+                if self.best_g.get(&entry.cell).is_some_and(|b| *b < entry.g) {
+                    continue; // a better entry for this cell is (or was) open
+                }
+                if self
+                    .tasks
+                    .iter()
+                    .any(|t| !t.entry.goal && t.entry.cell == entry.cell)
+                {
+                    continue;
+                }
+            }
+            progressed = true;
+            started += 1;
+            let Some(mut task) = self.start_task(ctx, entry) else {
+                continue;
+            };
+            match self.poll_task(ctx, &mut task) {
+                None => self.tasks.push(task),
+                Some(result) => {
+                    if let Some(path) = self.settle(ctx, &task, result) {
+                        self.tasks.clear();
+                        return Advance::Found(path);
+                    }
+                }
+            }
+            if self.parallel == 1 {
+                break;
+            }
+        }
+        if self.tasks.is_empty() && self.open.is_empty() {
+            return Advance::Failed(PlanFailure::NoPath);
+        }
+        if progressed {
+            Advance::Progressed
+        } else {
+            Advance::Stalled
+        }
+    }
+}

@@ -1,0 +1,249 @@
+//! Incremental, asynchronous and dynamic planning: verdicts that arrive frames late, a goal
+//! changed mid-plan and mid-motion, an obstacle moved across the remaining path.
+
+mod planner_support;
+
+use bevy::math::{DVec3, Quat};
+use bevy_reach::collision::{
+    CollisionBackend, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+};
+use bevy_reach::planner::{
+    PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, ReachTarget, StepBudget,
+};
+use planner_support::{Delayed, assert_plan_valid, shared_task, worst_clearance};
+
+#[test]
+fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
+    for name in ["cube", "desk"] {
+        for mode in [PlannerMode::Improved, PlannerMode::Paper] {
+            let task = shared_task(name);
+            let config = match mode {
+                PlannerMode::Improved => PlannerConfig::improved(),
+                PlannerMode::Paper => PlannerConfig::paper()
+                    .with_motion_checks(true)
+                    .with_safety_margin(0.005),
+            };
+            let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+            let mut planner = ReachPlanner::new(task.model.clone(), config);
+            planner.begin(task.start, task.target);
+            let budget = StepBudget {
+                max_expansions: 8,
+                ..StepBudget::default()
+            };
+            let mut steps = 0;
+            while planner.step(&mut backend, budget) == &PlanStatus::Searching {
+                // The planner keeps a batch in flight without ever blocking on it.
+                assert!(backend.in_flight() <= config.max_in_flight);
+                backend.tick();
+                steps += 1;
+                assert!(steps < 20_000, "{name}/{mode:?}: never finishes");
+            }
+            assert_eq!(planner.status(), &PlanStatus::Found, "{name}/{mode:?}");
+            assert!(
+                steps >= 2,
+                "verdicts were late, so it must take several steps"
+            );
+            let plan = planner.plan().unwrap().clone();
+            assert_plan_valid(
+                &format!("{name}/{mode:?} delayed"),
+                &task.model,
+                &task.scene,
+                &task.start,
+                &task.target,
+                &plan,
+                config.max_joint_step,
+            );
+        }
+    }
+}
+
+#[test]
+fn step_does_bounded_work_per_call() {
+    let task = shared_task("desk");
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+    planner.begin(task.start, task.target);
+    let budget = StepBudget {
+        max_expansions: 1,
+        ..StepBudget::default()
+    };
+    let mut calls = 0;
+    let mut last = 0;
+    while planner.step(&mut backend, budget) == &PlanStatus::Searching {
+        let visited = planner.stats().visited_nodes;
+        assert!(
+            visited <= last + 1,
+            "one expansion per call: {last} -> {visited}"
+        );
+        last = visited;
+        calls += 1;
+        assert!(!planner.partial_path().is_empty() || visited == 0);
+        assert!(calls < 100_000);
+    }
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    assert!(
+        calls >= 3,
+        "a desk reach takes several expansions, got {calls}"
+    );
+}
+
+#[test]
+fn a_goal_changed_mid_plan_is_planned_for_from_the_current_posture() {
+    let task = shared_task("cube");
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let config = PlannerConfig::improved();
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    // A little search toward the first goal…
+    let budget = StepBudget {
+        max_expansions: 3,
+        ..StepBudget::default()
+    };
+    planner.step(&mut backend, budget);
+    assert_eq!(planner.status(), &PlanStatus::Searching);
+    // …then the goal moves: above the cube instead of beyond it.
+    let new_target = ReachTarget::point(DVec3::new(0.40, -0.25, 1.45));
+    planner.retarget(task.start, new_target);
+    let plan = planner
+        .run_to_end(&mut backend)
+        .expect("retargeted plan")
+        .clone();
+    assert_plan_valid(
+        "cube retarget mid-plan",
+        &task.model,
+        &task.scene,
+        &task.start,
+        &new_target,
+        &plan,
+        config.max_joint_step,
+    );
+}
+
+#[test]
+fn a_goal_changed_mid_motion_continues_from_where_the_arm_is_and_reuses_verdicts() {
+    let task = shared_task("cube");
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let config = PlannerConfig::improved();
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let first = planner
+        .run_to_end(&mut backend)
+        .expect("first plan")
+        .clone();
+    // Half-way through the motion the goal moves.
+    let duration = first.min_jerk_duration(1.5);
+    let current = first.posture_at(0.5 * duration, duration);
+    let new_target = ReachTarget::point(DVec3::new(0.30, -0.05, 1.00));
+    planner.retarget(current, new_target);
+    let second = planner
+        .run_to_end(&mut backend)
+        .expect("retargeted plan")
+        .clone();
+    assert_plan_valid(
+        "cube retarget mid-motion",
+        &task.model,
+        &task.scene,
+        &current,
+        &new_target,
+        &second,
+        config.max_joint_step,
+    );
+    // The same query from scratch needs at least as many checks as the retargeted one, whose
+    // cache still holds the first query's verdicts.
+    let retargeted_checks = planner.stats().collision_checks;
+    let mut fresh = ReachPlanner::new(task.model.clone(), config);
+    fresh.begin(current, new_target);
+    fresh.run_to_end(&mut backend).expect("fresh plan");
+    assert!(
+        retargeted_checks <= fresh.stats().collision_checks,
+        "retarget {retargeted_checks} > fresh {}",
+        fresh.stats().collision_checks
+    );
+}
+
+#[test]
+fn an_obstacle_moved_across_the_remaining_path_is_detected_and_the_path_repaired() {
+    for delayed in [false, true] {
+        let task = shared_task("desk");
+        let config = PlannerConfig::improved();
+        let mut exact = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        planner.begin(task.start, task.target);
+        let plan = planner.run_to_end(&mut exact).expect("first plan").clone();
+        let n = plan.waypoints.len();
+        assert!(n >= 3, "need a path with a remainder");
+        // The arm has executed up to waypoint k; a ball drops onto the wrist's later path.
+        let k = n / 3;
+        let current = plan.waypoints[k];
+        let later = task.model.forward(&plan.waypoints[(k + n) / 2 + 1]);
+        let ball = Obstacle {
+            name: "ball".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Sphere { radius: 0.04 },
+            translation: later.elbow.lerp(later.wrist, 0.5).as_vec3(),
+            rotation: Quat::IDENTITY,
+        };
+        exact.scene_mut().insert(ball);
+        let moved_scene = exact.scene().clone();
+        let current_pose = task.model.forward(&current);
+        assert!(
+            current_pose.wrist.distance(later.wrist) > 0.1,
+            "the ball must not land on the arm"
+        );
+        assert!(
+            worst_clearance(&task.model, &moved_scene, &plan) < 0.0,
+            "the old remaining path must now collide"
+        );
+        let still_free = if delayed {
+            let mut backend = Delayed::new(exact, 2);
+            let free = planner.revalidate(current, k + 1, &mut backend);
+            // Until verdicts are in, nothing says the old path is safe.
+            assert!(!free);
+            assert_eq!(planner.status(), &PlanStatus::Searching);
+            let mut steps = 0;
+            while planner.step(&mut backend, StepBudget::default()) == &PlanStatus::Searching {
+                assert!(planner.plan().is_none(), "no plan while unconfirmed");
+                backend.tick();
+                steps += 1;
+                assert!(steps < 20_000);
+            }
+            free
+        } else {
+            let free = planner.revalidate(current, k + 1, &mut exact);
+            assert!(planner.plan().is_none(), "a blocked path is withdrawn");
+            planner.run_to_end(&mut exact).expect("repaired plan");
+            free
+        };
+        assert!(!still_free);
+        assert_eq!(planner.status(), &PlanStatus::Found);
+        let repaired = planner.plan().unwrap().clone();
+        assert_plan_valid(
+            &format!("desk repaired (delayed {delayed})"),
+            &task.model,
+            &moved_scene,
+            &current,
+            &task.target,
+            &repaired,
+            config.max_joint_step,
+        );
+    }
+}
+
+#[test]
+fn revalidation_keeps_a_path_the_moved_obstacle_does_not_touch() {
+    let task = shared_task("cube");
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+    planner.begin(task.start, task.target);
+    let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+    backend.scene_mut().insert(Obstacle {
+        name: "far away".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Sphere { radius: 0.05 },
+        translation: bevy::math::Vec3::new(-1.0, 1.0, 0.0),
+        rotation: Quat::IDENTITY,
+    });
+    assert!(planner.revalidate(plan.waypoints[0], 1, &mut backend));
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    assert_eq!(planner.plan(), Some(&plan));
+}

@@ -1,0 +1,150 @@
+//! The planner on the shared scenes, in both modes and with both CPU backends, checked by the
+//! exact-backend oracle along the whole executed motion.
+
+mod planner_support;
+
+use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
+use bevy_reach::planner::{PlanStatus, PlannerConfig, PlannerMode, ReachPlanner};
+use planner_support::{Task, assert_plan_valid, shared_task};
+
+fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBackend) {
+    let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let plan = match planner.run_to_end(backend) {
+        Ok(plan) => plan.clone(),
+        Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
+    };
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    let stats = planner.stats();
+    assert!(
+        stats.visited_nodes > 0 && stats.solution_nodes >= 2,
+        "{what}: {stats:?}"
+    );
+    assert!(
+        stats.collision_checks > 0 && stats.ik_solves > 0,
+        "{what}: {stats:?}"
+    );
+    assert_plan_valid(
+        &what,
+        &task.model,
+        &task.scene,
+        &task.start,
+        &task.target,
+        &plan,
+        config.max_joint_step,
+    );
+}
+
+/// The paper's search with motion checks switched on: the same greedy walk, but every
+/// executed motion is proven free.
+fn paper_with_motion_checks() -> PlannerConfig {
+    PlannerConfig::paper()
+        .with_motion_checks(true)
+        .with_safety_margin(0.005)
+}
+
+#[test]
+fn improved_planner_finds_valid_paths_on_shared_scenes_with_the_exact_backend() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        plan_with(&task, PlannerConfig::improved(), &mut backend);
+    }
+}
+
+#[test]
+fn improved_planner_finds_valid_paths_on_shared_scenes_with_the_depth_backend() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut backend = DepthBackend::new(task.scene.clone(), DepthSettings::default());
+        plan_with(&task, PlannerConfig::improved(), &mut backend);
+    }
+}
+
+#[test]
+fn paper_search_with_motion_checks_finds_valid_paths_with_both_backends() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut exact = ExactBackend::new(task.scene.clone());
+        plan_with(&task, paper_with_motion_checks(), &mut exact);
+        let mut depth = DepthBackend::new(task.scene.clone(), DepthSettings::default());
+        plan_with(&task, paper_with_motion_checks(), &mut depth);
+    }
+}
+
+#[test]
+fn pure_paper_baseline_reaches_the_goal_through_collision_free_nodes() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = PlannerConfig::paper();
+        assert_eq!(config.mode, PlannerMode::Paper);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        planner.begin(task.start, task.target);
+        let plan = planner
+            .run_to_end(&mut backend)
+            .expect("paper plan")
+            .clone();
+        let oracle = ExactBackend::new(task.scene.clone());
+        for w in &plan.waypoints {
+            let c = planner_support::clearance(&oracle, &task.model, w);
+            assert!(c >= 0.0, "{name}: a paper node collides ({c})");
+        }
+        let end = task.model.wrist_position(plan.waypoints.last().unwrap());
+        assert!(end.distance(task.target.position) <= task.target.tolerance);
+        // The paper's step 4 walks face neighbours only: solution nodes ≤ visited + start.
+        let s = planner.stats();
+        assert!(s.solution_nodes <= s.visited_nodes + 2, "{s:?}");
+    }
+}
+
+#[test]
+fn smoothing_makes_the_improved_wrist_path_no_longer_than_the_raw_search_path() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut lengths = Vec::new();
+        for smoothing in [false, true] {
+            let mut backend = ExactBackend::new(task.scene.clone());
+            let config = PlannerConfig::improved().with_smoothing(smoothing);
+            let mut planner = ReachPlanner::new(task.model.clone(), config);
+            planner.begin(task.start, task.target);
+            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+            lengths.push(plan.wrist_length(&task.model));
+        }
+        assert!(
+            lengths[1] <= lengths[0] + 1e-9,
+            "{name}: smoothed {} > raw {}",
+            lengths[1],
+            lengths[0]
+        );
+    }
+}
+
+#[test]
+fn min_jerk_timing_follows_the_planned_path_from_rest_to_rest() {
+    let task = shared_task("cube");
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+    planner.begin(task.start, task.target);
+    let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+    let duration = plan.min_jerk_duration(2.0);
+    assert!(duration > 0.0);
+    let first = plan.posture_at(0.0, duration);
+    let last = plan.posture_at(duration, duration);
+    assert!(first.max_abs_diff(&plan.waypoints[0]) < 1e-12);
+    assert!(last.max_abs_diff(plan.waypoints.last().unwrap()) < 1e-12);
+    // No joint exceeds the requested peak speed, and the motion starts at rest.
+    let dt = duration / 2000.0;
+    let mut prev = first;
+    for i in 1..=2000 {
+        let q = plan.posture_at(i as f64 * dt, duration);
+        assert!(
+            q.max_abs_diff(&prev) / dt <= 2.0 * 1.001,
+            "speed limit broken at {i}"
+        );
+        prev = q;
+    }
+    let early = plan.posture_at(dt, duration);
+    assert!(early.max_abs_diff(&first) / dt < 0.01);
+}

@@ -1,0 +1,299 @@
+//! Shared helpers of the planner tests: scene loading, the exact-backend oracle, a delayed
+//! (GPU-like) backend and seeded random scenes.
+#![allow(dead_code, reason = "each test file uses a different subset")]
+
+use bevy::math::{DVec3, Quat, Vec3};
+use bevy_reach::arm::{ArmModel, ArmPosture};
+use bevy_reach::collision::{
+    ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+};
+use bevy_reach::planner::{Plan, ReachTarget};
+use bevy_reach::random::SplitMix64;
+use bevy_reach::scene::{SceneFile, SceneFrame};
+
+/// One reach task.
+pub struct Task {
+    pub name: String,
+    pub model: ArmModel,
+    pub scene: CollisionScene,
+    pub start: ArmPosture,
+    pub target: ReachTarget,
+}
+
+pub fn scene_path(name: &str) -> String {
+    format!(
+        "{}/../shared/scenes/{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// A shared scene, in the file's frame.
+pub fn shared_task(name: &str) -> Task {
+    let file = SceneFile::load(scene_path(name)).expect("shared scene loads");
+    Task {
+        name: name.to_string(),
+        model: file.arm_model(SceneFrame::File),
+        scene: file.collision_scene(SceneFrame::File),
+        start: file.start,
+        target: ReachTarget {
+            position: file.goal.wrist_position,
+            orientation: file.goal.orientation,
+            tolerance: file.goal.tolerance,
+        },
+    }
+}
+
+/// Exact clearance of one posture at the model's real radius.
+pub fn clearance(oracle: &ExactBackend, model: &ArmModel, q: &ArmPosture) -> f32 {
+    oracle.clearance(&ArmCapsules::from_pose(
+        &model.forward(q),
+        model.link_radius,
+    ))
+}
+
+/// The oracle: the plan starts at `start`, stays within the joint limits, never changes a
+/// joint by more than `max_joint_step` between waypoints, is free along the whole
+/// interpolated motion (sampled at ≤ 0.01 rad) at the real radius, and ends on the target.
+pub fn assert_plan_valid(
+    what: &str,
+    model: &ArmModel,
+    scene: &CollisionScene,
+    start: &ArmPosture,
+    target: &ReachTarget,
+    plan: &Plan,
+    max_joint_step: f64,
+) {
+    let oracle = ExactBackend::new(scene.clone());
+    let first = plan.waypoints.first().expect("plan has waypoints");
+    assert!(
+        first.max_abs_diff(start) < 1e-9,
+        "{what}: plan does not start at the start"
+    );
+    for (i, w) in plan.waypoints.iter().enumerate() {
+        assert!(
+            model.within_limits(w, 1e-9),
+            "{what}: waypoint {i} breaks a limit: {w:?}"
+        );
+    }
+    for (i, pair) in plan.waypoints.windows(2).enumerate() {
+        let d = pair[0].max_abs_diff(&pair[1]);
+        assert!(
+            d <= max_joint_step + 1e-9,
+            "{what}: joint jump {d} > {max_joint_step} at waypoint {i}"
+        );
+    }
+    let mut worst = f32::INFINITY;
+    for q in plan.sample(0.01) {
+        worst = worst.min(clearance(&oracle, model, &q));
+    }
+    assert!(
+        worst >= 0.0,
+        "{what}: the executed motion penetrates by {}",
+        -worst
+    );
+    let end = model.wrist_position(plan.waypoints.last().unwrap());
+    let miss = end.distance(target.position);
+    assert!(
+        miss <= target.tolerance + 1e-9,
+        "{what}: ends {miss} m from the goal"
+    );
+}
+
+/// Worst exact clearance (real radius) of the executed motion.
+pub fn worst_clearance(model: &ArmModel, scene: &CollisionScene, plan: &Plan) -> f32 {
+    let oracle = ExactBackend::new(scene.clone());
+    plan.sample(0.01)
+        .iter()
+        .map(|q| clearance(&oracle, model, q))
+        .fold(f32::INFINITY, f32::min)
+}
+
+/// A backend that answers like `inner` but only after `delay` calls of [`Delayed::tick`]
+/// (alternating `delay` and `delay + 1`), like a GPU readback a few frames late.
+pub struct Delayed<B: CollisionBackend> {
+    pub inner: B,
+    delay: u64,
+    tick: u64,
+    pending: Vec<(u64, CheckId, CollisionVerdict)>,
+    next_id: u64,
+    flip: bool,
+    scratch: Vec<(CheckId, CollisionVerdict)>,
+}
+
+impl<B: CollisionBackend> Delayed<B> {
+    pub fn new(inner: B, delay: u64) -> Self {
+        Self {
+            inner,
+            delay,
+            tick: 0,
+            pending: Vec::new(),
+            next_id: 0,
+            flip: false,
+            scratch: Vec::new(),
+        }
+    }
+
+    /// One frame passes.
+    pub fn tick(&mut self) {
+        self.tick += 1;
+    }
+}
+
+impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
+    fn name(&self) -> &str {
+        "delayed"
+    }
+
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        let inner_id = self.inner.submit(capsules);
+        self.scratch.clear();
+        self.inner.collect(&mut self.scratch);
+        let verdict = self
+            .scratch
+            .iter()
+            .find(|(i, _)| *i == inner_id)
+            .map(|(_, v)| *v)
+            .expect("inner backend is synchronous");
+        let id = CheckId(self.next_id);
+        self.next_id += 1;
+        self.flip = !self.flip;
+        let ready = self.tick + self.delay + self.flip as u64;
+        self.pending.push((ready, id, verdict));
+        id
+    }
+
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        let tick = self.tick;
+        self.pending.retain(|(ready, id, v)| {
+            if *ready <= tick {
+                verdicts.push((*id, *v));
+                false
+            } else {
+                true
+            }
+        });
+    }
+
+    fn in_flight(&self) -> usize {
+        self.pending.len()
+    }
+
+    fn scene(&self) -> &CollisionScene {
+        self.inner.scene()
+    }
+
+    fn scene_mut(&mut self) -> &mut CollisionScene {
+        self.inner.scene_mut()
+    }
+
+    fn is_synchronous(&self) -> bool {
+        false
+    }
+
+    fn stats(&self) -> CheckStats {
+        self.inner.stats()
+    }
+
+    fn reset_stats(&mut self) {
+        self.inner.reset_stats();
+    }
+}
+
+/// A random posture within the joint limits.
+pub fn random_posture(model: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
+    ArmPosture(std::array::from_fn(|i| {
+        rng.range(model.limits[i].lower, model.limits[i].upper)
+    }))
+}
+
+/// A seeded random task on the cube scene's arm and torso: a free random start, a goal at the
+/// wrist of a free random posture, and random boxes and spheres placed so that they cover
+/// neither (each keeps 2 cm off both postures).
+pub fn random_task(seed: u64, obstacles: usize) -> Task {
+    let base = shared_task("cube");
+    let model = base.model.clone();
+    let mut rng = SplitMix64::new(seed);
+    let mut scene = CollisionScene::new();
+    for (_, o) in base.scene.iter() {
+        if o.kind == ObstacleKind::Body {
+            scene.insert(o.clone());
+        }
+    }
+    let free = |scene: &CollisionScene, q: &ArmPosture, extra: f64| {
+        let oracle = ExactBackend::new(scene.clone());
+        oracle.clearance(&ArmCapsules::from_pose(
+            &model.forward(q),
+            model.link_radius,
+        )) as f64
+            >= extra
+    };
+    let pick = |rng: &mut SplitMix64, scene: &CollisionScene| loop {
+        let q = random_posture(&model, rng);
+        // Keep the wrist in front of the body, where reaches happen.
+        if free(scene, &q, 0.03) && model.wrist_position(&q).x > 0.1 {
+            break q;
+        }
+    };
+    let start = pick(&mut rng, &scene);
+    let goal_posture = loop {
+        let q = pick(&mut rng, &scene);
+        if model
+            .wrist_position(&q)
+            .distance(model.wrist_position(&start))
+            > 0.3
+        {
+            break q;
+        }
+    };
+    let (a, b) = (
+        model.wrist_position(&start),
+        model.wrist_position(&goal_posture),
+    );
+    let mut placed = 0;
+    let mut tries = 0;
+    while placed < obstacles && tries < 500 {
+        tries += 1;
+        // Around the straight wrist path, so the obstacles are in the way.
+        let t = rng.range(0.2, 0.8);
+        let centre = a.lerp(b, t)
+            + DVec3::new(
+                rng.range(-0.12, 0.12),
+                rng.range(-0.12, 0.12),
+                rng.range(-0.12, 0.12),
+            );
+        let shape = if rng.next_f64() < 0.5 {
+            ObstacleShape::Box {
+                half_extents: Vec3::new(
+                    rng.range(0.02, 0.08) as f32,
+                    rng.range(0.02, 0.08) as f32,
+                    rng.range(0.02, 0.08) as f32,
+                ),
+            }
+        } else {
+            ObstacleShape::Sphere {
+                radius: rng.range(0.02, 0.07) as f32,
+            }
+        };
+        let obstacle = Obstacle {
+            name: format!("random{placed}"),
+            kind: ObstacleKind::Environment,
+            shape,
+            translation: centre.as_vec3(),
+            rotation: Quat::from_rotation_z(rng.range(0.0, 3.0) as f32),
+        };
+        let mut trial = scene.clone();
+        trial.insert(obstacle.clone());
+        if free(&trial, &start, 0.02) && free(&trial, &goal_posture, 0.02) {
+            scene.insert(obstacle);
+            placed += 1;
+        }
+    }
+    Task {
+        name: format!("random seed {seed}"),
+        model,
+        scene,
+        start,
+        target: ReachTarget::point(b),
+    }
+}
