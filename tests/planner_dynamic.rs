@@ -10,19 +10,20 @@ use bevy_reach::collision::{
 use bevy_reach::planner::{
     PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, ReachTarget, StepBudget,
 };
-use planner_support::{Delayed, assert_plan_valid, shared_task, worst_clearance};
+use planner_support::{Delayed, assert_plan_valid, shared_task, untimed, worst_clearance};
 
 #[test]
 fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
     for name in ["cube", "desk"] {
         for mode in [PlannerMode::Improved, PlannerMode::Paper] {
             let task = shared_task(name);
-            let config = match mode {
+            let config = untimed(match mode {
                 PlannerMode::Improved => PlannerConfig::improved(),
                 PlannerMode::Paper => PlannerConfig::paper()
+                    .with_postures_per_cell(6)
                     .with_motion_checks(true)
                     .with_safety_margin(0.005),
-            };
+            });
             let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
             let mut planner = ReachPlanner::new(task.model.clone(), config);
             planner.begin(task.start, task.target);
@@ -61,7 +62,7 @@ fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
 fn step_does_bounded_work_per_call() {
     let task = shared_task("desk");
     let mut backend = ExactBackend::new(task.scene.clone());
-    let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(PlannerConfig::improved()));
     planner.begin(task.start, task.target);
     let budget = StepBudget {
         max_expansions: 1,
@@ -91,7 +92,7 @@ fn step_does_bounded_work_per_call() {
 fn a_goal_changed_mid_plan_is_planned_for_from_the_current_posture() {
     let task = shared_task("cube");
     let mut backend = ExactBackend::new(task.scene.clone());
-    let config = PlannerConfig::improved();
+    let config = untimed(PlannerConfig::improved());
     let mut planner = ReachPlanner::new(task.model.clone(), config);
     planner.begin(task.start, task.target);
     // A little search toward the first goal…
@@ -123,7 +124,7 @@ fn a_goal_changed_mid_plan_is_planned_for_from_the_current_posture() {
 fn a_goal_changed_mid_motion_continues_from_where_the_arm_is_and_reuses_verdicts() {
     let task = shared_task("cube");
     let mut backend = ExactBackend::new(task.scene.clone());
-    let config = PlannerConfig::improved();
+    let config = untimed(PlannerConfig::improved());
     let mut planner = ReachPlanner::new(task.model.clone(), config);
     planner.begin(task.start, task.target);
     let first = planner
@@ -165,31 +166,36 @@ fn a_goal_changed_mid_motion_continues_from_where_the_arm_is_and_reuses_verdicts
 fn an_obstacle_moved_across_the_remaining_path_is_detected_and_the_path_repaired() {
     for delayed in [false, true] {
         let task = shared_task("desk");
-        let config = PlannerConfig::improved();
+        let config = untimed(PlannerConfig::improved());
         let mut exact = ExactBackend::new(task.scene.clone());
         let mut planner = ReachPlanner::new(task.model.clone(), config);
         planner.begin(task.start, task.target);
         let plan = planner.run_to_end(&mut exact).expect("first plan").clone();
         let n = plan.waypoints.len();
         assert!(n >= 3, "need a path with a remainder");
-        // The arm has executed up to waypoint k; a ball drops onto the wrist's later path.
-        let k = n / 3;
+        // The arm has executed up to waypoint k; a ball drops onto the later path, away from
+        // both the arm and the goal.
+        let k = n / 4;
         let current = plan.waypoints[k];
-        let later = task.model.forward(&plan.waypoints[(k + n) / 2 + 1]);
+        let here = task.model.wrist_position(&current);
+        let rest = bevy_reach::planner::Plan {
+            waypoints: plan.waypoints[k..].to_vec(),
+        };
+        let later = rest
+            .sample(0.01)
+            .into_iter()
+            .map(|q| task.model.forward(&q))
+            .find(|p| p.wrist.distance(here) > 0.15 && p.wrist.distance(task.target.position) > 0.2)
+            .expect("a later stretch away from arm and goal");
         let ball = Obstacle {
             name: "ball".into(),
             kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Sphere { radius: 0.04 },
-            translation: later.elbow.lerp(later.wrist, 0.5).as_vec3(),
+            shape: ObstacleShape::Sphere { radius: 0.03 },
+            translation: later.wrist.as_vec3(),
             rotation: Quat::IDENTITY,
         };
         exact.scene_mut().insert(ball);
         let moved_scene = exact.scene().clone();
-        let current_pose = task.model.forward(&current);
-        assert!(
-            current_pose.wrist.distance(later.wrist) > 0.1,
-            "the ball must not land on the arm"
-        );
         assert!(
             worst_clearance(&task.model, &moved_scene, &plan) < 0.0,
             "the old remaining path must now collide"
@@ -233,7 +239,7 @@ fn an_obstacle_moved_across_the_remaining_path_is_detected_and_the_path_repaired
 fn revalidation_keeps_a_path_the_moved_obstacle_does_not_touch() {
     let task = shared_task("cube");
     let mut backend = ExactBackend::new(task.scene.clone());
-    let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(PlannerConfig::improved()));
     planner.begin(task.start, task.target);
     let plan = planner.run_to_end(&mut backend).expect("plan").clone();
     backend.scene_mut().insert(Obstacle {

@@ -22,7 +22,11 @@ fn failure_of(
     match planner.run_to_end(backend) {
         Ok(_) => panic!("planning unexpectedly succeeded"),
         Err(e) => {
-            assert_eq!(planner.status(), &PlanStatus::Failed(e.clone()));
+            // (Compared by variant: a failure may carry a NaN, which equals nothing.)
+            let PlanStatus::Failed(status) = planner.status() else {
+                panic!("status is not a failure: {:?}", planner.status());
+            };
+            assert_eq!(std::mem::discriminant(status), std::mem::discriminant(&e));
             assert!(planner.plan().is_none());
             e
         }

@@ -5,7 +5,7 @@ mod planner_support;
 
 use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
-use planner_support::{assert_plan_valid, random_task};
+use planner_support::{assert_plan_valid, random_task, untimed};
 
 const SEEDS: u64 = 12;
 
@@ -22,7 +22,7 @@ fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
         } else {
             Box::new(ExactBackend::new(task.scene.clone()))
         };
-        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
         planner.begin(task.start, task.target);
         match planner.run_to_end(backend.as_mut()) {
             Ok(plan) => {
@@ -65,6 +65,7 @@ fn improved_paths_on_random_scenes_are_valid_with_the_depth_backend() {
 #[test]
 fn paper_search_with_motion_checks_gives_valid_paths_on_random_scenes() {
     let config = PlannerConfig::paper()
+        .with_postures_per_cell(6)
         .with_motion_checks(true)
         .with_safety_margin(0.005);
     let (found, failures) = run(config, false);

@@ -676,7 +676,9 @@ impl ReachPlanner {
                 self.fail(PlanFailure::NodeBudget);
                 break;
             }
-            if visited - visited_before >= budget.max_expansions || spent >= budget.max_time {
+            if visited.saturating_sub(visited_before) >= budget.max_expansions
+                || spent >= budget.max_time
+            {
                 break;
             }
             if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {

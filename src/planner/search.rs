@@ -119,7 +119,15 @@ impl SearchContext {
     /// Candidate postures for the wrist at `goal`, continuing from `previous`: the IK solution
     /// nearest `previous` first, then feasible swivel angles alternately farther on either side,
     /// at most `postures_per_cell`, each within `max_joint_step` of `previous`.
-    pub fn postures_for(&mut self, goal: &IkGoal, previous: &ArmPosture) -> Vec<ArmPosture> {
+    ///
+    /// With `first_only`, just the first: alternatives cost IK solves and are only needed when
+    /// the first posture is blocked.
+    pub fn postures_for(
+        &mut self,
+        goal: &IkGoal,
+        previous: &ArmPosture,
+        first_only: bool,
+    ) -> Vec<ArmPosture> {
         let mut out = Vec::new();
         let Ok(ik) = ReachIk::new(&self.model, goal) else {
             return out;
@@ -133,7 +141,7 @@ impl SearchContext {
         {
             out.push(q);
         }
-        if wanted > 1 {
+        if wanted > 1 && !(first_only && !out.is_empty()) {
             let phi = ik.swivel_of(previous);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
             for alt in ik.alternatives(phi, self.config.swivel_spacing, wanted + 1) {
@@ -146,10 +154,31 @@ impl SearchContext {
                 self.ik_solves += 1;
                 if continuous(&q) && out.iter().all(|o| o.max_abs_diff(&q) > 1e-9) {
                     out.push(q);
+                    if first_only {
+                        break;
+                    }
                 }
             }
         }
         out
+    }
+
+    /// Extends `candidates` (whose first was computed with `first_only`) with the remaining
+    /// alternatives, once.
+    pub fn more_postures(
+        &mut self,
+        goal: &IkGoal,
+        previous: &ArmPosture,
+        candidates: &mut Vec<ArmPosture>,
+    ) {
+        if self.config.postures_per_cell <= 1 {
+            return;
+        }
+        for q in self.postures_for(goal, previous, false) {
+            if candidates.iter().all(|c| c.max_abs_diff(&q) > 1e-9) {
+                candidates.push(q);
+            }
+        }
     }
 }
 
@@ -177,7 +206,9 @@ struct PaperTask {
     cell: IVec3,
     wrist: DVec3,
     from: CoveredPosture,
+    ik_goal: IkGoal,
     candidates: Vec<ArmPosture>,
+    expanded: bool,
     next: usize,
     check: MotionCheck,
 }
@@ -220,7 +251,7 @@ impl PaperSearch {
             IkGoal::Position(wrist)
         };
         // Step 5: IK nearest the previous posture (and, when configured, alternatives).
-        let candidates = ctx.postures_for(&ik_goal, &from.posture);
+        let candidates = ctx.postures_for(&ik_goal, &from.posture, true);
         if let Some(q) = candidates.first().copied() {
             let check = MotionCheck::new(
                 &ctx.bound,
@@ -234,7 +265,9 @@ impl PaperSearch {
                 cell,
                 wrist,
                 from,
+                ik_goal,
                 candidates,
+                expanded: false,
                 next: 1,
                 check,
             });
@@ -269,6 +302,11 @@ impl PaperSearch {
                     return Advance::Progressed;
                 }
                 MotionState::Blocked => {
+                    if task.next >= task.candidates.len() && !task.expanded {
+                        task.expanded = true;
+                        let (goal, from) = (task.ik_goal, task.from.posture);
+                        ctx.more_postures(&goal, &from, &mut task.candidates);
+                    }
                     if let Some(q) = task.candidates.get(task.next).copied() {
                         task.next += 1;
                         task.check = MotionCheck::new(
@@ -378,6 +416,8 @@ impl Ord for OpenEntry {
 #[derive(Clone, Debug)]
 struct AStarTask {
     entry: OpenEntry,
+    ik_goal: IkGoal,
+    expanded: bool,
     candidates: Vec<ArmPosture>,
     next: usize,
     check: MotionCheck,
@@ -528,7 +568,7 @@ impl AStarSearch {
         if !entry.goal {
             ctx.note_visit(entry.cell);
         }
-        let candidates = ctx.postures_for(&goal, &parent.posture);
+        let candidates = ctx.postures_for(&goal, &parent.posture, true);
         if candidates.is_empty() {
             if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
                 // No posture reaches this cell at all, from any parent.
@@ -547,6 +587,8 @@ impl AStarSearch {
         );
         Some(AStarTask {
             entry,
+            ik_goal: goal,
+            expanded: false,
             candidates,
             next: 1,
             check,
@@ -577,11 +619,16 @@ impl AStarSearch {
                     {
                         task.any_node_free = true;
                     }
+                    let parent = self.nodes[task.entry.parent as usize].at;
+                    if task.next >= task.candidates.len() && !task.expanded {
+                        task.expanded = true;
+                        let goal = task.ik_goal;
+                        ctx.more_postures(&goal, &parent.posture, &mut task.candidates);
+                    }
                     let Some(q) = task.candidates.get(task.next).copied() else {
                         return Some(None);
                     };
                     task.next += 1;
-                    let parent = self.nodes[task.entry.parent as usize].at;
                     task.check = MotionCheck::new(
                         &ctx.bound,
                         parent.posture,
@@ -688,6 +735,9 @@ impl AStarSearch {
             progressed = true;
             started += 1;
             let Some(mut task) = self.start_task(ctx, entry) else {
+                if self.parallel == 1 {
+                    break;
+                }
                 continue;
             };
             match self.poll_task(ctx, &mut task) {

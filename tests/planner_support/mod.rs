@@ -8,9 +8,14 @@ use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
 };
-use bevy_reach::planner::{Plan, ReachTarget};
+use bevy_reach::planner::{Plan, PlannerConfig, ReachTarget};
 use bevy_reach::random::SplitMix64;
 use bevy_reach::scene::{SceneFile, SceneFrame};
+
+/// `config` with a time limit for debug builds: tests pin behaviour, benchmarks pin speed.
+pub fn untimed(config: PlannerConfig) -> PlannerConfig {
+    config.with_time_limit(std::time::Duration::from_secs(60))
+}
 
 /// One reach task.
 pub struct Task {
