@@ -124,19 +124,25 @@ impl PlannerConfig {
     }
 
     /// The improved planner with every improvement on.
+    ///
+    /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
+    /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
+    /// lets the search leave the near-singular hanging arm, whose shoulder angles change fast
+    /// per centimetre of wrist motion; weight 3 makes A* nearly greedy in open space; a 1 cm
+    /// margin halves the motion samples of backends without clearance compared with 5 mm.
     pub fn improved() -> Self {
         Self {
             mode: PlannerMode::Improved,
-            step_size: 0.03,
+            step_size: 0.05,
             time_limit: Duration::from_millis(200),
             node_budget: 20_000,
             neighbourhood: Neighbourhood::TwentySix,
             postures_per_cell: 6,
             swivel_spacing: 0.25,
-            max_joint_step: 0.35,
+            max_joint_step: 0.6,
             motion_checks: true,
-            safety_margin: 0.005,
-            heuristic_weight: 1.5,
+            safety_margin: 0.01,
+            heuristic_weight: 3.0,
             smoothing: true,
             max_in_flight: 64,
         }
