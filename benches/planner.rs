@@ -70,7 +70,7 @@ fn report(task: &Task) {
             let mut b = backend(kind, &task.scene);
             let mut planner = ReachPlanner::new(task.model.clone(), config);
             planner.begin(task.start, task.target);
-            let result = planner.run_to_end(b.as_mut()).map(|p| p.clone());
+            let result = planner.run_to_end(b.as_mut()).cloned();
             let s = *planner.stats();
             match result {
                 Ok(plan) => {

@@ -448,7 +448,7 @@ impl Plan {
 /// The search a query runs.
 #[derive(Clone, Debug)]
 enum Search {
-    Paper(PaperSearch),
+    Paper(Box<PaperSearch>),
     AStar(AStarSearch),
 }
 
@@ -658,10 +658,7 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
-        loop {
-            let Some(ctx) = self.ctx.as_mut() else {
-                break;
-            };
+        while let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.collect(backend);
             let advance = self.advance_phase();
             let Some(ctx) = self.ctx.as_mut() else {
@@ -804,7 +801,7 @@ impl ReachPlanner {
                     return Advance::Progressed;
                 }
                 let search = match ctx.config.mode {
-                    PlannerMode::Paper => Search::Paper(PaperSearch::new(ctx, start)),
+                    PlannerMode::Paper => Search::Paper(Box::new(PaperSearch::new(ctx, start))),
                     PlannerMode::Improved => {
                         let parallel = if self.synchronous {
                             1

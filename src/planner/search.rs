@@ -141,7 +141,7 @@ impl SearchContext {
         {
             out.push(q);
         }
-        if wanted > 1 && !(first_only && !out.is_empty()) {
+        if wanted > 1 && (!first_only || out.is_empty()) {
             let phi = ik.swivel_of(previous);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
             for alt in ik.alternatives(phi, self.config.swivel_spacing, wanted + 1) {

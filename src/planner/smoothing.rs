@@ -13,15 +13,20 @@ use crate::arm::ArmPosture;
 use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
 use super::search::CoveredPosture;
 
-/// Greedy furthest-reachable shortcutting, incremental like the search: from waypoint `i` the
-/// last waypoint is tried first, then candidates halfway closer, until one is reachable (the
-/// next waypoint always is).
+/// Greedy furthest-reachable shortcutting, incremental like the search: from waypoint `i`
+/// the shortcut to `i + 2` is tried, then `i + 3`, … while they are free; the furthest free
+/// one is taken (the next waypoint always is reachable) and the walk goes on from there.
+///
+/// Growing the shortcut one waypoint at a time, rather than trying the longest first, keeps
+/// every failed attempt short: a long joint-space shortcut sweeps the arm through much of the
+/// workspace and costs many samples before it is proven blocked.
 #[derive(Clone, Debug)]
 pub struct Shortcutter {
     path: Vec<CoveredPosture>,
     out: Vec<CoveredPosture>,
     i: usize,
-    j: usize,
+    /// The furthest waypoint proven reachable from `i` (with the cover of its check).
+    reach: (usize, Option<f64>),
     check: Option<MotionCheck>,
     /// Shortcut motions tried (for statistics).
     pub attempts: usize,
@@ -30,13 +35,12 @@ pub struct Shortcutter {
 impl Shortcutter {
     /// Smoothing of `path` (start first).
     pub fn new(path: Vec<CoveredPosture>) -> Self {
-        let last = path.len().saturating_sub(1);
         let out = path.first().copied().into_iter().collect();
         Self {
             path,
             out,
             i: 0,
-            j: last,
+            reach: (1, None),
             check: None,
             attempts: 0,
         }
@@ -55,9 +59,9 @@ impl Shortcutter {
             if self.i >= last {
                 return Some(std::mem::take(&mut self.out));
             }
-            if self.j <= self.i + 1 {
-                // Consecutive waypoints: already proven.
-                self.accept(self.i + 1, None);
+            let j = self.reach.0 + 1;
+            if j > last {
+                self.accept();
                 *progressed = true;
                 continue;
             }
@@ -67,7 +71,7 @@ impl Shortcutter {
                     bound,
                     from.posture,
                     Some(from.cover),
-                    self.path[self.j].posture,
+                    self.path[j].posture,
                     true,
                 )
             });
@@ -75,27 +79,29 @@ impl Shortcutter {
                 MotionState::Waiting => return None,
                 MotionState::Free(cover) => {
                     self.attempts += 1;
-                    self.accept(self.j, Some(cover));
+                    self.check = None;
+                    self.reach = (j, Some(cover));
                     *progressed = true;
                 }
                 MotionState::Blocked => {
                     self.attempts += 1;
-                    self.check = None;
-                    self.j = self.i + (self.j - self.i) / 2;
+                    self.accept();
                     *progressed = true;
                 }
             }
         }
     }
 
-    fn accept(&mut self, j: usize, cover: Option<f64>) {
+    /// Takes the furthest reachable waypoint and continues from it.
+    fn accept(&mut self) {
+        let (j, cover) = self.reach;
         let mut at = self.path[j];
         if let Some(c) = cover {
             at.cover = at.cover.max(c);
         }
         self.out.push(at);
         self.i = j;
-        self.j = self.path.len() - 1;
+        self.reach = (j + 1, None);
         self.check = None;
     }
 }
