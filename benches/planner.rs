@@ -43,16 +43,24 @@ fn load(name: &'static str) -> Task {
     }
 }
 
-fn configs() -> [(&'static str, PlannerConfig); 3] {
+/// The baseline, then the improvements switched on one after another.
+fn configs() -> [(&'static str, PlannerConfig); 5] {
+    let improved = PlannerConfig::improved();
     [
         ("paper", PlannerConfig::paper()),
         (
-            "paper+motion",
-            PlannerConfig::paper()
-                .with_motion_checks(true)
-                .with_safety_margin(PlannerConfig::improved().safety_margin),
+            "paper+postures",
+            PlannerConfig::paper().with_postures_per_cell(improved.postures_per_cell),
         ),
-        ("improved", PlannerConfig::improved()),
+        (
+            "paper+postures+motion",
+            PlannerConfig::paper()
+                .with_postures_per_cell(improved.postures_per_cell)
+                .with_motion_checks(true)
+                .with_safety_margin(improved.safety_margin),
+        ),
+        ("astar-unsmoothed", improved.with_smoothing(false)),
+        ("improved", improved),
     ]
 }
 
@@ -85,7 +93,7 @@ fn report(task: &Task) {
                         })
                         .fold(f32::INFINITY, f32::min);
                     println!(
-                        "FIGURES {:5} {:13} {:5} ok   wrist {:.3} m  joint {:.3} rad  visited {:4}  solution {:3}  checks {:5}  ik {:5}  worst clearance {:+.4} m  ({:?} once)",
+                        "FIGURES {:5} {:21} {:5} ok   wrist {:.3} m  joint {:.3} rad  visited {:4}  solution {:3}  checks {:5}  ik {:5}  worst clearance {:+.4} m  ({:?} once)",
                         task.name,
                         label,
                         kind,
@@ -100,7 +108,7 @@ fn report(task: &Task) {
                     );
                 }
                 Err(e) => println!(
-                    "FIGURES {:5} {:13} {:5} FAIL {e}  visited {} checks {}",
+                    "FIGURES {:5} {:21} {:5} FAIL {e}  visited {} checks {}",
                     task.name, label, kind, s.visited_nodes, s.collision_checks
                 ),
             }

@@ -194,7 +194,10 @@ fn an_obstacle_moved_across_the_remaining_path_is_detected_and_the_path_repaired
             translation: later.wrist.as_vec3(),
             rotation: Quat::IDENTITY,
         };
+        assert_eq!(planner.checked_epoch(), Some(exact.epoch()));
         exact.scene_mut().insert(ball);
+        // The planner can tell that its plan was checked against an older scene.
+        assert_ne!(planner.checked_epoch(), Some(exact.epoch()));
         let moved_scene = exact.scene().clone();
         assert!(
             worst_clearance(&task.model, &moved_scene, &plan) < 0.0,

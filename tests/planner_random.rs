@@ -7,7 +7,7 @@ use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, Exact
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 use planner_support::{assert_plan_valid, random_task, untimed};
 
-const SEEDS: u64 = 12;
+const SEEDS: u64 = 40;
 
 fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
     let mut found = 0;
@@ -41,6 +41,10 @@ fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
             Err(e) => failures.push(e),
         }
     }
+    println!(
+        "{:?} depth={depth}: {found}/{SEEDS} random scenes planned; failures {failures:?}",
+        config.mode
+    );
     (found, failures)
 }
 

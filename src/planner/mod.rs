@@ -975,6 +975,13 @@ impl ReachPlanner {
         self.plan.as_ref()
     }
 
+    /// The backend epoch the planner's verdicts (and so its plan) were checked in; when
+    /// [`CollisionBackend::epoch`] differs, call [`ReachPlanner::revalidate`] before executing
+    /// more of the plan.
+    pub fn checked_epoch(&self) -> Option<u64> {
+        self.ctx.as_ref().and_then(|c| c.broker.epoch())
+    }
+
     /// Centres of the workspace cells visited so far (for debug drawing).
     pub fn visited_cells(&self) -> Vec<DVec3> {
         self.ctx.as_ref().map_or_else(Vec::new, |ctx| {

@@ -156,6 +156,11 @@ impl CheckBroker {
         self.in_flight.clear();
     }
 
+    /// The backend epoch the cached verdicts belong to (`None` before the first step).
+    pub fn epoch(&self) -> Option<u64> {
+        self.epoch
+    }
+
     /// Keeps the cache only while `backend`'s epoch is the one the verdicts were made in;
     /// returns whether it had to forget them.
     pub fn sync_epoch(&mut self, backend: &dyn CollisionBackend) -> bool {
