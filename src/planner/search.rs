@@ -1,7 +1,7 @@
 //! The two searches over the workspace grid: the paper's greedy best-first search with
 //! backtracking ([`PaperSearch`]) and the lazy weighted A* ([`AStarSearch`]).
 //!
-//! Both are state machines driven by [`Query::advance`]-style calls: each call does a small,
+//! Both are state machines driven by `advance` calls from the planner: each call does a small,
 //! bounded piece of work (poll the checks in progress, start the next one) and never waits for
 //! the collision backend, so that the planner can be stepped once per frame against a GPU
 //! backend whose verdicts arrive frames later.
