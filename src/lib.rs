@@ -14,6 +14,7 @@ pub mod collision;
 pub mod planner;
 pub mod plugin;
 pub mod random;
+pub mod render;
 pub mod scene;
 
 /// The types most apps need: `use bevy_reach::prelude::*;`.

@@ -1,0 +1,205 @@
+//! The main-world half of the GPU depth backend: queues postures and scene changes for the
+//! render world and hands out the verdicts the readback delivers.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use bevy::math::Mat4;
+
+use super::Registry;
+use super::views::SceneMirror;
+use crate::collision::{
+    ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    DepthSettings, ObstacleId, ObstacleShape,
+};
+
+/// What travels between a [`GpuDepthBackend`] and the render world, behind one lock that each
+/// side takes briefly once per frame.
+pub(crate) struct Channel {
+    pub(crate) id: u64,
+    pub(crate) settings: DepthSettings,
+    pub(crate) queue: Mutex<ChannelQueue>,
+}
+
+impl Channel {
+    pub(crate) fn lock(&self) -> MutexGuard<'_, ChannelQueue> {
+        self.queue.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// Work for the render world and results for the main world.
+#[derive(Default)]
+pub(crate) struct ChannelQueue {
+    /// Postures to render, in submission order.
+    pub(crate) requests: Vec<(CheckId, ArmCapsules)>,
+    /// New obstacle geometry (the set of obstacles or a shape changed).
+    pub(crate) geometry: Option<SceneMirror>,
+    /// New obstacle poses only (same geometry).
+    pub(crate) transforms: Option<Vec<Mat4>>,
+    /// Verdicts read back, not yet collected.
+    pub(crate) verdicts: Vec<(CheckId, CollisionVerdict)>,
+    /// Counters of the checks whose verdicts are in `verdicts`.
+    pub(crate) stats: CheckStats,
+}
+
+/// Identity of an obstacle's geometry: a pose change keeps it, anything else changes it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ShapeKey {
+    Box([u32; 3]),
+    Sphere(u32),
+    Mesh(usize),
+}
+
+impl ShapeKey {
+    fn of(shape: &ObstacleShape) -> Self {
+        match shape {
+            ObstacleShape::Box { half_extents } => {
+                Self::Box(half_extents.to_array().map(f32::to_bits))
+            }
+            ObstacleShape::Sphere { radius } => Self::Sphere(radius.to_bits()),
+            ObstacleShape::Mesh(mesh) => Self::Mesh(Arc::as_ptr(mesh) as usize),
+        }
+    }
+}
+
+/// The paper's depth-map check rendered on the GPU, batched across every posture in flight.
+///
+/// Asynchronous: [`CollisionBackend::submit`] only queues a posture; the render world renders
+/// all queued postures in the next frame and the verdicts come back through
+/// [`CollisionBackend::collect`] one or more frames later. Create it with
+/// [`super::GpuCollision::gpu_backend`] (or `depth_backend`, which falls back to the CPU).
+pub struct GpuDepthBackend {
+    scene: CollisionScene,
+    settings: DepthSettings,
+    channel: Arc<Channel>,
+    next_id: u64,
+    outstanding: usize,
+    sent_epoch: Option<u64>,
+    sent_shapes: Vec<(ObstacleId, ShapeKey)>,
+    stats: CheckStats,
+}
+
+impl GpuDepthBackend {
+    pub(crate) fn new(registry: &Registry, scene: CollisionScene, settings: DepthSettings) -> Self {
+        let channel = Arc::new(Channel {
+            id: registry.next_backend.fetch_add(1, Ordering::Relaxed),
+            settings,
+            queue: Mutex::new(ChannelQueue::default()),
+        });
+        {
+            let mut channels = registry.channels.lock().unwrap_or_else(|e| e.into_inner());
+            channels.retain(|c| c.strong_count() > 0);
+            channels.push(Arc::downgrade(&channel));
+        }
+        Self {
+            scene,
+            settings,
+            channel,
+            next_id: 0,
+            outstanding: 0,
+            sent_epoch: None,
+            sent_shapes: Vec::new(),
+            stats: CheckStats::default(),
+        }
+    }
+
+    #[cfg(test)]
+    pub(crate) fn channel_for_tests(&self) -> &Channel {
+        &self.channel
+    }
+
+    #[cfg(test)]
+    pub(crate) fn mark_scene_sent_for_tests(&mut self) {
+        self.sent_epoch = Some(self.scene.epoch());
+    }
+
+    /// The settings in use (the same meaning as the CPU depth backend's).
+    pub fn settings(&self) -> &DepthSettings {
+        &self.settings
+    }
+
+    /// Sends the scene to the render world if it changed since it was last sent: only the
+    /// transforms when the obstacles and their shapes are the same, everything otherwise.
+    fn sync_scene(&mut self, queue: &mut ChannelQueue) {
+        let epoch = self.scene.epoch();
+        if self.sent_epoch == Some(epoch) {
+            return;
+        }
+        let shapes: Vec<(ObstacleId, ShapeKey)> = self
+            .scene
+            .iter()
+            .map(|(id, o)| (id, ShapeKey::of(&o.shape)))
+            .collect();
+        if self.sent_epoch.is_some() && shapes == self.sent_shapes {
+            queue.transforms = Some(SceneMirror::transforms_of(&self.scene));
+        } else {
+            queue.geometry = Some(SceneMirror::from_scene(&self.scene));
+            queue.transforms = None;
+            self.sent_shapes = shapes;
+        }
+        self.sent_epoch = Some(epoch);
+    }
+}
+
+impl CollisionBackend for GpuDepthBackend {
+    fn name(&self) -> &str {
+        "gpu"
+    }
+
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        let id = CheckId(self.next_id);
+        self.next_id += 1;
+        let channel = self.channel.clone();
+        let mut queue = channel.lock();
+        self.sync_scene(&mut queue);
+        queue.requests.push((id, *capsules));
+        self.outstanding += 1;
+        id
+    }
+
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        let mut queue = self.channel.lock();
+        self.outstanding -= queue.verdicts.len().min(self.outstanding);
+        verdicts.append(&mut queue.verdicts);
+        let s = std::mem::take(&mut queue.stats);
+        self.stats.checks += s.checks;
+        self.stats.links += s.links;
+        self.stats.triangles_culled += s.triangles_culled;
+        self.stats.triangles_drawn += s.triangles_drawn;
+        self.stats.pixels_compared += s.pixels_compared;
+    }
+
+    fn in_flight(&self) -> usize {
+        self.outstanding
+    }
+
+    fn scene(&self) -> &CollisionScene {
+        &self.scene
+    }
+
+    fn scene_mut(&mut self) -> &mut CollisionScene {
+        &mut self.scene
+    }
+
+    fn is_synchronous(&self) -> bool {
+        false
+    }
+
+    fn stats(&self) -> CheckStats {
+        self.stats
+    }
+
+    fn reset_stats(&mut self) {
+        self.stats = CheckStats::default();
+    }
+}
+
+impl std::fmt::Debug for GpuDepthBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuDepthBackend")
+            .field("id", &self.channel.id)
+            .field("settings", &self.settings)
+            .field("in_flight", &self.outstanding)
+            .finish_non_exhaustive()
+    }
+}
