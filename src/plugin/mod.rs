@@ -1,13 +1,162 @@
 //! The Bevy face of the crate: [`ReachPlannerPlugin`], components, system sets and messages.
 //!
-//! SKELETON: the plugin work fills this in.
+//! ## What runs when
+//! The plugin's systems form the chained set [`ReachPlannerSystems`]:
+//! 1. [`ReachPlannerSystems::SyncObstacles`]: [`Obstacle`] entities into the collision scene.
+//! 2. [`ReachPlannerSystems::Plan`]: rigs built, goals followed (new goal → `begin`, moved
+//!    goal → `retarget` from the current posture, removed goal → stay or return to rest),
+//!    moved obstacles → `revalidate` of the remaining path, then one bounded search step per
+//!    character.
+//! 3. [`ReachPlannerSystems::Execute`]: the arm moves along the found path at the configured
+//!    joint speed; every new posture is checked first and a blocked one stops the arm and
+//!    replans, so the arm is never written into a collision; then messages and entity events.
+//! 4. [`ReachPlannerSystems::WriteJoints`] in [`PostUpdate`], after the sets given to
+//!    [`ReachPlannerPlugin::with_joint_writes_after`] (animation) and before
+//!    [`TransformSystems::Propagate`]: the posture onto the skeleton, blended by
+//!    [`ReachBlend`].
+//!
+//! Steps 1–3 run in the schedule of [`ReachSchedule`] (per frame or fixed).
+//!
+//! ## Many characters
+//! Every character has its own planner. With the CPU backends each character also owns a
+//! backend over its own copy of the obstacle scene (geometry shared behind `Arc`, moves
+//! replayed as pose updates), so the planners step in parallel with `par_iter_mut`; a
+//! backend that must exist once (GPU) is shared and the planners take turns
+//! ([`BackendSharing`]). Arms do not collide with other characters' arms; make a character's
+//! torso and head [`Obstacle::body`] entities so other arms avoid them.
+
+mod components;
+mod config;
+mod debug;
+mod messages;
+mod obstacles;
+mod rig;
+mod systems;
+
+pub use components::{GoalTarget, ReachBlend, ReachFailure, ReachGoal, ReachPhase, ReachState};
+pub use config::{
+    BackendFactory, BackendSharing, ExecutionTiming, GoalRemoved, ReachBackend, ReachPlannerPlugin,
+    ReachSchedule, ReachSettings,
+};
+pub use debug::{ReachDebugPlugin, ReachDebugSettings, ReachGizmos};
+pub use messages::{ReachCompleted, ReachFailed, ReachStarted};
+pub use obstacles::{
+    MeshObstacleError, Obstacle, ObstacleSource, ReachCollisionWorld, triangle_mesh_from_mesh,
+};
+pub use rig::{ArmRig, RigError, RigJoint};
+pub use systems::ArmPlanner;
 
 use bevy::prelude::*;
 
-/// Adds reach planning to an app.
-#[derive(Clone, Debug, Default)]
-pub struct ReachPlannerPlugin;
+/// The plugin's systems, chained in this order.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ReachPlannerSystems {
+    /// Obstacle entities into the collision scene.
+    SyncObstacles,
+    /// Goals, revalidation and the bounded search step.
+    Plan,
+    /// Motion along the found path, messages.
+    Execute,
+    /// Postures onto the skeleton ([`PostUpdate`]).
+    WriteJoints,
+}
 
 impl Plugin for ReachPlannerPlugin {
-    fn build(&self, _app: &mut App) {}
+    fn build(&self, app: &mut App) {
+        app.add_message::<ReachStarted>()
+            .add_message::<ReachCompleted>()
+            .add_message::<ReachFailed>()
+            .register_type::<ArmRig>()
+            .register_type::<RigJoint>()
+            .register_type::<ReachGoal>()
+            .register_type::<GoalTarget>()
+            .register_type::<ReachBlend>()
+            .register_type::<ReachState>()
+            .register_type::<ReachPhase>()
+            .register_type::<Obstacle>()
+            .register_type::<ReachSettings>()
+            .register_type::<ReachSchedule>()
+            .register_type::<GoalRemoved>()
+            .register_type::<ExecutionTiming>()
+            .register_type::<BackendSharing>()
+            .insert_resource(self.settings.clone())
+            .insert_resource(ReachCollisionWorld::new(
+                self.backend.factory(),
+                self.depth,
+                self.sharing(),
+            ));
+
+        let schedule = self.schedule.label();
+        if self.schedule == ReachSchedule::PostUpdate {
+            app.configure_sets(
+                PostUpdate,
+                (
+                    ReachPlannerSystems::SyncObstacles,
+                    ReachPlannerSystems::Plan,
+                    ReachPlannerSystems::Execute,
+                    ReachPlannerSystems::WriteJoints,
+                )
+                    .chain(),
+            );
+        } else {
+            app.configure_sets(
+                schedule,
+                (
+                    ReachPlannerSystems::SyncObstacles,
+                    ReachPlannerSystems::Plan,
+                    ReachPlannerSystems::Execute,
+                )
+                    .chain(),
+            );
+        }
+        app.configure_sets(
+            PostUpdate,
+            ReachPlannerSystems::WriteJoints.before(TransformSystems::Propagate),
+        );
+        app.add_systems(
+            schedule,
+            (
+                obstacles::sync_obstacles.in_set(ReachPlannerSystems::SyncObstacles),
+                systems::plan_reaches.in_set(ReachPlannerSystems::Plan),
+                (systems::execute_reaches, messages::send_reach_notices)
+                    .chain()
+                    .in_set(ReachPlannerSystems::Execute),
+            ),
+        );
+        app.add_systems(
+            PostUpdate,
+            systems::write_joints.in_set(ReachPlannerSystems::WriteJoints),
+        );
+    }
+
+    fn finish(&self, app: &mut App) {
+        // Order joint writing after animation only where the app has those sets:
+        // `MinimalPlugins` apps have no animation, and configuring an absent set would add it.
+        let present: Vec<_> = {
+            let schedules = app.world().resource::<Schedules>();
+            self.joint_writes_after
+                .iter()
+                .copied()
+                .filter(|set| {
+                    schedules
+                        .get(PostUpdate)
+                        .is_some_and(|s| s.graph().system_sets.contains(*set))
+                })
+                .collect()
+        };
+        for set in present {
+            app.configure_sets(PostUpdate, ReachPlannerSystems::WriteJoints.after(set));
+        }
+        // Mesh obstacles follow edits of their mesh assets when the app has meshes.
+        if app.world().contains_resource::<Assets<Mesh>>()
+            && app
+                .world()
+                .contains_resource::<Messages<AssetEvent<Mesh>>>()
+        {
+            app.add_systems(
+                self.schedule.label(),
+                obstacles::track_mesh_changes.before(ReachPlannerSystems::SyncObstacles),
+            );
+        }
+    }
 }

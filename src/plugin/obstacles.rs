@@ -1,0 +1,472 @@
+//! Obstacles: the [`Obstacle`] component and how entities are mirrored into the collision
+//! scene every planner checks against.
+//!
+//! The world's obstacles live in one authoritative [`CollisionScene`] inside
+//! [`ReachCollisionWorld`]. Each tick the sync system turns entity changes into a short log
+//! of operations (insert, move, remove); the log is applied to the authoritative scene and
+//! replayed by every backend into its own scene, so a moving obstacle costs one
+//! [`CollisionScene::set_pose`] per backend and never copies its geometry.
+//!
+//! Geometry is built in the obstacle's local frame with its world *scale* baked in (Bevy
+//! meshes are scaled non-uniformly all the time); translation and rotation stay a pose. When
+//! the scale changes the geometry is rebuilt, otherwise a move is only a pose update.
+
+use std::sync::Arc;
+
+use bevy::ecs::entity::EntityHashMap;
+use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
+use bevy::prelude::*;
+
+use crate::collision::{
+    self, CollisionBackend, CollisionScene, ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
+};
+
+use super::config::{BackendFactory, BackendSharing};
+
+/// Where an obstacle's geometry comes from.
+#[derive(Clone, Debug)]
+pub enum ObstacleSource {
+    /// The entity's [`Mesh3d`], read from `Assets<Mesh>` (triangle lists; the mesh must keep
+    /// its data in the main world, `RenderAssetUsages::MAIN_WORLD`).
+    Mesh3d,
+    /// A shape given directly, in the entity's local frame.
+    Shape(ObstacleShape),
+}
+
+/// Marks an entity the arms must avoid. Its world pose comes from its [`GlobalTransform`];
+/// moving it is cheap, despawning it (or removing the component) removes it.
+#[derive(Component, Clone, Debug, Reflect)]
+#[reflect(Component)]
+#[require(Transform)]
+pub struct Obstacle {
+    /// Geometry.
+    #[reflect(ignore, default = "default_source")]
+    pub source: ObstacleSource,
+    /// Environment, or part of a character's body.
+    #[reflect(ignore)]
+    pub kind: ObstacleKind,
+}
+
+fn default_source() -> ObstacleSource {
+    ObstacleSource::Mesh3d
+}
+
+impl Default for Obstacle {
+    fn default() -> Self {
+        Self::mesh()
+    }
+}
+
+impl Obstacle {
+    /// The entity's [`Mesh3d`] is the obstacle.
+    pub fn mesh() -> Self {
+        Self {
+            source: ObstacleSource::Mesh3d,
+            kind: ObstacleKind::Environment,
+        }
+    }
+
+    /// A box centred on the entity, `half_extents` in its local frame.
+    pub fn cuboid(half_extents: Vec3) -> Self {
+        Self::shape(ObstacleShape::Box { half_extents })
+    }
+
+    /// A sphere centred on the entity.
+    pub fn sphere(radius: f32) -> Self {
+        Self::shape(ObstacleShape::Sphere { radius })
+    }
+
+    /// Any collision shape, in the entity's local frame.
+    pub fn shape(shape: ObstacleShape) -> Self {
+        Self {
+            source: ObstacleSource::Shape(shape),
+            kind: ObstacleKind::Environment,
+        }
+    }
+
+    /// Builder: part of a character's body (torso, head).
+    pub fn body(mut self) -> Self {
+        self.kind = ObstacleKind::Body;
+        self
+    }
+
+    /// Builder: the kind.
+    pub fn with_kind(mut self, kind: ObstacleKind) -> Self {
+        self.kind = kind;
+        self
+    }
+}
+
+/// Why a mesh cannot become an obstacle.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MeshObstacleError {
+    /// The topology is not a triangle list.
+    NotTriangleList,
+    /// The mesh's data is not in the main world (extracted to the render world).
+    NotInMainWorld,
+    /// No `Float32x3` positions.
+    NoPositions,
+    /// An index is out of range or a position is not finite.
+    BadGeometry,
+}
+
+impl std::fmt::Display for MeshObstacleError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotTriangleList => write!(f, "mesh topology is not a triangle list"),
+            Self::NotInMainWorld => write!(
+                f,
+                "mesh data is not in the main world (use RenderAssetUsages::MAIN_WORLD)"
+            ),
+            Self::NoPositions => write!(f, "mesh has no Float32x3 positions"),
+            Self::BadGeometry => write!(f, "mesh has out-of-range indices or non-finite positions"),
+        }
+    }
+}
+
+impl std::error::Error for MeshObstacleError {}
+
+/// A Bevy mesh as a collision triangle mesh, positions multiplied by `scale`.
+pub fn triangle_mesh_from_mesh(
+    mesh: &Mesh,
+    scale: Vec3,
+) -> Result<TriangleMesh, MeshObstacleError> {
+    if mesh.primitive_topology() != PrimitiveTopology::TriangleList {
+        return Err(MeshObstacleError::NotTriangleList);
+    }
+    let positions = mesh
+        .try_attribute_option(Mesh::ATTRIBUTE_POSITION)
+        .map_err(|_| MeshObstacleError::NotInMainWorld)?;
+    let Some(VertexAttributeValues::Float32x3(positions)) = positions else {
+        return Err(MeshObstacleError::NoPositions);
+    };
+    let vertices: Vec<Vec3> = positions.iter().map(|p| Vec3::from(*p) * scale).collect();
+    let indices: Vec<u32> = match mesh
+        .try_indices_option()
+        .map_err(|_| MeshObstacleError::NotInMainWorld)?
+    {
+        Some(Indices::U16(i)) => i.iter().map(|&v| v as u32).collect(),
+        Some(Indices::U32(i)) => i.clone(),
+        None => (0..vertices.len() as u32).collect(),
+    };
+    let triangles = indices
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    TriangleMesh::new(vertices, triangles).ok_or(MeshObstacleError::BadGeometry)
+}
+
+/// A shape with a world scale baked in. Boxes and meshes scale exactly; a sphere under
+/// non-uniform scale becomes the sphere around the ellipsoid (conservative).
+fn scaled_shape(shape: &ObstacleShape, scale: Vec3) -> ObstacleShape {
+    let scale = scale.abs();
+    match shape {
+        ObstacleShape::Box { half_extents } => ObstacleShape::Box {
+            half_extents: *half_extents * scale,
+        },
+        ObstacleShape::Sphere { radius } => ObstacleShape::Sphere {
+            radius: radius * scale.max_element(),
+        },
+        ObstacleShape::Mesh(mesh) => {
+            if scale.abs_diff_eq(Vec3::ONE, 1e-6) {
+                ObstacleShape::Mesh(mesh.clone())
+            } else {
+                let vertices = mesh.vertices().iter().map(|v| *v * scale).collect();
+                match TriangleMesh::new(vertices, mesh.triangles().to_vec()) {
+                    Some(m) => ObstacleShape::Mesh(Arc::new(m)),
+                    None => ObstacleShape::Mesh(mesh.clone()),
+                }
+            }
+        }
+    }
+}
+
+/// One change of the obstacle scene.
+#[derive(Clone, Debug)]
+pub(crate) enum ObstacleOp {
+    Insert(Entity, collision::Obstacle),
+    SetPose(Entity, Vec3, Quat),
+    Remove(Entity),
+}
+
+/// Applies one change to a scene and its entity→id map.
+fn apply_op(scene: &mut CollisionScene, ids: &mut EntityHashMap<ObstacleId>, op: &ObstacleOp) {
+    match op {
+        ObstacleOp::Insert(entity, obstacle) => {
+            if let Some(old) = ids.remove(entity) {
+                scene.remove(old);
+            }
+            let id = scene.insert(obstacle.clone());
+            ids.insert(*entity, id);
+        }
+        ObstacleOp::SetPose(entity, translation, rotation) => {
+            if let Some(id) = ids.get(entity) {
+                scene.set_pose(*id, *translation, *rotation);
+            }
+        }
+        ObstacleOp::Remove(entity) => {
+            if let Some(id) = ids.remove(entity) {
+                scene.remove(id);
+            }
+        }
+    }
+}
+
+/// What the sync system remembers about an obstacle entity.
+#[derive(Clone, Debug)]
+struct TrackedObstacle {
+    scale: Vec3,
+    translation: Vec3,
+    rotation: Quat,
+    mesh: Option<AssetId<Mesh>>,
+}
+
+/// A backend kept in step with the world's obstacle scene: the backend owns its own copy of
+/// the scene, replays the world's change log into it and maps entities to its own ids.
+pub(crate) struct MirroredBackend {
+    pub(crate) backend: Box<dyn CollisionBackend>,
+    ids: EntityHashMap<ObstacleId>,
+    generation: u64,
+}
+
+impl MirroredBackend {
+    /// A backend over a copy of the world's current scene.
+    pub(crate) fn new(world: &ReachCollisionWorld) -> Self {
+        Self {
+            backend: world.new_backend(),
+            ids: world.ids.clone(),
+            generation: world.generation,
+        }
+    }
+
+    /// Brings the backend's scene up to date: replays the last change log when only that is
+    /// missing, copies the whole scene when more is.
+    pub(crate) fn sync(&mut self, world: &ReachCollisionWorld) {
+        if self.generation == world.generation {
+            return;
+        }
+        if self.generation + 1 == world.generation {
+            for op in &world.ops {
+                apply_op(self.backend.scene_mut(), &mut self.ids, op);
+            }
+            self.generation = world.generation;
+        } else {
+            *self = Self::new(world);
+        }
+    }
+}
+
+/// The world's obstacles as the planners see them, and how backends are made.
+#[derive(Resource)]
+pub struct ReachCollisionWorld {
+    scene: CollisionScene,
+    ids: EntityHashMap<ObstacleId>,
+    tracked: EntityHashMap<TrackedObstacle>,
+    generation: u64,
+    ops: Vec<ObstacleOp>,
+    factory: BackendFactory,
+    depth: collision::DepthSettings,
+    sharing: BackendSharing,
+    pub(crate) shared: Option<MirroredBackend>,
+    stale_meshes: Vec<AssetId<Mesh>>,
+    warned: EntityHashMap<MeshObstacleError>,
+}
+
+impl ReachCollisionWorld {
+    pub(crate) fn new(
+        factory: BackendFactory,
+        depth: collision::DepthSettings,
+        sharing: BackendSharing,
+    ) -> Self {
+        let mut world = Self {
+            scene: CollisionScene::new(),
+            ids: EntityHashMap::default(),
+            tracked: EntityHashMap::default(),
+            generation: 0,
+            ops: Vec::new(),
+            factory,
+            depth,
+            sharing,
+            shared: None,
+            stale_meshes: Vec::new(),
+            warned: EntityHashMap::default(),
+        };
+        if sharing == BackendSharing::Shared {
+            world.shared = Some(MirroredBackend::new(&world));
+        }
+        world
+    }
+
+    /// The authoritative obstacle scene.
+    pub fn scene(&self) -> &CollisionScene {
+        &self.scene
+    }
+
+    /// The scene id of an obstacle entity, once it is synced.
+    pub fn obstacle_id(&self, entity: Entity) -> Option<ObstacleId> {
+        self.ids.get(&entity).copied()
+    }
+
+    /// The synced obstacle of an entity.
+    pub fn obstacle(&self, entity: Entity) -> Option<&collision::Obstacle> {
+        self.scene.get(self.obstacle_id(entity)?)
+    }
+
+    /// How characters use backends.
+    pub fn sharing(&self) -> BackendSharing {
+        self.sharing
+    }
+
+    /// The shared backend, with [`BackendSharing::Shared`].
+    pub fn shared_backend(&self) -> Option<&dyn CollisionBackend> {
+        self.shared.as_ref().map(|m| &*m.backend)
+    }
+
+    /// Mutable access to the shared backend (for a backend's own pump systems).
+    pub fn shared_backend_mut(&mut self) -> Option<&mut (dyn CollisionBackend + 'static)> {
+        self.shared.as_mut().map(|m| &mut *m.backend)
+    }
+
+    /// Changes whenever an obstacle is added, moved or removed.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The depth settings handed to backend factories.
+    pub fn depth_settings(&self) -> collision::DepthSettings {
+        self.depth
+    }
+
+    /// A new backend over a copy of the current scene.
+    pub fn new_backend(&self) -> Box<dyn CollisionBackend> {
+        (self.factory)(self.scene.clone(), &self.depth)
+    }
+
+    fn commit(&mut self, ops: Vec<ObstacleOp>) {
+        if ops.is_empty() {
+            return;
+        }
+        for op in &ops {
+            apply_op(&mut self.scene, &mut self.ids, op);
+        }
+        self.generation += 1;
+        self.ops = ops;
+        if let Some(mut shared) = self.shared.take() {
+            shared.sync(self);
+            self.shared = Some(shared);
+        }
+    }
+}
+
+/// Marks meshes whose asset changed so their obstacles are rebuilt.
+pub(crate) fn track_mesh_changes(
+    mut events: MessageReader<AssetEvent<Mesh>>,
+    mut world: ResMut<ReachCollisionWorld>,
+) {
+    for event in events.read() {
+        if let AssetEvent::Modified { id } | AssetEvent::LoadedWithDependencies { id } = event {
+            world.stale_meshes.push(*id);
+        }
+    }
+}
+
+/// Mirrors [`Obstacle`] entities into the collision scene.
+pub(crate) fn sync_obstacles(
+    mut world: ResMut<ReachCollisionWorld>,
+    meshes: Option<Res<Assets<Mesh>>>,
+    obstacles: Query<(
+        Entity,
+        Ref<Obstacle>,
+        &GlobalTransform,
+        Option<Ref<Mesh3d>>,
+        Option<&Name>,
+    )>,
+    mut removed: RemovedComponents<Obstacle>,
+) {
+    let world = &mut *world;
+    let mut ops = Vec::new();
+    for entity in removed.read() {
+        if obstacles.contains(entity) {
+            continue;
+        }
+        if world.tracked.remove(&entity).is_some() {
+            ops.push(ObstacleOp::Remove(entity));
+        }
+        world.warned.remove(&entity);
+    }
+    let stale = std::mem::take(&mut world.stale_meshes);
+    for (entity, obstacle, global, mesh3d, name) in &obstacles {
+        let (scale, rotation, translation) = global.to_scale_rotation_translation();
+        let mesh_id = mesh3d.as_ref().map(|m| m.id());
+        let tracked = world.tracked.get(&entity);
+        let rebuild = match tracked {
+            None => true,
+            Some(t) => {
+                obstacle.is_changed()
+                    || mesh3d.as_ref().is_some_and(|m| m.is_changed())
+                    || t.mesh != mesh_id
+                    || !t.scale.abs_diff_eq(scale, 1e-5)
+                    || mesh_id.is_some_and(|id| stale.contains(&id))
+            }
+        };
+        if rebuild {
+            let shape = match &obstacle.source {
+                ObstacleSource::Shape(shape) => Ok(scaled_shape(shape, scale)),
+                ObstacleSource::Mesh3d => match (&meshes, mesh_id) {
+                    (Some(meshes), Some(id)) => match meshes.get(id) {
+                        Some(mesh) => triangle_mesh_from_mesh(mesh, scale)
+                            .map(|m| ObstacleShape::Mesh(Arc::new(m)))
+                            .map_err(Some),
+                        // Not loaded yet: try again next tick.
+                        None => Err(None),
+                    },
+                    _ => Err(None),
+                },
+            };
+            match shape {
+                Ok(shape) => {
+                    let name = name
+                        .map(|n| n.as_str().to_owned())
+                        .unwrap_or_else(|| format!("{entity}"));
+                    ops.push(ObstacleOp::Insert(
+                        entity,
+                        collision::Obstacle {
+                            name,
+                            kind: obstacle.kind,
+                            shape,
+                            translation,
+                            rotation,
+                        },
+                    ));
+                    world.tracked.insert(
+                        entity,
+                        TrackedObstacle {
+                            scale,
+                            translation,
+                            rotation,
+                            mesh: mesh_id,
+                        },
+                    );
+                    world.warned.remove(&entity);
+                }
+                Err(Some(error)) => {
+                    if world.warned.get(&entity) != Some(&error) {
+                        warn!("obstacle {entity} ignored: {error}");
+                        world.warned.insert(entity, error);
+                    }
+                    if world.tracked.remove(&entity).is_some() {
+                        ops.push(ObstacleOp::Remove(entity));
+                    }
+                }
+                Err(None) => {}
+            }
+        } else if let Some(t) = world.tracked.get_mut(&entity)
+            && (t.translation != translation || t.rotation != rotation)
+        {
+            t.translation = translation;
+            t.rotation = rotation;
+            ops.push(ObstacleOp::SetPose(entity, translation, rotation));
+        }
+    }
+    world.commit(ops);
+}

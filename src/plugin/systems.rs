@@ -1,0 +1,788 @@
+//! The per-character work: build the rig, follow the goal, step the search, execute the path,
+//! write the joints.
+
+use bevy::ecs::entity::Entities;
+use bevy::math::DQuat;
+use bevy::prelude::*;
+
+use crate::arm::{ArmModel, ArmPosture};
+use crate::collision::{ArmCapsules, ArmLink, CollisionBackend, CollisionScene};
+use crate::planner::{Plan, PlanStatus, ReachPlanner, ReachTarget};
+
+use super::components::{GoalTarget, ReachBlend, ReachFailure, ReachGoal, ReachPhase, ReachState};
+use super::config::{BackendSharing, ExecutionTiming, GoalRemoved, ReachSettings};
+use super::messages::ReachNotice;
+use super::obstacles::{MirroredBackend, ReachCollisionWorld};
+use super::rig::{
+    ArmRig, BuiltRig, RigError, build_rig, compose_world, compose_world_with, link_rotations,
+};
+
+/// One query the planner is working on or has finished.
+#[derive(Clone, Debug)]
+pub(crate) struct ActiveQuery {
+    target: ReachTarget,
+    /// Going back to rest after the goal was removed (no messages).
+    to_rest: bool,
+    /// Reached or failed: the planner has nothing more to do until the goal changes.
+    finished: bool,
+}
+
+/// A path being executed, parameterised by its joint-space length (sum of the largest joint
+/// change of each segment), so that "speed" is the fastest joint's speed.
+#[derive(Clone, Debug)]
+pub(crate) struct Execution {
+    path: Vec<ArmPosture>,
+    /// Length at each waypoint, `cumulative[0] = 0`.
+    cumulative: Vec<f64>,
+    elapsed: f64,
+    /// The final hop from a planned rest-wrist posture onto the exact rest posture.
+    final_rest_hop: bool,
+}
+
+impl Execution {
+    fn new(current: ArmPosture, waypoints: &[ArmPosture]) -> Self {
+        let mut path = Vec::with_capacity(waypoints.len() + 1);
+        path.push(current);
+        for w in waypoints {
+            if path
+                .last()
+                .is_none_or(|l: &ArmPosture| l.max_abs_diff(w) > 1e-9)
+            {
+                path.push(*w);
+            }
+        }
+        let mut cumulative = vec![0.0];
+        for pair in path.windows(2) {
+            let last = *cumulative.last().unwrap_or(&0.0);
+            cumulative.push(last + pair[0].max_abs_diff(&pair[1]));
+        }
+        Self {
+            path,
+            cumulative,
+            elapsed: 0.0,
+            final_rest_hop: false,
+        }
+    }
+
+    fn total(&self) -> f64 {
+        *self.cumulative.last().unwrap_or(&0.0)
+    }
+
+    /// How long the whole path takes.
+    fn duration(&self, speed: f64, timing: ExecutionTiming) -> f64 {
+        let speed = speed.max(1e-6);
+        match timing {
+            ExecutionTiming::ConstantSpeed => self.total() / speed,
+            // The minimum-jerk profile's peak velocity is 1.875 times its mean.
+            ExecutionTiming::MinJerk => 1.875 * self.total() / speed,
+        }
+    }
+
+    /// Path length covered after `t` seconds.
+    fn progress(&self, t: f64, speed: f64, timing: ExecutionTiming) -> f64 {
+        let duration = self.duration(speed, timing);
+        if duration <= 0.0 || t >= duration {
+            return self.total();
+        }
+        let tau = (t / duration).clamp(0.0, 1.0);
+        let s = match timing {
+            ExecutionTiming::ConstantSpeed => tau,
+            ExecutionTiming::MinJerk => tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau),
+        };
+        s * self.total()
+    }
+
+    /// The posture at path length `s`, and the index of the waypoint it heads to.
+    fn at(&self, s: f64) -> (ArmPosture, usize) {
+        let last = self.path.len() - 1;
+        if s >= self.total() || last == 0 {
+            return (self.path[last], last);
+        }
+        let segment = self.cumulative.partition_point(|&c| c <= s).clamp(1, last);
+        let (a, b) = (self.cumulative[segment - 1], self.cumulative[segment]);
+        let t = if b > a { (s - a) / (b - a) } else { 1.0 };
+        (self.path[segment - 1].lerp(&self.path[segment], t), segment)
+    }
+}
+
+/// A character's planner, its collision backend and its execution state. Added with
+/// [`ArmRig`]; read it for the measured [`ArmModel`] or the planner itself (debug drawing,
+/// statistics).
+#[derive(Component, Default)]
+pub struct ArmPlanner {
+    pub(crate) rig: Option<BuiltRig>,
+    pub(crate) rig_error: Option<RigError>,
+    pub(crate) planner: Option<ReachPlanner>,
+    pub(crate) backend: Option<MirroredBackend>,
+    pub(crate) query: Option<ActiveQuery>,
+    pub(crate) execution: Option<Execution>,
+    pub(crate) awaiting_plan: bool,
+    pub(crate) posture: ArmPosture,
+    /// Whether joint writing drives the skeleton (false until the first reach and after a
+    /// finished return to rest).
+    pub(crate) engaged: bool,
+    pub(crate) last_written: [Option<Transform>; 4],
+    pub(crate) notices: Vec<ReachNotice>,
+    pub(crate) colliding: Option<ArmLink>,
+    pub(crate) epoch_seen: u64,
+    pub(crate) blocked_replans: u32,
+}
+
+impl ArmPlanner {
+    /// The arm measured from the rig, placed where the character is now.
+    pub fn model(&self) -> Option<&ArmModel> {
+        self.rig.as_ref().map(|r| &r.model)
+    }
+
+    /// The posture that reproduces the skeleton's rest pose.
+    pub fn rest_posture(&self) -> Option<ArmPosture> {
+        self.rig.as_ref().map(|r| r.rest_posture)
+    }
+
+    /// Why the rig could not be built.
+    pub fn rig_error(&self) -> Option<&RigError> {
+        self.rig_error.as_ref()
+    }
+
+    /// The planner.
+    pub fn planner(&self) -> Option<&ReachPlanner> {
+        self.planner.as_ref()
+    }
+
+    /// The current commanded posture.
+    pub fn posture(&self) -> ArmPosture {
+        self.posture
+    }
+
+    /// The link that blocked the last executed step, if one did.
+    pub fn colliding_link(&self) -> Option<ArmLink> {
+        self.colliding
+    }
+
+    /// The scene of this character's own backend (with [`BackendSharing::PerCharacter`]).
+    pub fn backend_scene(&self) -> Option<&CollisionScene> {
+        self.backend.as_ref().map(|b| b.backend.scene())
+    }
+
+    /// Whether joint writing currently drives the skeleton.
+    pub fn is_engaged(&self) -> bool {
+        self.engaged
+    }
+
+    fn fail(&mut self, state: &mut ReachState, failure: ReachFailure) {
+        if state.phase != ReachPhase::Failed(failure.clone()) {
+            self.notices.push(ReachNotice::Failed(failure.clone()));
+        }
+        state.phase = ReachPhase::Failed(failure);
+        self.execution = None;
+        self.awaiting_plan = false;
+        if let Some(q) = &mut self.query {
+            q.finished = true;
+        }
+    }
+
+    fn config_for(
+        &self,
+        settings: &ReachSettings,
+        goal: Option<&ReachGoal>,
+    ) -> crate::planner::PlannerConfig {
+        let mut config = settings.planner;
+        if let Some(limit) = goal.and_then(|g| g.time_limit) {
+            config.time_limit = limit;
+        }
+        config
+    }
+
+    /// Starts a fresh query from the current posture.
+    fn begin(
+        &mut self,
+        state: &mut ReachState,
+        target: ReachTarget,
+        to_rest: bool,
+        config: crate::planner::PlannerConfig,
+    ) {
+        let Some(planner) = &mut self.planner else {
+            return;
+        };
+        planner.set_config(config);
+        planner.begin(self.posture, target);
+        self.query = Some(ActiveQuery {
+            target,
+            to_rest,
+            finished: false,
+        });
+        self.execution = None;
+        self.awaiting_plan = true;
+        self.engaged = true;
+        self.colliding = None;
+        state.phase = ReachPhase::Planning;
+        state.path.clear();
+        state.returning = to_rest;
+        state.target = Some(target.position.as_vec3());
+    }
+
+    /// The goal moved mid-query: continue from the current posture.
+    fn retarget(
+        &mut self,
+        state: &mut ReachState,
+        target: ReachTarget,
+        config: crate::planner::PlannerConfig,
+    ) {
+        let Some(planner) = &mut self.planner else {
+            return;
+        };
+        planner.set_config(config);
+        planner.retarget(self.posture, target);
+        if let Some(q) = &mut self.query {
+            q.target = target;
+        }
+        self.execution = None;
+        self.awaiting_plan = true;
+        state.phase = ReachPhase::Planning;
+        state.path.clear();
+        state.target = Some(target.position.as_vec3());
+    }
+
+    fn load_plan(&mut self, state: &mut ReachState, plan: &Plan, epoch: u64) {
+        let execution = Execution::new(self.posture, &plan.waypoints);
+        state.path = execution.path.clone();
+        state.waypoint = 0;
+        state.phase = ReachPhase::Moving;
+        self.execution = Some(execution);
+        self.awaiting_plan = false;
+        self.epoch_seen = epoch;
+    }
+}
+
+/// Read-only context shared by the per-character work.
+struct PlanContext<'a, 'w, 's> {
+    settings: &'a ReachSettings,
+    collision: &'a ReachCollisionWorld,
+    transforms: &'a Query<'w, 's, (&'static Transform, Option<&'static ChildOf>)>,
+    globals: &'a Query<'w, 's, &'static GlobalTransform>,
+    entities: &'a Entities,
+}
+
+fn resolve_target(goal: &ReachGoal, ctx: &PlanContext) -> Result<ReachTarget, ReachFailure> {
+    let position = match goal.target {
+        GoalTarget::Point(p) => p,
+        GoalTarget::Entity { entity, offset } => ctx
+            .globals
+            .get(entity)
+            .map(|g| g.transform_point(offset))
+            .map_err(|_| ReachFailure::TargetMissing(entity))?,
+    };
+    if !position.is_finite()
+        || !goal.tolerance.is_finite()
+        || goal.orientation.is_some_and(|q| !q.is_finite())
+    {
+        return Err(ReachFailure::NonFiniteGoal);
+    }
+    Ok(ReachTarget {
+        position: position.as_dvec3(),
+        orientation: goal.orientation.map(|q| q.as_dquat().normalize()),
+        tolerance: goal.tolerance.max(1e-4) as f64,
+    })
+}
+
+fn target_moved(old: &ReachTarget, new: &ReachTarget, fraction: f64) -> bool {
+    let orientation_changed = match (old.orientation, new.orientation) {
+        (None, None) => false,
+        (Some(a), Some(b)) => a.angle_between(b) > 1e-3,
+        _ => true,
+    };
+    old.position.distance(new.position) > fraction * new.tolerance
+        || orientation_changed
+        || (old.tolerance - new.tolerance).abs() > 1e-9
+}
+
+/// Builds (or rebuilds) the rig when needed; false when the character cannot plan.
+fn ensure_rig(
+    entity: Entity,
+    rig: &Ref<ArmRig>,
+    planner: &mut ArmPlanner,
+    state: &mut ReachState,
+    ctx: &PlanContext,
+) -> bool {
+    let stale = match &planner.rig {
+        Some(built) => rig.is_changed() && built.rig != **rig,
+        None => true,
+    };
+    if stale {
+        match build_rig(entity, rig, ctx.transforms, |e| ctx.entities.contains(e)) {
+            Ok(built) => {
+                let model = built.model.clone();
+                planner.posture = model.clamp(&built.rest_posture);
+                planner.planner = Some(ReachPlanner::new(model, ctx.settings.planner));
+                planner.rig = Some(built);
+                planner.rig_error = None;
+                planner.query = None;
+                planner.execution = None;
+                planner.awaiting_plan = false;
+                planner.engaged = false;
+                planner.last_written = [None; 4];
+                state.phase = ReachPhase::Idle;
+                state.posture = planner.posture;
+                state.path.clear();
+            }
+            Err(error) => {
+                planner.rig = None;
+                planner.planner = None;
+                planner.rig_error = Some(error.clone());
+                planner.fail(state, ReachFailure::Rig(error));
+                return false;
+            }
+        }
+    }
+    // Follow the character: the shoulder where the skeleton has it now, the frame turned
+    // with the character.
+    let Some(built) = &planner.rig else {
+        return false;
+    };
+    let (Ok(shoulder), Ok(character)) = (
+        compose_world(built.rig.shoulder, ctx.transforms),
+        compose_world(entity, ctx.transforms),
+    ) else {
+        return true;
+    };
+    let (_, rotation, _) = character.to_scale_rotation_translation();
+    let frame = (rotation.as_dquat() * built.frame_in_character).normalize();
+    let position = shoulder.translation().as_dvec3();
+    if position.distance(built.model.shoulder) > 1e-6
+        || frame.angle_between(built.model.frame) > 1e-6
+    {
+        let model = built
+            .model
+            .clone()
+            .with_shoulder(position)
+            .with_frame(frame);
+        if let Some(built) = &mut planner.rig {
+            built.model = model.clone();
+        }
+        planner.planner = Some(ReachPlanner::new(model, ctx.settings.planner));
+        // Anything planned in the old world placement is void: replan from where the arm is.
+        if let Some(q) = planner.query.clone()
+            && !q.finished
+        {
+            planner.begin(state, q.target, q.to_rest, ctx.settings.planner);
+        }
+    }
+    true
+}
+
+/// Goal handling, revalidation and one bounded search step for one character.
+fn plan_character(
+    entity: Entity,
+    rig: &Ref<ArmRig>,
+    goal: Option<&Ref<ReachGoal>>,
+    planner: &mut ArmPlanner,
+    state: &mut ReachState,
+    backend: &mut dyn CollisionBackend,
+    ctx: &PlanContext,
+) {
+    if !ensure_rig(entity, rig, planner, state, ctx) {
+        return;
+    }
+    let settings = ctx.settings;
+    match goal {
+        Some(goal) => {
+            let target = match resolve_target(goal, ctx) {
+                Ok(t) => t,
+                Err(failure) => {
+                    planner.fail(state, failure);
+                    return;
+                }
+            };
+            let config = planner.config_for(settings, Some(goal));
+            match planner.query.clone() {
+                Some(q) if !q.to_rest && !goal.is_added() => {
+                    if target_moved(&q.target, &target, settings.retarget_fraction) {
+                        if q.finished {
+                            planner.notices.push(ReachNotice::Started);
+                            planner.blocked_replans = 0;
+                            planner.begin(state, target, false, config);
+                        } else {
+                            planner.retarget(state, target, config);
+                        }
+                    }
+                }
+                _ => {
+                    planner.notices.push(ReachNotice::Started);
+                    planner.blocked_replans = 0;
+                    planner.begin(state, target, false, config);
+                }
+            }
+        }
+        None => {
+            if let Some(q) = planner.query.clone()
+                && !q.to_rest
+            {
+                match settings.goal_removed {
+                    GoalRemoved::Stay => {
+                        planner.query = None;
+                        planner.execution = None;
+                        planner.awaiting_plan = false;
+                        state.phase = ReachPhase::Idle;
+                        state.target = None;
+                    }
+                    GoalRemoved::ReturnToRest => {
+                        if let Some(built) = &planner.rig {
+                            let rest = built.model.forward(&built.model.clamp(&built.rest_posture));
+                            let target = ReachTarget {
+                                position: rest.wrist,
+                                orientation: Some(rest.hand_rotation),
+                                tolerance: 0.005,
+                            };
+                            let config = planner.config_for(settings, None);
+                            planner.begin(state, target, true, config);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    // Obstacles moved while executing: re-check the rest of the path from the current
+    // posture, replanning if it is blocked.
+    let epoch = backend.epoch();
+    if let (Some(execution), Some(p)) = (&planner.execution, &mut planner.planner)
+        && epoch != planner.epoch_seen
+    {
+        let (_, next) =
+            execution.at(execution.progress(execution.elapsed, settings.speed, settings.timing));
+        let from = execution_waypoint_to_plan_index(execution, next, p.plan());
+        if !p.revalidate(planner.posture, from, backend) {
+            planner.execution = None;
+            planner.awaiting_plan = true;
+            state.phase = ReachPhase::Planning;
+            state.path.clear();
+        }
+        planner.epoch_seen = epoch;
+    }
+
+    if planner.awaiting_plan
+        && let Some(p) = &mut planner.planner
+    {
+        let status = p.step(backend, settings.budget).clone();
+        state.stats = *p.stats();
+        match status {
+            PlanStatus::Found => {
+                if let Some(plan) = p.plan().cloned() {
+                    planner.load_plan(state, &plan, epoch);
+                }
+            }
+            PlanStatus::Failed(failure) => {
+                let to_rest = planner.query.as_ref().is_some_and(|q| q.to_rest);
+                if to_rest {
+                    // Could not get back to rest: hold where the arm is.
+                    planner.query = None;
+                    planner.awaiting_plan = false;
+                    state.phase = ReachPhase::Idle;
+                    state.returning = false;
+                } else {
+                    planner.fail(state, ReachFailure::Plan(failure));
+                }
+            }
+            PlanStatus::Searching | PlanStatus::Idle => state.phase = ReachPhase::Planning,
+        }
+    }
+    state.posture = planner.posture;
+}
+
+/// The plan's waypoint index matching the execution's waypoint `next` (the execution path may
+/// have the current posture prepended).
+fn execution_waypoint_to_plan_index(
+    execution: &Execution,
+    next: usize,
+    plan: Option<&Plan>,
+) -> usize {
+    let Some(plan) = plan else {
+        return 0;
+    };
+    let target = execution.path[next.min(execution.path.len() - 1)];
+    plan.waypoints
+        .iter()
+        .position(|w| w.max_abs_diff(&target) < 1e-9)
+        .unwrap_or(0)
+}
+
+type CharacterQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        Ref<'static, ArmRig>,
+        Option<Ref<'static, ReachGoal>>,
+        &'static mut ArmPlanner,
+        &'static mut ReachState,
+    ),
+>;
+
+/// Builds rigs, follows goals and steps every character's search.
+pub(crate) fn plan_reaches(
+    settings: Res<ReachSettings>,
+    mut collision: ResMut<ReachCollisionWorld>,
+    transforms: Query<(&'static Transform, Option<&'static ChildOf>)>,
+    globals: Query<&'static GlobalTransform>,
+    entities: &Entities,
+    mut characters: CharacterQuery,
+) {
+    match collision.sharing() {
+        BackendSharing::PerCharacter => {
+            let ctx = PlanContext {
+                settings: &settings,
+                collision: &collision,
+                transforms: &transforms,
+                globals: &globals,
+                entities,
+            };
+            characters
+                .par_iter_mut()
+                .for_each(|(entity, rig, goal, mut planner, mut state)| {
+                    let mut backend = match planner.backend.take() {
+                        Some(mut b) => {
+                            b.sync(ctx.collision);
+                            b
+                        }
+                        None => MirroredBackend::new(ctx.collision),
+                    };
+                    plan_character(
+                        entity,
+                        &rig,
+                        goal.as_ref(),
+                        &mut planner,
+                        &mut state,
+                        &mut *backend.backend,
+                        &ctx,
+                    );
+                    planner.backend = Some(backend);
+                });
+        }
+        BackendSharing::Shared => {
+            let Some(mut shared) = collision.shared.take() else {
+                return;
+            };
+            shared.sync(&collision);
+            let ctx = PlanContext {
+                settings: &settings,
+                collision: &collision,
+                transforms: &transforms,
+                globals: &globals,
+                entities,
+            };
+            for (entity, rig, goal, mut planner, mut state) in &mut characters {
+                plan_character(
+                    entity,
+                    &rig,
+                    goal.as_ref(),
+                    &mut planner,
+                    &mut state,
+                    &mut *shared.backend,
+                    &ctx,
+                );
+            }
+            collision.shared = Some(shared);
+        }
+    }
+}
+
+/// Advances one character along its path, checking each new posture before accepting it.
+fn execute_character(
+    planner: &mut ArmPlanner,
+    state: &mut ReachState,
+    backend: &mut dyn CollisionBackend,
+    settings: &ReachSettings,
+    dt: f64,
+) {
+    let Some(mut execution) = planner.execution.take() else {
+        return;
+    };
+    let previous_elapsed = execution.elapsed;
+    execution.elapsed += dt;
+    let s = execution.progress(execution.elapsed, settings.speed, settings.timing);
+    let (posture, waypoint) = execution.at(s);
+    if settings.verify_motion
+        && let Some(model) = planner.rig.as_ref().map(|r| &r.model)
+    {
+        let capsules = ArmCapsules::from_pose(&model.forward(&posture), model.link_radius);
+        if let Some(verdict) = backend.check_now(&capsules)
+            && verdict.colliding
+        {
+            // Never write a colliding posture: hold, and replan from here.
+            planner.colliding = verdict.link.or(Some(ArmLink::UpperArm));
+            execution.elapsed = previous_elapsed;
+            planner.blocked_replans += 1;
+            let Some(query) = planner.query.clone() else {
+                return;
+            };
+            if execution.final_rest_hop {
+                planner.query = None;
+                state.phase = ReachPhase::Idle;
+                state.returning = false;
+            } else if planner.blocked_replans > settings.max_blocked_replans {
+                planner.fail(state, ReachFailure::Blocked);
+            } else {
+                let config = planner
+                    .planner
+                    .as_ref()
+                    .map(|p| *p.config())
+                    .unwrap_or(settings.planner);
+                planner.begin(state, query.target, query.to_rest, config);
+            }
+            return;
+        }
+    }
+    planner.colliding = None;
+    planner.posture = posture;
+    state.posture = posture;
+    state.waypoint = waypoint;
+    if s < execution.total() {
+        planner.execution = Some(execution);
+        return;
+    }
+    // Arrived at the end of the path.
+    let Some(query) = planner.query.as_mut() else {
+        return;
+    };
+    if !query.to_rest {
+        query.finished = true;
+        state.phase = ReachPhase::Reached;
+        planner.notices.push(ReachNotice::Completed);
+        return;
+    }
+    let rest = planner.rig.as_ref().map(|r| r.model.clamp(&r.rest_posture));
+    match rest {
+        Some(rest) if !execution.final_rest_hop && rest.max_abs_diff(&posture) > 1e-9 => {
+            let mut hop = Execution::new(posture, &[rest]);
+            hop.final_rest_hop = true;
+            state.path = hop.path.clone();
+            planner.execution = Some(hop);
+        }
+        _ => {
+            // Back at rest: hand the skeleton back to animation.
+            planner.query = None;
+            planner.engaged = false;
+            planner.last_written = [None; 4];
+            state.phase = ReachPhase::Idle;
+            state.returning = false;
+            state.target = None;
+            state.path.clear();
+        }
+    }
+}
+
+/// Moves every character along its path.
+pub(crate) fn execute_reaches(
+    settings: Res<ReachSettings>,
+    time: Res<Time>,
+    mut collision: ResMut<ReachCollisionWorld>,
+    mut characters: Query<(&mut ArmPlanner, &mut ReachState)>,
+) {
+    let dt = time.delta_secs_f64();
+    match collision.sharing() {
+        BackendSharing::PerCharacter => {
+            characters
+                .par_iter_mut()
+                .for_each(|(mut planner, mut state)| {
+                    let Some(mut backend) = planner.backend.take() else {
+                        return;
+                    };
+                    execute_character(
+                        &mut planner,
+                        &mut state,
+                        &mut *backend.backend,
+                        &settings,
+                        dt,
+                    );
+                    planner.backend = Some(backend);
+                });
+        }
+        BackendSharing::Shared => {
+            let Some(mut shared) = collision.shared.take() else {
+                return;
+            };
+            for (mut planner, mut state) in &mut characters {
+                execute_character(
+                    &mut planner,
+                    &mut state,
+                    &mut *shared.backend,
+                    &settings,
+                    dt,
+                );
+            }
+            collision.shared = Some(shared);
+        }
+    }
+}
+
+/// Writes every engaged character's posture onto its skeleton, blended over the animated pose.
+pub(crate) fn write_joints(
+    mut characters: Query<(&mut ArmPlanner, &ReachBlend)>,
+    mut transforms: Query<(&mut Transform, Option<&ChildOf>)>,
+) {
+    for (mut planner, blend) in &mut characters {
+        let planner = &mut *planner;
+        let (Some(built), true) = (&planner.rig, planner.engaged) else {
+            continue;
+        };
+        let weight = blend.0.clamp(0.0, 1.0);
+        if weight <= 0.0 {
+            planner.last_written = [None; 4];
+            continue;
+        }
+        let pose = built.model.forward(&planner.posture);
+        let links = link_rotations(&pose);
+        let joints = built.rig.joints();
+        let positions = [pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip];
+        for k in 0..4 {
+            let entity = joints[k];
+            let parent_world = match transforms.get(entity) {
+                Ok((_, Some(parent))) => compose_world_with(parent.parent(), |e| {
+                    transforms
+                        .get(e)
+                        .ok()
+                        .map(|(t, p)| (*t, p.map(|p| p.parent())))
+                })
+                .ok(),
+                Ok((_, None)) => Some(GlobalTransform::IDENTITY),
+                Err(_) => None,
+            };
+            let Some(parent_world) = parent_world else {
+                continue;
+            };
+            let Ok((mut transform, _)) = transforms.get_mut(entity) else {
+                continue;
+            };
+            let (_, parent_rotation, _) = parent_world.to_scale_rotation_translation();
+            let mut target = *transform;
+            if k < 3 {
+                let world_rotation: DQuat = links[k] * built.offsets[k];
+                target.rotation =
+                    (parent_rotation.inverse() * world_rotation.as_quat()).normalize();
+            }
+            if k > 0 && !built.direct_child[k - 1] {
+                target.translation = parent_world
+                    .affine()
+                    .inverse()
+                    .transform_point3(positions[k].as_vec3());
+            }
+            // Blend against the animated pose; when nothing but this system wrote the joint
+            // since last frame, the animated pose is the rest pose.
+            let base = match planner.last_written[k] {
+                Some(last) if last == *transform => built.rest_locals[k],
+                _ => *transform,
+            };
+            let blended = if weight >= 1.0 {
+                target
+            } else {
+                Transform {
+                    translation: base.translation.lerp(target.translation, weight),
+                    rotation: base.rotation.slerp(target.rotation, weight),
+                    scale: target.scale,
+                }
+            };
+            *transform = blended;
+            planner.last_written[k] = Some(blended);
+        }
+    }
+}
