@@ -43,7 +43,7 @@ pub use messages::{ReachCompleted, ReachFailed, ReachStarted};
 pub use obstacles::{
     MeshObstacleError, Obstacle, ObstacleSource, ReachCollisionWorld, triangle_mesh_from_mesh,
 };
-pub use rig::{ArmRig, RigError, RigJoint};
+pub use rig::{ArmRig, RigError, RigJoint, spawn_plain_arm};
 pub use systems::ArmPlanner;
 
 use bevy::prelude::*;

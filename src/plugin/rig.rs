@@ -391,3 +391,93 @@ pub(crate) fn posture_from_positions(
     let q5 = local.x.atan2(-local.z);
     ArmPosture([q0, q1, q2, q3, 0.0, q5, q6])
 }
+
+/// Spawns an arm of plain entities (no meshes) for `model` in the posture `posture` under
+/// `character`, and returns the [`ArmRig`] naming them (insert it on the character).
+///
+/// Each bone gets the world rotation `link_frame(posture) · bone_offsets[k]` (shoulder,
+/// elbow, wrist), so any bone rest orientation can be produced; identity offsets give bones
+/// whose −z runs along their link. The rig's facing is taken from `model.frame` relative to
+/// the character. Handy for prototypes and tests; real characters name their skeleton's
+/// joints with [`ArmRig::new`].
+pub fn spawn_plain_arm(
+    world: &mut World,
+    character: Entity,
+    model: &ArmModel,
+    posture: &ArmPosture,
+    bone_offsets: [Quat; 3],
+) -> ArmRig {
+    let character_world = {
+        let mut state = world.query::<(&Transform, Option<&ChildOf>)>();
+        let query = state.query(world);
+        compose_world_with(character, |e| {
+            query.get(e).ok().map(|(t, p)| (*t, p.map(|p| p.parent())))
+        })
+        .unwrap_or(GlobalTransform::IDENTITY)
+    };
+    let pose = model.forward(posture);
+    let links = link_rotations(&pose);
+    let positions = [pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip];
+    let mut parent = character;
+    let mut parent_world = character_world;
+    let mut joints = [Entity::PLACEHOLDER; 4];
+    for k in 0..4 {
+        let rotation = if k < 3 {
+            (links[k].as_quat() * bone_offsets[k]).normalize()
+        } else {
+            (links[2].as_quat() * bone_offsets[2]).normalize()
+        };
+        let bone_world = GlobalTransform::from(
+            Transform::from_translation(positions[k].as_vec3()).with_rotation(rotation),
+        );
+        let local = Transform::from_matrix(
+            (parent_world.affine().inverse() * bone_world.affine()).into(),
+        );
+        joints[k] = world.spawn((local, ChildOf(parent))).id();
+        parent = joints[k];
+        parent_world = bone_world;
+    }
+    let (_, character_rotation, _) = character_world.to_scale_rotation_translation();
+    let in_character = character_rotation.inverse() * model.frame.as_quat();
+    ArmRig::new(model.side, joints[0], joints[1], joints[2], joints[3])
+        .with_facing(in_character * Vec3::X, in_character * Vec3::Z)
+        .with_link_radius(model.link_radius as f32)
+        .with_limits(model.limits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::FILE_TO_BEVY;
+    use crate::random::SplitMix64;
+
+    fn random_posture(model: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
+        ArmPosture(std::array::from_fn(|i| {
+            let l = model.limits[i];
+            l.lower + (l.upper - l.lower) * rng.next_f64()
+        }))
+    }
+
+    #[test]
+    fn posture_from_positions_reproduces_every_joint_position() {
+        let mut rng = SplitMix64::new(7);
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let model = ArmModel::human(side)
+                .with_shoulder(DVec3::new(0.3, 1.4, -0.2))
+                .with_frame(DQuat::from_rotation_y(0.7) * FILE_TO_BEVY);
+            for _ in 0..500 {
+                let q = random_posture(&model, &mut rng);
+                let pose = model.forward(&q);
+                let found = posture_from_positions(&model, pose.elbow, pose.wrist, pose.hand_tip);
+                let back = model.forward(&found);
+                for (a, b) in [
+                    (pose.elbow, back.elbow),
+                    (pose.wrist, back.wrist),
+                    (pose.hand_tip, back.hand_tip),
+                ] {
+                    assert!(a.distance(b) < 1e-9, "{side:?} {q:?} -> {found:?}: {a} vs {b}");
+                }
+            }
+        }
+    }
+}

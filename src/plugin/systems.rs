@@ -786,3 +786,105 @@ pub(crate) fn write_joints(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::{ArmSide, FILE_TO_BEVY};
+    use crate::plugin::{ReachPlannerPlugin, spawn_plain_arm};
+    use crate::random::SplitMix64;
+    use bevy::math::DVec3;
+
+    fn app() -> App {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, TransformPlugin, ReachPlannerPlugin::default()));
+        app
+    }
+
+    fn random_rotation(rng: &mut SplitMix64) -> Quat {
+        Quat::from_euler(
+            EulerRot::XYZ,
+            rng.range(-3.0, 3.0) as f32,
+            rng.range(-1.5, 1.5) as f32,
+            rng.range(-3.0, 3.0) as f32,
+        )
+    }
+
+    fn world_of(app: &App, e: Entity) -> GlobalTransform {
+        *app.world().get::<GlobalTransform>(e).unwrap()
+    }
+
+    /// Bones with arbitrary rest rotations under a turned character: writing the rest posture
+    /// reproduces the rest pose, and any posture puts the joints on the posture's forward
+    /// kinematics with every bone rigidly attached to its link.
+    #[test]
+    fn joints_follow_forward_kinematics_for_any_bone_rest_rotation() {
+        let mut rng = SplitMix64::new(11);
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let mut app = app();
+            let character_transform = Transform::from_xyz(1.0, 0.2, -2.0)
+                .with_rotation(Quat::from_rotation_y(0.9) * Quat::from_rotation_x(0.1));
+            let character = app.world_mut().spawn(character_transform).id();
+            let frame = character_transform.rotation.as_dquat() * FILE_TO_BEVY;
+            let model = ArmModel::human(side)
+                .with_shoulder(DVec3::new(1.1, 1.6, -2.1))
+                .with_frame(frame)
+                .with_lengths(0.31, 0.26, 0.18);
+            let rest = ArmPosture([0.3, 0.4, -0.2, 0.8, 0.1, 0.2, 0.1]);
+            let offsets = [
+                random_rotation(&mut rng),
+                random_rotation(&mut rng),
+                random_rotation(&mut rng),
+            ];
+            let rig = spawn_plain_arm(app.world_mut(), character, &model, &rest, offsets);
+            app.world_mut().entity_mut(character).insert(rig.clone());
+            app.update();
+            let joints = rig.joints();
+            let rest_worlds: Vec<GlobalTransform> = joints.iter().map(|&e| world_of(&app, e)).collect();
+            let planner = app.world().get::<ArmPlanner>(character).unwrap();
+            assert!(planner.rig_error().is_none(), "{:?}", planner.rig_error());
+            let built = planner.model().unwrap().clone();
+            assert!((built.upper_arm - 0.31).abs() < 1e-5 && (built.hand - 0.18).abs() < 1e-5);
+
+            // The rest posture, written back, changes nothing.
+            let found_rest = planner.rest_posture().unwrap();
+            {
+                let mut p = app.world_mut().get_mut::<ArmPlanner>(character).unwrap();
+                p.posture = found_rest;
+                p.engaged = true;
+            }
+            app.update();
+            for (k, &e) in joints.iter().enumerate() {
+                let w = world_of(&app, e);
+                assert!(w.translation().distance(rest_worlds[k].translation()) < 1e-4);
+                assert!(w.rotation().angle_between(rest_worlds[k].rotation()) < 1e-3);
+            }
+
+            // Two other postures: joints on the FK, bones rigid in their link frames.
+            let mut attachments: Vec<[Quat; 3]> = Vec::new();
+            for q in [
+                ArmPosture([1.2, 0.3, 0.5, 1.4, -0.6, 0.4, -0.2]),
+                ArmPosture([-0.4, 1.1, -0.9, 0.2, 0.9, -0.8, 0.5]),
+            ] {
+                app.world_mut().get_mut::<ArmPlanner>(character).unwrap().posture = q;
+                app.update();
+                let pose = built.forward(&q);
+                let expected = [pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip];
+                let links = link_rotations(&pose);
+                let mut attachment = [Quat::IDENTITY; 3];
+                for (k, &e) in joints.iter().enumerate() {
+                    let w = world_of(&app, e);
+                    let d = w.translation().as_dvec3().distance(expected[k]);
+                    assert!(d < 1e-4, "{side:?} joint {k} is {d} m off the FK");
+                    if k < 3 {
+                        attachment[k] = links[k].as_quat().inverse() * w.rotation();
+                    }
+                }
+                attachments.push(attachment);
+            }
+            for k in 0..3 {
+                assert!(attachments[0][k].angle_between(attachments[1][k]) < 1e-3);
+            }
+        }
+    }
+}
