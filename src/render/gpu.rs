@@ -23,11 +23,13 @@ use bevy::render::renderer::{RenderDevice, RenderQueue};
 
 use super::Registry;
 use super::backend::Channel;
-use super::views::{LinkCamera, LinkDepthMap, SceneMirror};
-use crate::collision::{ArmCapsules, ArmLink, CheckId, CollisionVerdict, DepthSettings};
+use super::views::{SceneMirror, posture_views};
+use crate::collision::{
+    ArmCapsules, ArmLink, CheckId, CollisionVerdict, DepthSettings, LinkDepthMap,
+};
 
 /// Most link views rendered per backend per frame; the rest wait for the next frame.
-pub const MAX_VIEWS_PER_FRAME: usize = 3 * 1024;
+pub const MAX_VIEWS_PER_FRAME: usize = 1024;
 
 /// The render world's handle on the main world's backends.
 #[derive(Resource, Clone)]
@@ -94,8 +96,16 @@ impl LinkMaps {
             self.data.clear();
         }
         self.keys.push(key);
-        self.data
-            .extend(LinkDepthMap::new(key.0 as f32 * 1e-4, radius, settings).depths);
+        self.data.extend_from_slice(
+            LinkDepthMap::new(
+                key.0 as f32 * 1e-4,
+                radius,
+                settings.resolution,
+                settings.fov,
+                settings.effective_setback(radius),
+            )
+            .depths(),
+        );
         self.buffer = None;
         ((self.keys.len() - 1) * pixels) as u32
     }
@@ -434,11 +444,11 @@ pub(crate) fn render_depth_views(
             let mut cameras = Vec::new();
             let mut take = 0;
             for (_, capsules) in &backend.pending {
-                let cams = LinkCamera::for_capsules(capsules, &settings);
-                if cameras.len() + cams.len() > max_views {
+                let views = posture_views(capsules, &settings);
+                if cameras.len() + views.len() > max_views {
                     break;
                 }
-                cameras.extend(cams.into_iter().map(|(l, c)| (take as u32, l as u8, c)));
+                cameras.extend(views.into_iter().map(|v| (take as u32, v)));
                 take += 1;
             }
             let postures: Vec<(CheckId, ArmCapsules)> = backend.pending.drain(..take).collect();
@@ -447,10 +457,11 @@ pub(crate) fn render_depth_views(
             let cols = cols.next_power_of_two().min(tile_limit as u32);
             let rows = (views as u32).div_ceil(cols).max(1).next_power_of_two();
             let mut bytes = Vec::with_capacity(views * VIEW_BYTES);
-            for (v, (k, _, cam)) in cameras.iter().enumerate() {
+            for (v, (k, view)) in cameras.iter().enumerate() {
                 let v = v as u32;
+                let cam = &view.camera;
                 let radius = postures[*k as usize].1.radius;
-                let offset = backend.link_maps.offset(cam.length, radius, &settings);
+                let offset = backend.link_maps.offset(view.length, radius, &settings);
                 mat4_bytes(&mut bytes, &cam.clip_from_world());
                 for u in [(v % cols) * res, (v / cols) * res, offset, 0] {
                     bytes.extend_from_slice(&u.to_le_bytes());
@@ -478,7 +489,7 @@ pub(crate) fn render_depth_views(
                 .geometry
                 .as_ref()
                 .map_or(0, |g| g.index_count as u64 / 3);
-            let view_links: Vec<(u32, u8)> = cameras.iter().map(|(k, l, _)| (*k, *l)).collect();
+            let view_links: Vec<(u32, u8)> = cameras.iter().map(|(k, v)| (*k, v.link)).collect();
             (postures, view_links, bytes, cols, rows, maps, triangles)
         };
         let views = view_links.len() as u32;

@@ -140,9 +140,9 @@ impl GpuCollision {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::{ArmCapsules, CheckId, CollisionVerdict, LinkSegment, ObstacleShape};
-    use bevy::math::{Quat, Vec3};
-    use views::{LocalTriangles, SceneMirror};
+    use crate::collision::{ArmCapsules, CheckId, CollisionVerdict, LinkSegment, box_mesh};
+    use bevy::math::{Mat4, Vec3};
+    use views::SceneMirror;
 
     /// The smallest end-to-end path: postures submitted in the main world, rendered and
     /// compared in the render world, verdicts back some frames later. The obstacle geometry is
@@ -162,12 +162,11 @@ mod tests {
             .gpu_backend(CollisionScene::new(), settings)
             .expect("available");
         let mut mirror = SceneMirror::default();
+        let cube = box_mesh(Vec3::splat(0.05));
         mirror.push(
-            &LocalTriangles::of_shape(&ObstacleShape::Box {
-                half_extents: Vec3::new(0.05, 0.05, 0.05),
-            }),
-            Vec3::new(0.0, 0.0, -0.5),
-            Quat::IDENTITY,
+            cube.vertices(),
+            cube.triangles(),
+            Mat4::from_translation(Vec3::new(0.0, 0.0, -0.5)),
         );
         backend.channel_for_tests().lock().geometry = Some(mirror);
         backend.mark_scene_sent_for_tests();
@@ -209,6 +208,6 @@ mod tests {
         );
         let stats = backend.stats();
         assert_eq!(stats.checks, 3);
-        assert_eq!(stats.links, 9);
+        assert_eq!(stats.links, 9 * settings.views_per_link() as u64);
     }
 }

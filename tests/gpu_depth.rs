@@ -1,0 +1,212 @@
+//! The GPU depth backend against the CPU depth backend and the exact one, on the shared scenes,
+//! rendered for real (lavapipe on CI). One headless rendering app per test.
+
+use bevy::math::{Quat, Vec3};
+use bevy::prelude::*;
+use bevy::render::RenderPlugin;
+use bevy::render::settings::{RenderCreation, WgpuSettings};
+use bevy_reach::collision::accuracy::{AccuracyReport, exact_samples};
+use bevy_reach::collision::{
+    ArmCapsules, CheckId, CollisionBackend, CollisionScene, CollisionVerdict, DepthBackend,
+    DepthSettings, LinkSegment, Obstacle, ObstacleKind, ObstacleShape,
+};
+use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
+use bevy_reach::render::{GpuCollision, GpuCollisionPlugin};
+use bevy_reach::scene::{SceneFile, SceneFrame};
+
+fn gpu_app() -> App {
+    let mut app = App::new();
+    app.add_plugins((headless_render_plugins(), GpuCollisionPlugin));
+    finish_plugins(&mut app);
+    assert!(
+        app.world().resource::<GpuCollision>().is_available(),
+        "no GPU adapter: install mesa-vulkan-drivers for lavapipe"
+    );
+    app
+}
+
+/// Submits every posture at once and runs frames until all verdicts are back.
+fn run_batch(
+    app: &mut App,
+    backend: &mut dyn CollisionBackend,
+    postures: &[ArmCapsules],
+) -> (Vec<CollisionVerdict>, u32) {
+    let ids: Vec<CheckId> = postures.iter().map(|c| backend.submit(c)).collect();
+    let mut got: Vec<(CheckId, CollisionVerdict)> = Vec::new();
+    let mut frames = 0;
+    while backend.in_flight() > 0 {
+        assert!(frames < 200, "verdicts stopped arriving");
+        app.update();
+        backend.collect(&mut got);
+        frames += 1;
+    }
+    got.sort_by_key(|(id, _)| *id);
+    assert_eq!(got.len(), ids.len());
+    assert!(got.iter().zip(&ids).all(|((a, _), b)| a == b));
+    (got.into_iter().map(|(_, v)| v).collect(), frames)
+}
+
+fn scene_path(name: &str) -> String {
+    format!(
+        "{}/../shared/scenes/{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+#[test]
+fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_shared_scene() {
+    let mut app = gpu_app();
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    for (name, settings) in [
+        ("cube", DepthSettings::default()),
+        ("desk", DepthSettings::default()),
+        ("desk", DepthSettings::paper()),
+    ] {
+        let file = SceneFile::load(scene_path(name)).expect("shared scene");
+        let arm = file.arm_model(SceneFrame::File);
+        let scene = file.collision_scene(SceneFrame::File);
+        let truth = exact_samples(&arm, &scene, 1000, 0x6B0_u64 + name.len() as u64);
+        let postures: Vec<ArmCapsules> = truth.iter().map(|(c, _)| *c).collect();
+
+        let mut cpu = DepthBackend::new(scene.clone(), settings);
+        let cpu_verdicts: Vec<CollisionVerdict> = postures.iter().map(|c| cpu.check(c)).collect();
+        let mut backend = gpu.gpu_backend(scene.clone(), settings).expect("GPU");
+        assert!(!backend.is_synchronous());
+        let (gpu_verdicts, frames) = run_batch(&mut app, &mut backend, &postures);
+
+        let mut cpu_report = AccuracyReport::default();
+        let mut gpu_report = AccuracyReport::default();
+        let mut agree = 0;
+        let mut only_gpu = 0;
+        let mut only_cpu = 0;
+        for (((_, clearance), c), g) in truth.iter().zip(&cpu_verdicts).zip(&gpu_verdicts) {
+            cpu_report.record(*clearance, c.colliding);
+            gpu_report.record(*clearance, g.colliding);
+            match (c.colliding, g.colliding) {
+                (a, b) if a == b => agree += 1,
+                (false, true) => only_gpu += 1,
+                _ => only_cpu += 1,
+            }
+        }
+        let stats = backend.stats();
+        println!(
+            "{name} {settings:?}: agreement {agree}/1000 (GPU only {only_gpu}, CPU only \
+             {only_cpu}) in {frames} frames; colliding exact {} cpu {} gpu {}; false negatives \
+             cpu {} gpu {} (worst {:.4} / {:.4} m); false positives cpu {} gpu {}; views {} \
+             triangles drawn {}",
+            cpu_report.exact_colliding,
+            cpu_report.depth_colliding,
+            gpu_report.depth_colliding,
+            cpu_report.false_negatives,
+            gpu_report.false_negatives,
+            cpu_report.worst_false_negative_depth,
+            gpu_report.worst_false_negative_depth,
+            cpu_report.false_positives,
+            gpu_report.false_positives,
+            stats.links,
+            stats.triangles_drawn,
+        );
+        assert!(agree >= 995, "{name}: only {agree}/1000 verdicts agree");
+        assert!(
+            gpu_report.false_negatives <= cpu_report.false_negatives,
+            "{name}: GPU misses more penetrations than the CPU depth backend"
+        );
+        assert_eq!(stats.checks, 1000);
+        assert!(
+            cpu_report.exact_colliding > 50,
+            "{name}: the sample must hit obstacles"
+        );
+    }
+}
+
+fn ball(at: Vec3) -> Obstacle {
+    Obstacle {
+        name: "ball".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Sphere { radius: 0.06 },
+        translation: at,
+        rotation: Quat::IDENTITY,
+    }
+}
+
+#[test]
+fn moving_adding_and_removing_obstacles_reach_the_gpu_between_batches() {
+    let mut app = gpu_app();
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    let mut scene = CollisionScene::new();
+    let id = scene.insert(ball(Vec3::new(0.0, 0.0, -0.15)));
+    let mut backend = gpu
+        .gpu_backend(scene, DepthSettings::default())
+        .expect("GPU");
+    let arm = ArmCapsules {
+        links: [
+            LinkSegment {
+                start: Vec3::ZERO,
+                end: Vec3::new(0.0, 0.0, -0.3),
+            },
+            LinkSegment {
+                start: Vec3::new(0.0, 0.0, -0.3),
+                end: Vec3::new(0.0, 0.0, -0.55),
+            },
+            LinkSegment {
+                start: Vec3::new(0.0, 0.0, -0.55),
+                end: Vec3::new(0.0, 0.0, -0.7),
+            },
+        ],
+        radius: 0.04,
+    };
+    let check = |app: &mut App, b: &mut dyn CollisionBackend| run_batch(app, b, &[arm]).0[0];
+    let v = check(&mut app, &mut backend);
+    assert!(v.colliding);
+    assert_eq!(v.link, Some(bevy_reach::collision::ArmLink::UpperArm));
+    // A move (transform-only update) takes the ball away from the arm...
+    assert!(
+        backend
+            .scene_mut()
+            .set_pose(id, Vec3::new(0.5, 0.0, -0.15), Quat::IDENTITY)
+    );
+    assert!(!check(&mut app, &mut backend).colliding);
+    // ...onto the hand.
+    backend
+        .scene_mut()
+        .set_pose(id, Vec3::new(0.0, 0.07, -0.68), Quat::IDENTITY);
+    let v = check(&mut app, &mut backend);
+    assert_eq!(v.link, Some(bevy_reach::collision::ArmLink::Hand));
+    // Removing it (geometry rebuild) frees the arm; adding one on the forearm collides.
+    backend.scene_mut().remove(id);
+    assert!(!check(&mut app, &mut backend).colliding);
+    backend
+        .scene_mut()
+        .insert(ball(Vec3::new(0.03, 0.0, -0.45)));
+    let v = check(&mut app, &mut backend);
+    assert_eq!(v.link, Some(bevy_reach::collision::ArmLink::Forearm));
+}
+
+#[test]
+fn without_a_render_device_the_cpu_depth_backend_stands_in() {
+    let mut app = App::new();
+    app.add_plugins((
+        headless_render_plugins().set(RenderPlugin {
+            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
+                backends: None,
+                ..default()
+            })),
+            ..default()
+        }),
+        GpuCollisionPlugin,
+    ));
+    finish_plugins(&mut app);
+    app.update();
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    assert!(!gpu.is_available());
+    assert!(
+        gpu.gpu_backend(CollisionScene::new(), DepthSettings::default())
+            .is_none()
+    );
+    let mut backend = gpu.depth_backend(CollisionScene::new(), DepthSettings::default());
+    assert_eq!(backend.name(), "depth");
+    assert!(backend.is_synchronous());
+    let again = gpu.depth_backend(CollisionScene::new(), DepthSettings::default());
+    assert_eq!(again.name(), "depth");
+    let _ = backend.scene_mut();
+}
