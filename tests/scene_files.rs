@@ -68,7 +68,9 @@ fn shared_scenes_load_with_their_arm_obstacles_start_and_goal() {
 fn forward_kinematics_reproduces_the_derived_positions_of_both_shared_scenes() {
     for path in [CUBE, DESK] {
         let scene = SceneFile::load(path).unwrap();
-        let derived = scene.derived.expect("shared scenes carry derived positions");
+        let derived = scene
+            .derived
+            .expect("shared scenes carry derived positions");
         let pose = scene.arm.forward(&scene.start);
         for (name, got, want) in [
             ("elbow", pose.elbow, derived.elbow),
@@ -102,7 +104,11 @@ fn bevy_frame_arm_and_obstacles_are_the_file_frame_ones_rotated() {
     }
     // "z up" in the file is +y in Bevy: the hanging arm points along −y.
     let hanging = bevy_arm.forward(&ArmPosture::ZERO);
-    assert!((hanging.wrist - hanging.shoulder).normalize().abs_diff_eq(DVec3::NEG_Y, 1e-12));
+    assert!(
+        (hanging.wrist - hanging.shoulder)
+            .normalize()
+            .abs_diff_eq(DVec3::NEG_Y, 1e-12)
+    );
     let obstacle = SceneFile::obstacle_to(SceneFrame::Bevy, &scene.obstacles[1]);
     let expected = (FILE_TO_BEVY * DVec3::new(0.42, -0.2, 1.22)).as_vec3();
     assert!(obstacle.translation.abs_diff_eq(expected, 1e-6));
@@ -191,7 +197,10 @@ fn left_arm_file_gives_the_mirrored_model() {
         scene.arm.forward(&right.start),
         right.arm.forward(&right.start),
     );
-    assert!(l.wrist.abs_diff_eq(DVec3::new(r.wrist.x, -r.wrist.y, r.wrist.z), 1e-12));
+    assert!(
+        l.wrist
+            .abs_diff_eq(DVec3::new(r.wrist.x, -r.wrist.y, r.wrist.z), 1e-12)
+    );
     // And it writes and reads back as a left arm.
     let back = SceneFile::parse(&scene.to_json()).unwrap();
     assert_eq!(back.arm, scene.arm);
@@ -333,10 +342,16 @@ fn malformed_files_name_the_field_and_the_value() {
         let e = parse_edited(edit);
         let (f, problem) = field_error(&e);
         assert_eq!(f, field, "{what}: {e}");
-        assert!(problem.contains(needle), "{what}: `{problem}` lacks `{needle}`");
+        assert!(
+            problem.contains(needle),
+            "{what}: `{problem}` lacks `{needle}`"
+        );
         // The displayed message carries both.
         let shown = e.to_string();
-        assert!(shown.contains(field) && shown.contains(needle), "{what}: {shown}");
+        assert!(
+            shown.contains(field) && shown.contains(needle),
+            "{what}: {shown}"
+        );
     }
 }
 

@@ -430,9 +430,8 @@ pub fn spawn_plain_arm(
         let bone_world = GlobalTransform::from(
             Transform::from_translation(positions[k].as_vec3()).with_rotation(rotation),
         );
-        let local = Transform::from_matrix(
-            (parent_world.affine().inverse() * bone_world.affine()).into(),
-        );
+        let local =
+            Transform::from_matrix((parent_world.affine().inverse() * bone_world.affine()).into());
         joints[k] = world.spawn((local, ChildOf(parent))).id();
         parent = joints[k];
         parent_world = bone_world;
@@ -475,7 +474,10 @@ mod tests {
                     (pose.wrist, back.wrist),
                     (pose.hand_tip, back.hand_tip),
                 ] {
-                    assert!(a.distance(b) < 1e-9, "{side:?} {q:?} -> {found:?}: {a} vs {b}");
+                    assert!(
+                        a.distance(b) < 1e-9,
+                        "{side:?} {q:?} -> {found:?}: {a} vs {b}"
+                    );
                 }
             }
         }

@@ -725,11 +725,13 @@ pub(crate) fn write_joints(
         let (Some(built), true) = (&planner.rig, planner.engaged) else {
             continue;
         };
-        let weight = blend.0.clamp(0.0, 1.0);
-        if weight <= 0.0 {
-            planner.last_written = [None; 4];
-            continue;
-        }
+        // Weight 0 writes the animated pose back unchanged (or the rest pose when nothing
+        // animates the joint), so fading IK out never leaves the arm stuck where IK put it.
+        let weight = if blend.0.is_finite() {
+            blend.0.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         let pose = built.model.forward(&planner.posture);
         let links = link_rotations(&pose);
         let joints = built.rig.joints();
@@ -797,7 +799,11 @@ mod tests {
 
     fn app() -> App {
         let mut app = App::new();
-        app.add_plugins((MinimalPlugins, TransformPlugin, ReachPlannerPlugin::default()));
+        app.add_plugins((
+            MinimalPlugins,
+            TransformPlugin,
+            ReachPlannerPlugin::default(),
+        ));
         app
     }
 
@@ -840,7 +846,8 @@ mod tests {
             app.world_mut().entity_mut(character).insert(rig.clone());
             app.update();
             let joints = rig.joints();
-            let rest_worlds: Vec<GlobalTransform> = joints.iter().map(|&e| world_of(&app, e)).collect();
+            let rest_worlds: Vec<GlobalTransform> =
+                joints.iter().map(|&e| world_of(&app, e)).collect();
             let planner = app.world().get::<ArmPlanner>(character).unwrap();
             assert!(planner.rig_error().is_none(), "{:?}", planner.rig_error());
             let built = planner.model().unwrap().clone();
@@ -866,7 +873,10 @@ mod tests {
                 ArmPosture([1.2, 0.3, 0.5, 1.4, -0.6, 0.4, -0.2]),
                 ArmPosture([-0.4, 1.1, -0.9, 0.2, 0.9, -0.8, 0.5]),
             ] {
-                app.world_mut().get_mut::<ArmPlanner>(character).unwrap().posture = q;
+                app.world_mut()
+                    .get_mut::<ArmPlanner>(character)
+                    .unwrap()
+                    .posture = q;
                 app.update();
                 let pose = built.forward(&q);
                 let expected = [pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip];

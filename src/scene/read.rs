@@ -125,7 +125,10 @@ impl<'a> Field<'a> {
     fn non_negative(&self) -> Result<f64, SceneError> {
         let v = self.number()?;
         if v < 0.0 {
-            return Err(self.error(format!("expected a non-negative size, got {}", show(self.value))));
+            return Err(self.error(format!(
+                "expected a non-negative size, got {}",
+                show(self.value)
+            )));
         }
         Ok(v)
     }
@@ -133,7 +136,10 @@ impl<'a> Field<'a> {
     fn positive(&self) -> Result<f64, SceneError> {
         let v = self.number()?;
         if v <= 0.0 {
-            return Err(self.error(format!("expected a positive length, got {}", show(self.value))));
+            return Err(self.error(format!(
+                "expected a positive length, got {}",
+                show(self.value)
+            )));
         }
         Ok(v)
     }
@@ -210,10 +216,9 @@ pub(super) fn scene(value: &Value) -> Result<SceneFile, SceneError> {
             if let Some(unit) = units.opt_key(key)?
                 && unit.str()? != expected
             {
-                return Err(unit.error(format!(
-                    "expected \"{expected}\", got {}",
-                    show(unit.value)
-                )));
+                return Err(
+                    unit.error(format!("expected \"{expected}\", got {}", show(unit.value)))
+                );
             }
         }
     }

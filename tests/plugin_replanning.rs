@@ -1,0 +1,199 @@
+//! Changes mid-reach: the goal moves, an obstacle moves into the path, the goal is removed.
+
+mod plugin_support;
+
+use bevy::prelude::*;
+use bevy_reach::arm::ArmPosture;
+use bevy_reach::collision::ArmCapsules;
+use bevy_reach::planner::Plan;
+use bevy_reach::prelude::*;
+use plugin_support::*;
+
+/// Runs until the character is moving along a path and has covered a few frames of it.
+fn run_until_moving(app: &mut App, c: &SceneCharacter, frames_moving: usize) {
+    let mut moving = 0;
+    run_checked(app, &[(c.character, c.rig.clone())], 600, |app| {
+        if state(app, c.character).is_moving() {
+            moving += 1;
+        }
+        moving >= frames_moving
+    });
+    assert!(state(app, c.character).is_moving(), "never started moving");
+}
+
+#[test]
+fn goal_moved_mid_reach_replans_from_the_current_posture_and_reaches_the_new_goal() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin());
+    listen(&mut app);
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 5);
+
+    // The new goal: above the cube, in front of the chest.
+    let new_goal = c.goal + Vec3::new(0.1, 0.18, 0.0);
+    let before = posture_of(&app, c.character);
+    app.world_mut()
+        .get_mut::<ReachGoal>(c.character)
+        .unwrap()
+        .target = GoalTarget::Point(new_goal);
+    app.update();
+    let s = state(&app, c.character);
+    // Replanned at once from where the arm was (no jump back to the start).
+    assert!(s.posture().max_abs_diff(&before) < 0.1);
+    assert_eq!(s.target(), Some(new_goal));
+
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(wrist(&app, &c.rig).distance(new_goal) <= 0.0101);
+    let heard = app.world().resource::<Heard>();
+    assert_eq!(heard.started.len(), 1, "a retarget is not a new reach");
+    assert_eq!(heard.completed.len(), 1);
+}
+
+#[test]
+fn obstacle_moved_into_the_path_is_avoided() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    let radius = 0.05;
+    let intruder = app
+        .world_mut()
+        .spawn((Obstacle::sphere(radius), Transform::from_xyz(5.0, 5.0, 5.0)))
+        .id();
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 3);
+
+    // Put the sphere on the remaining wrist path, away from the arm now and at the end.
+    let s = state(&app, c.character);
+    let model = c.model.clone();
+    let now = ArmCapsules::from_pose(&model.forward(&s.posture()), 0.0);
+    let end = ArmCapsules::from_pose(&model.forward(s.path().last().unwrap()), 0.0);
+    let far_from = |caps: &ArmCapsules, p: Vec3| {
+        caps.links.iter().all(|l| {
+            let ab = l.end - l.start;
+            let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+            (l.start + ab * t).distance(p) > radius + 0.045 + 0.06
+        })
+    };
+    let remaining: Vec<ArmPosture> = std::iter::once(s.posture())
+        .chain(s.path()[s.waypoint()..].iter().copied())
+        .collect();
+    let samples = Plan {
+        waypoints: remaining,
+    }
+    .sample(0.02);
+    let spot = samples
+        .iter()
+        .map(|q| {
+            model
+                .forward(q)
+                .elbow
+                .lerp(model.forward(q).wrist, 0.5)
+                .as_vec3()
+        })
+        .find(|p| far_from(&now, *p) && far_from(&end, *p))
+        .expect("a point on the remaining path away from the arm");
+    app.world_mut()
+        .get_mut::<Transform>(intruder)
+        .unwrap()
+        .translation = spot;
+    let old_path = s.path().to_vec();
+
+    let mut replanned = false;
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        if s.is_planning() || (s.is_moving() && s.path() != old_path.as_slice()) {
+            replanned = true;
+        }
+        s.is_reached() || s.is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(replanned, "the blocked path was not replaced");
+    assert!(worst >= 0.0);
+    // The old path would have hit the sphere: the test moved it into the way.
+    let oracle = oracle(&mut app);
+    let old_worst = Plan {
+        waypoints: old_path,
+    }
+    .sample(0.02)
+    .iter()
+    .map(|q| {
+        oracle.clearance(&ArmCapsules::from_pose(
+            &model.forward(q),
+            model.link_radius,
+        ))
+    })
+    .fold(f32::INFINITY, f32::min);
+    assert!(
+        old_worst < 0.0,
+        "the sphere did not block the old path ({old_worst})"
+    );
+}
+
+#[test]
+fn removed_goal_returns_the_arm_to_rest_and_hands_it_back() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin().with_goal_removed(GoalRemoved::ReturnToRest));
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.update();
+    let rest = joint_positions(&app, &c.rig);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
+        state(app, c.character).is_reached()
+    });
+    assert!(state(&app, c.character).is_reached());
+    app.world_mut()
+        .entity_mut(c.character)
+        .remove::<ReachGoal>();
+    let (frames, _) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        *s.phase() == ReachPhase::Idle && !s.is_returning()
+    });
+    let back = joint_positions(&app, &c.rig);
+    for k in 0..4 {
+        assert!(
+            back[k].distance(rest[k]) < 1e-3,
+            "after {frames} frames joint {k} is {} m from rest",
+            back[k].distance(rest[k])
+        );
+    }
+    assert!(
+        !app.world()
+            .get::<ArmPlanner>(c.character)
+            .unwrap()
+            .is_engaged()
+    );
+}
+
+#[test]
+fn removed_goal_with_stay_holds_the_posture() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin().with_goal_removed(GoalRemoved::Stay));
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 10);
+    app.world_mut()
+        .entity_mut(c.character)
+        .remove::<ReachGoal>();
+    app.update();
+    let held = joint_positions(&app, &c.rig);
+    assert_eq!(*state(&app, c.character).phase(), ReachPhase::Idle);
+    for _ in 0..30 {
+        app.update();
+    }
+    assert_eq!(joint_positions(&app, &c.rig), held);
+}
