@@ -17,8 +17,11 @@ use std::sync::Arc;
 use bevy::math::{DVec3, Quat, Vec3};
 
 use super::{SceneFile, SceneGoal};
-use crate::arm::{ArmModel, ArmPosture, ArmSide};
-use crate::collision::{Obstacle, ObstacleKind, ObstacleShape, TriangleMesh};
+use crate::arm::{ArmModel, ArmPosture, ArmSide, IkGoal, ReachIk};
+use crate::collision::{
+    ArmCapsules, CollisionScene, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+    TriangleMesh,
+};
 
 /// The arm's shoulder, as in `desk.json`.
 pub const SHOULDER: DVec3 = DVec3::new(0.0, -0.2, 1.05);
@@ -284,7 +287,7 @@ fn monitor() -> Vec<Obstacle> {
         Vec3::new(cx - 0.004, cy, cz),
         Vec3::new(0.006, w - t - 0.0005, h - t - 0.0005),
         Quat::IDENTITY,
-        [2, 64, 40],
+        [2, 40, 24],
     );
     // Back housing: a tapered shell behind the panel, a squashed solid of revolution about
     // the x axis (built about z, then rotated).
@@ -326,7 +329,7 @@ fn monitor() -> Vec<Obstacle> {
     base.revolve(
         Vec3::new(cx + 0.04, cy, DESK_SURFACE),
         &base_profile,
-        96,
+        64,
         (0.8, 1.2),
     );
     vec![
@@ -400,11 +403,11 @@ fn thermos() -> Vec<Obstacle> {
     let base = Vec3::new(0.5, -0.38, DESK_SURFACE);
     let mut body = MeshBuilder::default();
     let mut profile = vec![(0.0, 0.0), (0.036, 0.0), (0.039, 0.002)];
-    for i in 0..=40 {
+    for i in 0..=24 {
         // Slight waist and ribbing along the body.
-        let h = 0.005 + 0.18 * i as f32 / 40.0;
-        let rib = if i % 8 == 4 { 0.0008 } else { 0.0 };
-        profile.push((0.04 - 0.002 * (PI * i as f32 / 40.0).sin() + rib, h));
+        let h = 0.005 + 0.18 * i as f32 / 24.0;
+        let rib = if i % 6 == 3 { 0.0008 } else { 0.0 };
+        profile.push((0.04 - 0.002 * (PI * i as f32 / 24.0).sin() + rib, h));
     }
     for i in 1..=8 {
         // Shoulder narrowing to the neck.
@@ -413,7 +416,7 @@ fn thermos() -> Vec<Obstacle> {
     }
     profile.push((0.03, 0.215));
     profile.push((0.0, 0.215));
-    body.revolve(base, &profile, 128, (1.0, 1.0));
+    body.revolve(base, &profile, 96, (1.0, 1.0));
     let mut lid = MeshBuilder::default();
     let mut lid_profile = vec![(0.0, 0.215), (0.033, 0.215)];
     for i in 0..=12 {
@@ -426,7 +429,7 @@ fn thermos() -> Vec<Obstacle> {
         lid_profile.push((0.024 + 0.01 * a.cos(), 0.244 + 0.006 * a.sin()));
     }
     lid_profile.push((0.0, 0.25));
-    lid.revolve(base, &lid_profile, 128, (1.0, 1.0));
+    lid.revolve(base, &lid_profile, 96, (1.0, 1.0));
     vec![body.obstacle("thermos", env), lid.obstacle("thermos_lid", env)]
 }
 
@@ -449,7 +452,7 @@ fn teacup() -> Vec<Obstacle> {
             (0.04, 0.006),
             (0.0, 0.006),
         ],
-        128,
+        96,
         (1.0, 1.0),
     );
     let mut cup = MeshBuilder::default();
@@ -465,7 +468,7 @@ fn teacup() -> Vec<Obstacle> {
         profile.push((0.027 + 0.015 * s.powf(0.7) - 0.001, 0.018 + 0.07 * s));
     }
     profile.push((0.0, 0.018));
-    cup.revolve(base, &profile, 128, (1.0, 1.0));
+    cup.revolve(base, &profile, 96, (1.0, 1.0));
     let mut handle = MeshBuilder::default();
     handle.torus(
         base + Vec3::new(0.0, -0.052, 0.052),
@@ -516,8 +519,46 @@ pub fn desk30k() -> SceneFile {
     )
 }
 
+/// Where the committed scene files live, relative to the crate root.
+pub const TASK_A_PATH: &str = "assets/scenes/desk30k.json";
+
+/// The committed Task B file, relative to the crate root.
+pub const TASK_B_PATH: &str = "assets/scenes/desk30k_task_b.json";
+
+/// Task B's start: the arm with its wrist at the thermos goal, as an IK solve there gives it,
+/// choosing among the swivel angles (every 0.05 rad of the feasible ones) and a few wrist
+/// flexions the posture with the largest exact clearance. Rounded to 1e-6 rad like the shared
+/// scenes. `None` if no such posture is collision-free.
+pub fn task_b_start() -> Option<ArmPosture> {
+    let arm = arm();
+    let scene = CollisionScene::from_obstacles(obstacles());
+    let exact = ExactBackend::new(scene);
+    let mut best: Option<(f32, ArmPosture)> = None;
+    for flexion in [0.0, -0.4, 0.4, -0.8, 0.8] {
+        let Ok(ik) = ReachIk::new(&arm, &IkGoal::Position(THERMOS_GOAL)) else {
+            return None;
+        };
+        let ik = ik.with_hand_angles([0.0, flexion, 0.0]);
+        for phi in ik.alternatives(ik.natural_swivel(), 0.05, 128) {
+            let Some(q) = ik.feasible_posture(phi) else {
+                continue;
+            };
+            let q = ArmPosture(q.0.map(|a| (a * 1e6).round() / 1e6));
+            if !arm.within_limits(&q, 0.0) {
+                continue;
+            }
+            let caps = ArmCapsules::from_pose(&arm.forward(&q), arm.link_radius);
+            let c = exact.clearance(&caps);
+            if c > 0.0 && best.is_none_or(|(b, _)| c > b) {
+                best = Some((c, q));
+            }
+        }
+    }
+    best.map(|(_, q)| q)
+}
+
 /// Task B of the Figure 4 scene: from the thermos goal (`start`, a collision-free posture
-/// with the wrist there) to the teacup's handle.
+/// with the wrist there, e.g. [`task_b_start`]) to the teacup's handle.
 pub fn desk30k_task_b(start: ArmPosture) -> SceneFile {
     scene_file(
         "desk30k_task_b",
@@ -531,7 +572,6 @@ pub fn desk30k_task_b(start: ArmPosture) -> SceneFile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::CollisionScene;
 
     #[test]
     fn scene_has_thirty_thousand_triangles_and_is_deterministic() {
