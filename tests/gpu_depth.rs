@@ -16,7 +16,7 @@ use bevy_reach::scene::{SceneFile, SceneFrame};
 
 fn gpu_app() -> App {
     let mut app = App::new();
-    app.add_plugins((headless_render_plugins(), GpuCollisionPlugin));
+    app.add_plugins((headless_render_plugins(), GpuCollisionPlugin::default()));
     finish_plugins(&mut app);
     assert!(
         app.world().resource::<GpuCollision>().is_available(),
@@ -184,6 +184,12 @@ fn moving_adding_and_removing_obstacles_reach_the_gpu_between_batches() {
 
 #[test]
 fn without_a_render_device_the_cpu_depth_backend_stands_in() {
+    let plugin = GpuCollisionPlugin::default();
+    // Made before the app is finished (as the planner plugin makes its shared backend): it
+    // cannot know yet and decides at its first check.
+    let mut early = plugin
+        .collision
+        .depth_backend(CollisionScene::new(), DepthSettings::default());
     let mut app = App::new();
     app.add_plugins((
         headless_render_plugins().set(RenderPlugin {
@@ -193,10 +199,34 @@ fn without_a_render_device_the_cpu_depth_backend_stands_in() {
             })),
             ..default()
         }),
-        GpuCollisionPlugin,
+        plugin,
     ));
     finish_plugins(&mut app);
     app.update();
+    early.scene_mut().insert(ball(Vec3::ZERO));
+    let capsules = ArmCapsules {
+        links: [
+            LinkSegment {
+                start: Vec3::new(0.0, 0.3, 0.0),
+                end: Vec3::ZERO,
+            },
+            LinkSegment {
+                start: Vec3::ZERO,
+                end: Vec3::new(0.0, -0.25, 0.0),
+            },
+            LinkSegment {
+                start: Vec3::new(0.0, -0.25, 0.0),
+                end: Vec3::new(0.0, -0.4, 0.0),
+            },
+        ],
+        radius: 0.04,
+    };
+    let id = early.submit(&capsules);
+    let mut got = Vec::new();
+    early.collect(&mut got);
+    assert_eq!(got.len(), 1, "the CPU fallback answers without frames");
+    assert_eq!(got[0].0, id);
+    assert!(got[0].1.colliding);
     let gpu = app.world().resource::<GpuCollision>().clone();
     assert!(!gpu.is_available());
     assert!(

@@ -10,7 +10,7 @@ use super::Registry;
 use super::views::SceneMirror;
 use crate::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    DepthSettings, ObstacleId, ObstacleShape,
+    DepthBackend, DepthSettings, ObstacleId, ObstacleShape,
 };
 
 /// What travels between a [`GpuDepthBackend`] and the render world, behind one lock that each
@@ -69,6 +69,10 @@ impl ShapeKey {
 /// [`CollisionBackend::collect`] one or more frames later. Create it with
 /// [`super::GpuCollision::gpu_backend`] (or `depth_backend`, which falls back to the CPU).
 pub struct GpuDepthBackend {
+    registry: Arc<Registry>,
+    /// Set when it turned out that no GPU serves this backend: the CPU backend checks instead
+    /// (and owns the scene).
+    cpu: Option<DepthBackend>,
     scene: CollisionScene,
     settings: DepthSettings,
     channel: Arc<Channel>,
@@ -80,7 +84,11 @@ pub struct GpuDepthBackend {
 }
 
 impl GpuDepthBackend {
-    pub(crate) fn new(registry: &Registry, scene: CollisionScene, settings: DepthSettings) -> Self {
+    pub(crate) fn new(
+        registry: &Arc<Registry>,
+        scene: CollisionScene,
+        settings: DepthSettings,
+    ) -> Self {
         let channel = Arc::new(Channel {
             id: registry.next_backend.fetch_add(1, Ordering::Relaxed),
             settings,
@@ -92,6 +100,8 @@ impl GpuDepthBackend {
             channels.push(Arc::downgrade(&channel));
         }
         Self {
+            registry: registry.clone(),
+            cpu: None,
             scene,
             settings,
             channel,
@@ -111,6 +121,19 @@ impl GpuDepthBackend {
     #[cfg(test)]
     pub(crate) fn mark_scene_sent_for_tests(&mut self) {
         self.sent_epoch = Some(self.scene.epoch());
+    }
+
+    /// Whether the checks run on the CPU because the app has no GPU.
+    pub fn is_cpu_fallback(&self) -> bool {
+        self.cpu.is_some()
+    }
+
+    /// Switches to the CPU backend if no GPU will serve this one.
+    fn fall_back_if_unavailable(&mut self) {
+        if self.cpu.is_none() && self.registry.known_unavailable() {
+            let scene = std::mem::take(&mut self.scene);
+            self.cpu = Some(DepthBackend::new(scene, self.settings));
+        }
     }
 
     /// The settings in use (the same meaning as the CPU depth backend's).
@@ -147,8 +170,16 @@ impl CollisionBackend for GpuDepthBackend {
     }
 
     fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        self.fall_back_if_unavailable();
         let id = CheckId(self.next_id);
         self.next_id += 1;
+        if let Some(cpu) = &mut self.cpu {
+            // Keep this backend's ids: answer at once through `collect`.
+            let verdict = cpu.check(capsules);
+            self.channel.lock().verdicts.push((id, verdict));
+            self.outstanding += 1;
+            return id;
+        }
         let channel = self.channel.clone();
         let mut queue = channel.lock();
         self.sync_scene(&mut queue);
@@ -158,6 +189,9 @@ impl CollisionBackend for GpuDepthBackend {
     }
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        if let Some(cpu) = &mut self.cpu {
+            self.stats = cpu.stats();
+        }
         let mut queue = self.channel.lock();
         self.outstanding -= queue.verdicts.len().min(self.outstanding);
         verdicts.append(&mut queue.verdicts);
@@ -174,13 +208,20 @@ impl CollisionBackend for GpuDepthBackend {
     }
 
     fn scene(&self) -> &CollisionScene {
-        &self.scene
+        match &self.cpu {
+            Some(cpu) => cpu.scene(),
+            None => &self.scene,
+        }
     }
 
     fn scene_mut(&mut self) -> &mut CollisionScene {
-        &mut self.scene
+        match &mut self.cpu {
+            Some(cpu) => cpu.scene_mut(),
+            None => &mut self.scene,
+        }
     }
 
+    /// Never: even on the CPU fallback, verdicts are handed out by `collect`.
     fn is_synchronous(&self) -> bool {
         false
     }
@@ -191,6 +232,9 @@ impl CollisionBackend for GpuDepthBackend {
 
     fn reset_stats(&mut self) {
         self.stats = CheckStats::default();
+        if let Some(cpu) = &mut self.cpu {
+            cpu.reset_stats();
+        }
     }
 }
 

@@ -17,7 +17,8 @@
 //!
 //! [`GpuCollisionPlugin`] sets this up only when the app has a render sub-app with a device
 //! (so `MinimalPlugins` apps and tests without a GPU still work); otherwise
-//! [`GpuCollision::depth_backend`] hands out the CPU [`DepthBackend`] and logs once that it did.
+//! [`GpuCollision::depth_backend`] hands out the CPU [`DepthBackend`] and logs once that it did
+//! (a backend made before the app was finished switches to the CPU at its first check).
 
 mod backend;
 mod gpu;
@@ -26,7 +27,7 @@ pub mod views;
 
 pub use backend::GpuDepthBackend;
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, Weak};
 
 use bevy::prelude::*;
@@ -36,31 +37,46 @@ use bevy::render::{ExtractSchedule, Render, RenderApp, RenderSystems};
 #[cfg(test)]
 use crate::collision::ArmLink;
 use crate::collision::{CollisionBackend, CollisionScene, DepthBackend, DepthSettings};
+use crate::plugin::{BackendSharing, ReachBackend};
 
 /// Renders collision checks of [`GpuDepthBackend`]s in the render world.
 ///
 /// Add it after `RenderPlugin` (e.g. after `DefaultPlugins`). Without a render sub-app or GPU
-/// device it only inserts a [`GpuCollision`] that reports itself unavailable.
+/// device it only inserts a [`GpuCollision`] that reports itself unavailable, and every backend
+/// it hands out checks on the CPU instead.
+///
+/// With the reach planner plugin, give the planner this plugin's backend:
+/// `ReachPlannerPlugin::default().with_backend(gpu.reach_backend())` where `gpu` is the
+/// `GpuCollisionPlugin` added to the same app.
 #[derive(Clone, Debug, Default)]
-pub struct GpuCollisionPlugin;
+pub struct GpuCollisionPlugin {
+    /// The handle inserted as the [`GpuCollision`] resource; clone it to make backends before
+    /// the app is finished.
+    pub collision: GpuCollision,
+}
+
+impl GpuCollisionPlugin {
+    /// The reach planner's backend setting for GPU depth checks (CPU depth where no GPU).
+    pub fn reach_backend(&self) -> ReachBackend {
+        self.collision.reach_backend()
+    }
+}
 
 impl Plugin for GpuCollisionPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<GpuCollision>();
+        app.insert_resource(self.collision.clone());
     }
 
     fn finish(&self, app: &mut App) {
         let handle = app.world().resource::<GpuCollision>().clone();
-        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
+        let renderer = app.get_sub_app_mut(RenderApp).and_then(|render_app| {
+            let device = render_app.world().get_resource::<RenderDevice>()?.clone();
+            Some((gpu::DepthViewRenderer::new(&device)?, render_app))
+        });
+        let Some((renderer, render_app)) = renderer else {
+            handle.shared.state.store(UNAVAILABLE, Ordering::Release);
             return;
         };
-        let Some(device) = render_app.world().get_resource::<RenderDevice>().cloned() else {
-            return;
-        };
-        let Some(renderer) = gpu::DepthViewRenderer::new(&device) else {
-            return;
-        };
-        handle.shared.available.store(true, Ordering::Release);
         render_app
             .insert_resource(gpu::GpuCollisionRegistry(handle.shared.clone()))
             .insert_resource(renderer)
@@ -72,6 +88,7 @@ impl Plugin for GpuCollisionPlugin {
                     gpu::read_back_depth_verdicts.in_set(RenderSystems::PostCleanup),
                 ),
             );
+        handle.shared.state.store(AVAILABLE, Ordering::Release);
     }
 }
 
@@ -82,22 +99,46 @@ pub struct GpuCollision {
     shared: Arc<Registry>,
 }
 
+impl std::fmt::Debug for GpuCollision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuCollision")
+            .field("available", &self.is_available())
+            .field("backends", &self.backend_count())
+            .finish()
+    }
+}
+
+/// [`Registry::state`] (0, the default, means the plugins are not finished yet): the render world serves backends.
+const AVAILABLE: u8 = 1;
+/// [`Registry::state`]: no render device; backends check on the CPU.
+const UNAVAILABLE: u8 = 2;
+
 #[derive(Default)]
 pub(crate) struct Registry {
-    available: AtomicBool,
+    state: AtomicU8,
     fallback_logged: AtomicBool,
     next_backend: AtomicU64,
     channels: Mutex<Vec<Weak<backend::Channel>>>,
 }
 
+impl Registry {
+    /// Whether it is known that no GPU will serve the backends (logs so once).
+    pub(crate) fn known_unavailable(&self) -> bool {
+        let unavailable = self.state.load(Ordering::Acquire) == UNAVAILABLE;
+        if unavailable && !self.fallback_logged.swap(true, Ordering::AcqRel) {
+            warn!("bevy_reach: no GPU render device; collision checks use the CPU depth backend");
+        }
+        unavailable
+    }
+}
+
 impl GpuCollision {
-    /// Whether a GPU device is there to render checks (known once the app's plugins are
-    /// finished).
+    /// Whether a GPU device renders checks (known once the app's plugins are finished).
     pub fn is_available(&self) -> bool {
-        self.shared.available.load(Ordering::Acquire)
+        self.shared.state.load(Ordering::Acquire) == AVAILABLE
     }
 
-    /// A GPU backend checking against `scene`, or `None` without a GPU.
+    /// A GPU backend checking against `scene`, or `None` where the app has no GPU.
     pub fn gpu_backend(
         &self,
         scene: CollisionScene,
@@ -107,23 +148,28 @@ impl GpuCollision {
             .then(|| GpuDepthBackend::new(&self.shared, scene, settings))
     }
 
-    /// The GPU depth backend when there is a GPU, else the CPU [`DepthBackend`] with the same
-    /// settings (saying so once per app in the log).
+    /// The GPU depth backend, else the CPU [`DepthBackend`] with the same settings (saying so
+    /// once per app in the log). Before the app's plugins are finished it is not known yet
+    /// whether there is a GPU; the backend made then decides at its first check.
     pub fn depth_backend(
         &self,
         scene: CollisionScene,
         settings: DepthSettings,
     ) -> Box<dyn CollisionBackend> {
-        if self.is_available() {
-            Box::new(GpuDepthBackend::new(&self.shared, scene, settings))
-        } else {
-            if !self.shared.fallback_logged.swap(true, Ordering::AcqRel) {
-                warn!(
-                    "bevy_reach: no GPU render device; collision checks use the CPU depth backend"
-                );
-            }
+        if self.shared.known_unavailable() {
             Box::new(DepthBackend::new(scene, settings))
+        } else {
+            Box::new(GpuDepthBackend::new(&self.shared, scene, settings))
         }
+    }
+
+    /// The reach planner's backend setting: one shared GPU backend per world, so every
+    /// character's checks are batched into the same frame's pass.
+    pub fn reach_backend(&self) -> ReachBackend {
+        let handle = self.clone();
+        ReachBackend::custom("gpu", BackendSharing::Shared, move |scene, settings| {
+            handle.depth_backend(scene, *settings)
+        })
     }
 
     /// Live GPU backends served by the render world.
@@ -150,7 +196,10 @@ mod tests {
     #[test]
     fn gpu_batch_finds_the_posture_whose_link_passes_through_a_box() {
         let mut app = App::new();
-        app.add_plugins((headless::headless_render_plugins(), GpuCollisionPlugin));
+        app.add_plugins((
+            headless::headless_render_plugins(),
+            GpuCollisionPlugin::default(),
+        ));
         headless::finish_plugins(&mut app);
         let gpu = app.world().resource::<GpuCollision>().clone();
         assert!(
