@@ -11,12 +11,18 @@ use bevy_reach::collision::{
     DepthSettings, LinkSegment, Obstacle, ObstacleKind, ObstacleShape,
 };
 use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
-use bevy_reach::render::{GpuCollision, GpuCollisionPlugin};
+use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
-fn gpu_app() -> App {
+fn gpu_app(compare: CompareStage) -> App {
     let mut app = App::new();
-    app.add_plugins((headless_render_plugins(), GpuCollisionPlugin::default()));
+    app.add_plugins((
+        headless_render_plugins(),
+        GpuCollisionPlugin {
+            compare,
+            ..default()
+        },
+    ));
     finish_plugins(&mut app);
     assert!(
         app.world().resource::<GpuCollision>().is_available(),
@@ -55,13 +61,19 @@ fn scene_path(name: &str) -> String {
 
 #[test]
 fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_shared_scene() {
-    let mut app = gpu_app();
-    let gpu = app.world().resource::<GpuCollision>().clone();
-    for (name, settings) in [
-        ("cube", DepthSettings::default()),
-        ("desk", DepthSettings::default()),
-        ("desk", DepthSettings::paper()),
+    let mut fragment_app = gpu_app(CompareStage::Fragment);
+    let mut compute_app = gpu_app(CompareStage::Compute);
+    for (name, settings, stage) in [
+        ("cube", DepthSettings::default(), CompareStage::Fragment),
+        ("desk", DepthSettings::default(), CompareStage::Fragment),
+        ("desk", DepthSettings::paper(), CompareStage::Fragment),
+        ("desk", DepthSettings::default(), CompareStage::Compute),
     ] {
+        let app = match stage {
+            CompareStage::Fragment => &mut fragment_app,
+            CompareStage::Compute => &mut compute_app,
+        };
+        let gpu = app.world().resource::<GpuCollision>().clone();
         let file = SceneFile::load(scene_path(name)).expect("shared scene");
         let arm = file.arm_model(SceneFrame::File);
         let scene = file.collision_scene(SceneFrame::File);
@@ -72,7 +84,7 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         let cpu_verdicts: Vec<CollisionVerdict> = postures.iter().map(|c| cpu.check(c)).collect();
         let mut backend = gpu.gpu_backend(scene.clone(), settings).expect("GPU");
         assert!(!backend.is_synchronous());
-        let (gpu_verdicts, frames) = run_batch(&mut app, &mut backend, &postures);
+        let (gpu_verdicts, frames) = run_batch(app, &mut backend, &postures);
 
         let mut cpu_report = AccuracyReport::default();
         let mut gpu_report = AccuracyReport::default();
@@ -90,7 +102,7 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         }
         let stats = backend.stats();
         println!(
-            "{name} {settings:?}: agreement {agree}/1000 (GPU only {only_gpu}, CPU only \
+            "{name} {settings:?} {stage:?}: agreement {agree}/1000 (GPU only {only_gpu}, CPU only \
              {only_cpu}) in {frames} frames; colliding exact {} cpu {} gpu {}; false negatives \
              cpu {} gpu {} (worst {:.4} / {:.4} m); false positives cpu {} gpu {}; views {} \
              triangles drawn {}",
@@ -131,7 +143,7 @@ fn ball(at: Vec3) -> Obstacle {
 
 #[test]
 fn moving_adding_and_removing_obstacles_reach_the_gpu_between_batches() {
-    let mut app = gpu_app();
+    let mut app = gpu_app(CompareStage::default());
     let gpu = app.world().resource::<GpuCollision>().clone();
     let mut scene = CollisionScene::new();
     let id = scene.insert(ball(Vec3::new(0.0, 0.0, -0.15)));

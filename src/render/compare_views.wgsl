@@ -12,6 +12,8 @@ struct View {
     tile: vec4<u32>,
     // x: near, y: far.
     depth: vec4<f32>,
+    // Tile placement for the single instanced draw: clip.xy · (x, y) + clip.w · (z, w).
+    atlas: vec4<f32>,
 }
 
 struct Params {

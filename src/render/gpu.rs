@@ -11,19 +11,20 @@ use bevy::render::render_resource::{
     BindGroupEntry, BindGroupLayout, BindGroupLayoutEntry, BindingResource, BindingType, Buffer,
     BufferBinding, BufferBindingType, BufferDescriptor, BufferInitDescriptor, BufferUsages,
     CommandEncoderDescriptor, CompareFunction, ComputePassDescriptor, ComputePipeline,
-    DepthStencilState, Extent3d, LoadOp, MapMode, MultisampleState, Operations,
+    DepthStencilState, DownlevelFlags, Extent3d, LoadOp, MapMode, MultisampleState, Operations,
     PipelineCompilationOptions, PipelineLayoutDescriptor, PollType, PrimitiveState,
-    RawComputePipelineDescriptor, RawRenderPipelineDescriptor, RawVertexBufferLayout,
-    RawVertexState, RenderPassDepthStencilAttachment, RenderPassDescriptor, RenderPipeline,
-    ShaderModuleDescriptor, ShaderSource, ShaderStages, StoreOp, Texture, TextureDescriptor,
-    TextureDimension, TextureFormat, TextureSampleType, TextureUsages, TextureView,
-    TextureViewDescriptor, TextureViewDimension, VertexAttribute, VertexFormat, VertexStepMode,
+    RawComputePipelineDescriptor, RawFragmentState, RawRenderPipelineDescriptor,
+    RawVertexBufferLayout, RawVertexState, RenderPassDepthStencilAttachment, RenderPassDescriptor,
+    RenderPipeline, ShaderModuleDescriptor, ShaderSource, ShaderStages, StoreOp, Texture,
+    TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType, TextureUsages,
+    TextureView, TextureViewDescriptor, TextureViewDimension, VertexAttribute, VertexFormat,
+    VertexStepMode, WgpuFeatures,
 };
-use bevy::render::renderer::{RenderDevice, RenderQueue};
+use bevy::render::renderer::{RenderAdapter, RenderDevice, RenderQueue};
 
-use super::Registry;
 use super::backend::Channel;
 use super::views::{SceneMirror, posture_views};
+use super::{CompareStage, Registry};
 use crate::collision::{
     ArmCapsules, ArmLink, CheckId, CollisionVerdict, DepthSettings, LinkDepthMap,
 };
@@ -42,6 +43,12 @@ pub(crate) struct DepthViewRenderer {
     compare_layout: BindGroupLayout,
     draw_pipeline: RenderPipeline,
     compare_pipeline: ComputePipeline,
+    fragment_layout: BindGroupLayout,
+    fragment_pipeline: RenderPipeline,
+    /// All views in one instanced draw (clip distances cut at the tiles); `None` without
+    /// clip distances, where each view is its own draw with viewport and scissor.
+    instanced_pipeline: Option<RenderPipeline>,
+    stage: CompareStage,
     max_dimension: u32,
     atlases: HashMap<(u32, u32, u32), Atlas>,
     backends: HashMap<u64, BackendGpu>,
@@ -124,8 +131,10 @@ struct Batch {
 
 const DRAW_SHADER: &str = include_str!("draw_views.wgsl");
 const COMPARE_SHADER: &str = include_str!("compare_views.wgsl");
+const FRAGMENT_SHADER: &str = include_str!("draw_compare_views.wgsl");
 /// Bytes of one view record (`View` in the shaders).
-const VIEW_BYTES: usize = 96;
+const VIEW_BYTES: usize = 112;
+const INSTANCED_SHADER: &str = include_str!("draw_instanced.wgsl");
 
 fn storage_entry(binding: u32, stages: ShaderStages, read_only: bool) -> BindGroupLayoutEntry {
     BindGroupLayoutEntry {
@@ -151,8 +160,21 @@ fn whole(buffer: &Buffer) -> BindingResource<'_> {
 impl DepthViewRenderer {
     /// Pipelines for `device`, or `None` when the device cannot run them (no storage buffers
     /// in vertex shaders, e.g. WebGL2).
-    pub(crate) fn new(device: &RenderDevice) -> Option<Self> {
+    pub(crate) fn new(
+        device: &RenderDevice,
+        adapter: &RenderAdapter,
+        stage: CompareStage,
+    ) -> Option<Self> {
         let limits = device.limits();
+        let fragment_storage = adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(DownlevelFlags::FRAGMENT_WRITABLE_STORAGE);
+        let stage = if fragment_storage {
+            stage
+        } else {
+            CompareStage::Compute
+        };
         if limits.max_storage_buffers_per_shader_stage < 3 {
             return None;
         }
@@ -257,15 +279,116 @@ impl DepthViewRenderer {
             compilation_options: PipelineCompilationOptions::default(),
             cache: None,
         });
+        let fragment_layout = device.create_bind_group_layout(
+            "bevy_reach depth views: draw and compare",
+            &[
+                storage_entry(0, ShaderStages::VERTEX_FRAGMENT, true),
+                storage_entry(1, ShaderStages::VERTEX, true),
+                storage_entry(2, ShaderStages::FRAGMENT, true),
+                storage_entry(3, ShaderStages::FRAGMENT, false),
+            ],
+        );
+        let fragment_module = wgpu.create_shader_module(ShaderModuleDescriptor {
+            label: Some("bevy_reach draw_compare_views.wgsl"),
+            source: ShaderSource::Wgsl(FRAGMENT_SHADER.into()),
+        });
+        let fragment_pipeline_layout = device.create_pipeline_layout(&PipelineLayoutDescriptor {
+            label: Some("bevy_reach depth views: draw and compare"),
+            bind_group_layouts: &[Some(&fragment_layout)],
+            immediate_size: 0,
+        });
+        let fragment_pipeline = device.create_render_pipeline(&RawRenderPipelineDescriptor {
+            label: Some("bevy_reach depth views: draw and compare"),
+            layout: Some(&fragment_pipeline_layout),
+            vertex: RawVertexState {
+                module: &fragment_module,
+                entry_point: Some("draw"),
+                compilation_options: PipelineCompilationOptions::default(),
+                buffers: &[RawVertexBufferLayout {
+                    array_stride: 16,
+                    step_mode: VertexStepMode::Vertex,
+                    attributes: &attributes,
+                }],
+            },
+            primitive: PrimitiveState::default(),
+            // Every fragment is compared; the attachment only sizes the framebuffer.
+            depth_stencil: Some(DepthStencilState {
+                format: TextureFormat::Depth32Float,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(CompareFunction::Always),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: MultisampleState::default(),
+            fragment: Some(RawFragmentState {
+                module: &fragment_module,
+                entry_point: Some("compare"),
+                compilation_options: PipelineCompilationOptions::default(),
+                targets: &[],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let instanced_pipeline = device
+            .features()
+            .contains(WgpuFeatures::CLIP_DISTANCES)
+            .then(|| {
+                let source =
+                    format!("enable clip_distances;\n{FRAGMENT_SHADER}\n{INSTANCED_SHADER}");
+                let module = wgpu.create_shader_module(ShaderModuleDescriptor {
+                    label: Some("bevy_reach draw_instanced.wgsl"),
+                    source: ShaderSource::Wgsl(source.into()),
+                });
+                device.create_render_pipeline(&RawRenderPipelineDescriptor {
+                    label: Some("bevy_reach depth views: one instanced draw"),
+                    layout: Some(&fragment_pipeline_layout),
+                    vertex: RawVertexState {
+                        module: &module,
+                        entry_point: Some("draw_instanced"),
+                        compilation_options: PipelineCompilationOptions::default(),
+                        buffers: &[RawVertexBufferLayout {
+                            array_stride: 16,
+                            step_mode: VertexStepMode::Vertex,
+                            attributes: &attributes,
+                        }],
+                    },
+                    primitive: PrimitiveState::default(),
+                    depth_stencil: Some(DepthStencilState {
+                        format: TextureFormat::Depth32Float,
+                        depth_write_enabled: Some(false),
+                        depth_compare: Some(CompareFunction::Always),
+                        stencil: Default::default(),
+                        bias: Default::default(),
+                    }),
+                    multisample: MultisampleState::default(),
+                    fragment: Some(RawFragmentState {
+                        module: &module,
+                        entry_point: Some("compare"),
+                        compilation_options: PipelineCompilationOptions::default(),
+                        targets: &[],
+                    }),
+                    multiview_mask: None,
+                    cache: None,
+                })
+            });
         Some(Self {
             draw_layout,
             compare_layout,
             draw_pipeline,
             compare_pipeline,
+            fragment_layout,
+            fragment_pipeline,
+            instanced_pipeline,
+            stage,
             max_dimension: limits.max_texture_dimension_2d,
             atlases: HashMap::new(),
             backends: HashMap::new(),
         })
+    }
+
+    /// Whether batches are drawn with one instanced draw.
+    pub(crate) fn is_single_draw(&self) -> bool {
+        self.instanced_pipeline.is_some() && self.stage == CompareStage::Fragment
     }
 
     fn atlas(&mut self, device: &RenderDevice, cols: u32, rows: u32, res: u32) -> TextureView {
@@ -466,7 +589,16 @@ pub(crate) fn render_depth_views(
                 for u in [(v % cols) * res, (v / cols) * res, offset, 0] {
                     bytes.extend_from_slice(&u.to_le_bytes());
                 }
-                for f in [cam.near, cam.far, 0.0, 0.0] {
+                let (tx, ty) = ((v % cols) * res, (v / cols) * res);
+                let (w, h) = ((cols * res) as f32, (rows * res) as f32);
+                let n = res as f32;
+                let atlas = [
+                    n / w,
+                    n / h,
+                    (n + 2.0 * tx as f32) / w - 1.0,
+                    1.0 - (n + 2.0 * ty as f32) / h,
+                ];
+                for f in [cam.near, cam.far, n, 0.0].into_iter().chain(atlas) {
                     bytes.extend_from_slice(&f.to_le_bytes());
                 }
             }
@@ -533,6 +665,7 @@ pub(crate) fn render_depth_views(
             usage: BufferUsages::UNIFORM,
         });
         let backend = &renderer.backends[&id];
+        let fragment = renderer.stage == CompareStage::Fragment;
         {
             let mut pass = encoder.begin_render_pass(&RenderPassDescriptor {
                 label: Some("bevy_reach depth atlas"),
@@ -541,7 +674,11 @@ pub(crate) fn render_depth_views(
                     view: &atlas,
                     depth_ops: Some(Operations {
                         load: LoadOp::Clear(1.0),
-                        store: StoreOp::Store,
+                        store: if fragment {
+                            StoreOp::Discard
+                        } else {
+                            StoreOp::Store
+                        },
                     }),
                     stencil_ops: None,
                 }),
@@ -550,36 +687,73 @@ pub(crate) fn render_depth_views(
                 multiview_mask: None,
             });
             if let Some(geometry) = &backend.geometry {
-                let bind_group = device.create_bind_group(
-                    "bevy_reach depth views: draw",
-                    &renderer.draw_layout,
-                    &[
-                        BindGroupEntry {
-                            binding: 0,
-                            resource: whole(&view_buffer),
-                        },
-                        BindGroupEntry {
-                            binding: 1,
-                            resource: whole(&geometry.transforms),
-                        },
-                    ],
-                );
-                pass.set_pipeline(&renderer.draw_pipeline);
+                let bind_group = if fragment {
+                    device.create_bind_group(
+                        "bevy_reach depth views: draw and compare",
+                        &renderer.fragment_layout,
+                        &[
+                            BindGroupEntry {
+                                binding: 0,
+                                resource: whole(&view_buffer),
+                            },
+                            BindGroupEntry {
+                                binding: 1,
+                                resource: whole(&geometry.transforms),
+                            },
+                            BindGroupEntry {
+                                binding: 2,
+                                resource: whole(&maps),
+                            },
+                            BindGroupEntry {
+                                binding: 3,
+                                resource: whole(&hits),
+                            },
+                        ],
+                    )
+                } else {
+                    device.create_bind_group(
+                        "bevy_reach depth views: draw",
+                        &renderer.draw_layout,
+                        &[
+                            BindGroupEntry {
+                                binding: 0,
+                                resource: whole(&view_buffer),
+                            },
+                            BindGroupEntry {
+                                binding: 1,
+                                resource: whole(&geometry.transforms),
+                            },
+                        ],
+                    )
+                };
+                pass.set_pipeline(if fragment {
+                    &renderer.fragment_pipeline
+                } else {
+                    &renderer.draw_pipeline
+                });
                 pass.set_bind_group(0, &*bind_group, &[]);
                 pass.set_vertex_buffer(0, *geometry.vertices.slice(..));
                 pass.set_index_buffer(
                     *geometry.indices.slice(..),
                     bevy::render::render_resource::IndexFormat::Uint32,
                 );
-                for v in 0..views {
-                    let (x, y) = ((v % cols) * res, (v / cols) * res);
-                    pass.set_viewport(x as f32, y as f32, res as f32, res as f32, 0.0, 1.0);
-                    pass.set_scissor_rect(x, y, res, res);
-                    pass.draw_indexed(0..geometry.index_count, 0, v..v + 1);
+                match (&renderer.instanced_pipeline, fragment) {
+                    (Some(instanced), true) => {
+                        pass.set_pipeline(instanced);
+                        pass.draw_indexed(0..geometry.index_count, 0, 0..views);
+                    }
+                    _ => {
+                        for v in 0..views {
+                            let (x, y) = ((v % cols) * res, (v / cols) * res);
+                            pass.set_viewport(x as f32, y as f32, res as f32, res as f32, 0.0, 1.0);
+                            pass.set_scissor_rect(x, y, res, res);
+                            pass.draw_indexed(0..geometry.index_count, 0, v..v + 1);
+                        }
+                    }
                 }
             }
         }
-        {
+        if !fragment {
             let bind_group = device.create_bind_group(
                 "bevy_reach depth views: compare",
                 &renderer.compare_layout,
@@ -615,7 +789,12 @@ pub(crate) fn render_depth_views(
             pass.dispatch_workgroups(views, 1, 1);
         }
         encoder.copy_buffer_to_buffer(&hits, 0, &staging, 0, hits_size);
-        let pixels = (res * res) as u64 * views as u64;
+        // The compute pass reads every pixel; the fragment stage's work is not counted.
+        let pixels = if fragment {
+            0
+        } else {
+            (res * res) as u64 * views as u64
+        };
         batches.push((
             id,
             Batch {

@@ -31,7 +31,7 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, Weak};
 
 use bevy::prelude::*;
-use bevy::render::renderer::RenderDevice;
+use bevy::render::renderer::{RenderAdapter, RenderDevice};
 use bevy::render::{ExtractSchedule, Render, RenderApp, RenderSystems};
 
 #[cfg(test)]
@@ -53,6 +53,23 @@ pub struct GpuCollisionPlugin {
     /// The handle inserted as the [`GpuCollision`] resource; clone it to make backends before
     /// the app is finished.
     pub collision: GpuCollision,
+    /// Where the depth comparison runs.
+    pub compare: CompareStage,
+}
+
+/// Where the GPU compares the obstacles' depth with the link maps. Both give the same verdicts
+/// (tested); they differ in cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CompareStage {
+    /// In the fragment shader while drawing: every obstacle fragment is compared with the link
+    /// map and marks its view; no depth test, no second pass, work proportional to the
+    /// fragments drawn. Needs storage writes from fragment shaders (all native backends);
+    /// adapters without them use [`CompareStage::Compute`].
+    #[default]
+    Fragment,
+    /// A depth-only pass into the atlas, then a compute pass reading every pixel of every
+    /// view: the paper's "render, then compare the depth maps" literally.
+    Compute,
 }
 
 impl GpuCollisionPlugin {
@@ -69,14 +86,19 @@ impl Plugin for GpuCollisionPlugin {
 
     fn finish(&self, app: &mut App) {
         let handle = app.world().resource::<GpuCollision>().clone();
+        let compare = self.compare;
         let renderer = app.get_sub_app_mut(RenderApp).and_then(|render_app| {
-            let device = render_app.world().get_resource::<RenderDevice>()?.clone();
-            Some((gpu::DepthViewRenderer::new(&device)?, render_app))
+            let world = render_app.world();
+            let device = world.get_resource::<RenderDevice>()?;
+            let adapter = world.get_resource::<RenderAdapter>()?;
+            let renderer = gpu::DepthViewRenderer::new(device, adapter, compare)?;
+            Some((renderer, render_app))
         });
         let Some((renderer, render_app)) = renderer else {
             handle.shared.state.store(UNAVAILABLE, Ordering::Release);
             return;
         };
+        let single_draw = renderer.is_single_draw();
         render_app
             .insert_resource(gpu::GpuCollisionRegistry(handle.shared.clone()))
             .insert_resource(renderer)
@@ -88,6 +110,10 @@ impl Plugin for GpuCollisionPlugin {
                     gpu::read_back_depth_verdicts.in_set(RenderSystems::PostCleanup),
                 ),
             );
+        handle
+            .shared
+            .single_draw
+            .store(single_draw, Ordering::Release);
         handle.shared.state.store(AVAILABLE, Ordering::Release);
     }
 }
@@ -117,6 +143,7 @@ const UNAVAILABLE: u8 = 2;
 pub(crate) struct Registry {
     state: AtomicU8,
     fallback_logged: AtomicBool,
+    single_draw: AtomicBool,
     next_backend: AtomicU64,
     channels: Mutex<Vec<Weak<backend::Channel>>>,
 }
@@ -136,6 +163,12 @@ impl GpuCollision {
     /// Whether a GPU device renders checks (known once the app's plugins are finished).
     pub fn is_available(&self) -> bool {
         self.shared.state.load(Ordering::Acquire) == AVAILABLE
+    }
+
+    /// Whether all views of a batch go into a single instanced draw (the device has clip
+    /// distances and the comparison runs in the fragment stage) rather than one draw per view.
+    pub fn is_single_draw(&self) -> bool {
+        self.shared.single_draw.load(Ordering::Acquire)
     }
 
     /// A GPU backend checking against `scene`, or `None` where the app has no GPU.
