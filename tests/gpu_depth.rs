@@ -63,21 +63,47 @@ fn scene_path(name: &str) -> String {
 fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_shared_scene() {
     let mut fragment_app = gpu_app(CompareStage::Fragment);
     let mut compute_app = gpu_app(CompareStage::Compute);
-    for (name, settings, stage) in [
-        ("cube", DepthSettings::default(), CompareStage::Fragment),
-        ("desk", DepthSettings::default(), CompareStage::Fragment),
-        ("desk", DepthSettings::paper(), CompareStage::Fragment),
-        ("desk", DepthSettings::default(), CompareStage::Compute),
+    for (name, settings, stage, samples) in [
+        (
+            "cube",
+            DepthSettings::default(),
+            CompareStage::Fragment,
+            1000,
+        ),
+        (
+            "desk",
+            DepthSettings::default(),
+            CompareStage::Fragment,
+            1000,
+        ),
+        ("desk", DepthSettings::paper(), CompareStage::Fragment, 1000),
+        (
+            "desk",
+            DepthSettings::default(),
+            CompareStage::Compute,
+            1000,
+        ),
+        (
+            "desk30k",
+            DepthSettings::default(),
+            CompareStage::Fragment,
+            250,
+        ),
     ] {
         let app = match stage {
             CompareStage::Fragment => &mut fragment_app,
             CompareStage::Compute => &mut compute_app,
         };
         let gpu = app.world().resource::<GpuCollision>().clone();
-        let file = SceneFile::load(scene_path(name)).expect("shared scene");
+        let file = if name == "desk30k" {
+            // The project's generated Figure-4 scene (30k+ triangles).
+            bevy_reach::scene::figure4::desk30k()
+        } else {
+            SceneFile::load(scene_path(name)).expect("shared scene")
+        };
         let arm = file.arm_model(SceneFrame::File);
         let scene = file.collision_scene(SceneFrame::File);
-        let truth = exact_samples(&arm, &scene, 1000, 0x6B0_u64 + name.len() as u64);
+        let truth = exact_samples(&arm, &scene, samples, 0x6B0_u64 + name.len() as u64);
         let postures: Vec<ArmCapsules> = truth.iter().map(|(c, _)| *c).collect();
 
         let mut cpu = DepthBackend::new(scene.clone(), settings);
@@ -102,7 +128,7 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         }
         let stats = backend.stats();
         println!(
-            "{name} {settings:?} {stage:?}: agreement {agree}/1000 (GPU only {only_gpu}, CPU only \
+            "{name} {settings:?} {stage:?}: agreement {agree}/{samples} (GPU only {only_gpu}, CPU only \
              {only_cpu}) in {frames} frames; colliding exact {} cpu {} gpu {}; false negatives \
              cpu {} gpu {} (worst {:.4} / {:.4} m); false positives cpu {} gpu {}; views {} \
              triangles drawn {}",
@@ -118,14 +144,17 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
             stats.links,
             stats.triangles_drawn,
         );
-        assert!(agree >= 995, "{name}: only {agree}/1000 verdicts agree");
+        assert!(
+            agree * 1000 >= samples * 995,
+            "{name}: only {agree}/{samples} verdicts agree"
+        );
         assert!(
             gpu_report.false_negatives <= cpu_report.false_negatives,
             "{name}: GPU misses more penetrations than the CPU depth backend"
         );
-        assert_eq!(stats.checks, 1000);
+        assert_eq!(stats.checks, samples as u64);
         assert!(
-            cpu_report.exact_colliding > 50,
+            cpu_report.exact_colliding * 20 > samples as u64,
             "{name}: the sample must hit obstacles"
         );
     }

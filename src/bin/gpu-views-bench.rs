@@ -190,14 +190,9 @@ fn cameras(
 ) -> Duration {
     let settings = DepthSettings::paper();
     let mut app = camera_app(scene);
-    for k in 0..views {
+    for (k, check) in checks.iter().enumerate().take(views) {
         let mut transform = Transform::default();
-        place(
-            &mut transform,
-            &checks[k].links[0],
-            checks[k].radius,
-            &settings,
-        );
+        place(&mut transform, &check.links[0], check.radius, &settings);
         app.world_mut().spawn((
             Camera3d::default(),
             Camera {

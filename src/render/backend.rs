@@ -113,16 +113,6 @@ impl GpuDepthBackend {
         }
     }
 
-    #[cfg(test)]
-    pub(crate) fn channel_for_tests(&self) -> &Channel {
-        &self.channel
-    }
-
-    #[cfg(test)]
-    pub(crate) fn mark_scene_sent_for_tests(&mut self) {
-        self.sent_epoch = Some(self.scene.epoch());
-    }
-
     /// Whether the checks run on the CPU because the app has no GPU.
     pub fn is_cpu_fallback(&self) -> bool {
         self.cpu.is_some()

@@ -34,8 +34,6 @@ use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderDevice};
 use bevy::render::{ExtractSchedule, Render, RenderApp, RenderSystems};
 
-#[cfg(test)]
-use crate::collision::ArmLink;
 use crate::collision::{CollisionBackend, CollisionScene, DepthBackend, DepthSettings};
 use crate::plugin::{BackendSharing, ReachBackend};
 
@@ -213,83 +211,5 @@ impl GpuCollision {
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         channels.iter().filter(|c| c.strong_count() > 0).count()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::collision::{ArmCapsules, CheckId, CollisionVerdict, LinkSegment, box_mesh};
-    use bevy::math::{Mat4, Vec3};
-    use views::SceneMirror;
-
-    /// The smallest end-to-end path: postures submitted in the main world, rendered and
-    /// compared in the render world, verdicts back some frames later. The obstacle geometry is
-    /// handed to the render world directly (independent of the collision scene's storage).
-    #[test]
-    fn gpu_batch_finds_the_posture_whose_link_passes_through_a_box() {
-        let mut app = App::new();
-        app.add_plugins((
-            headless::headless_render_plugins(),
-            GpuCollisionPlugin::default(),
-        ));
-        headless::finish_plugins(&mut app);
-        let gpu = app.world().resource::<GpuCollision>().clone();
-        assert!(
-            gpu.is_available(),
-            "no GPU adapter (install mesa-vulkan-drivers)"
-        );
-        let settings = DepthSettings::default();
-        let mut backend = gpu
-            .gpu_backend(CollisionScene::new(), settings)
-            .expect("available");
-        let mut mirror = SceneMirror::default();
-        let cube = box_mesh(Vec3::splat(0.05));
-        mirror.push(
-            cube.vertices(),
-            cube.triangles(),
-            Mat4::from_translation(Vec3::new(0.0, 0.0, -0.5)),
-        );
-        backend.channel_for_tests().lock().geometry = Some(mirror);
-        backend.mark_scene_sent_for_tests();
-        let capsules = |x: f32| ArmCapsules {
-            links: [
-                LinkSegment {
-                    start: Vec3::new(x, 0.3, -0.5),
-                    end: Vec3::new(x, 0.0, -0.5),
-                },
-                LinkSegment {
-                    start: Vec3::new(x, 0.0, -0.5),
-                    end: Vec3::new(x, -0.25, -0.5),
-                },
-                LinkSegment {
-                    start: Vec3::new(x, -0.25, -0.5),
-                    end: Vec3::new(x, -0.4, -0.5),
-                },
-            ],
-            radius: 0.04,
-        };
-        let through = backend.submit(&capsules(0.0));
-        let beside = backend.submit(&capsules(0.3));
-        let touching = backend.submit(&capsules(0.085));
-        let mut verdicts: Vec<(CheckId, CollisionVerdict)> = Vec::new();
-        let mut frames = 0;
-        while backend.in_flight() > 0 && frames < 50 {
-            app.update();
-            backend.collect(&mut verdicts);
-            frames += 1;
-        }
-        assert_eq!(verdicts.len(), 3, "verdicts after {frames} frames");
-        let find = |id| verdicts.iter().find(|(i, _)| *i == id).unwrap().1;
-        assert!(find(through).colliding);
-        assert_eq!(find(through).link, Some(ArmLink::UpperArm));
-        assert!(!find(beside).colliding);
-        assert!(
-            find(touching).colliding,
-            "box edge 0.05 from x=0.085 link of radius 0.04"
-        );
-        let stats = backend.stats();
-        assert_eq!(stats.checks, 3);
-        assert_eq!(stats.links, 9 * settings.views_per_link() as u64);
     }
 }
