@@ -1,7 +1,7 @@
 //! Link views per frame and time per batch of the GPU depth backend, against one Bevy camera
 //! per view, in one run on the same adapter (lavapipe where there is no GPU).
 //!
-//! `cargo run --release --bin gpu-views-bench [-- --frames 40]`
+//! `cargo run --release --bin gpu-views-bench [-- --frames 40] [--scene desk|desk30k|empty]`
 //!
 //! Both set-ups draw the shared desk scene's obstacles from the link cameras of random arm
 //! postures at 100×100 (paper settings: one view per link). Each frame is `app.update()` plus a
@@ -233,15 +233,31 @@ fn cameras(
 
 fn main() {
     let mut frames = 40;
+    let mut scene_name = String::from("desk");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
+        if a == "--scene" {
+            scene_name = args.next().unwrap_or(scene_name);
+        }
         if a == "--frames" {
             frames = args.next().and_then(|v| v.parse().ok()).unwrap_or(frames);
         }
     }
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/desk.json");
-    let file = SceneFile::load(path).expect("shared desk scene");
-    let scene = file.collision_scene(SceneFrame::File);
+    let desk = SceneFile::load(path).expect("shared desk scene");
+    let (file, scene) = match scene_name.as_str() {
+        // The fixed cost of views: nothing to draw.
+        "empty" => (desk.clone(), CollisionScene::new()),
+        "desk30k" => {
+            let f = bevy_reach::scene::figure4::desk30k();
+            let s = f.collision_scene(SceneFrame::File);
+            (f, s)
+        }
+        _ => {
+            let s = desk.collision_scene(SceneFrame::File);
+            (desk, s)
+        }
+    };
     let checks = single_links(&file, 4096, 0xBE7C);
 
     let mut batched_one = Duration::ZERO;
@@ -264,7 +280,12 @@ fn main() {
                         .map(|i| format!("{} ({:?})", i.name, i.backend))
                 })
                 .unwrap_or_else(|| "none".into());
-            println!("adapter: {adapter}; desk scene, 100x100, 45 deg, {frames} frames per figure");
+            println!(
+                "adapter: {adapter}; {scene_name} scene ({} triangles), 100x100, 45 deg, \
+                 {frames} frames per figure; one instanced draw: {}",
+                scene.triangle_count(),
+                gpu.is_single_draw()
+            );
             let empty = batched(&mut app, &gpu, &scene, &checks, 0, frames).frame;
             println!(
                 "{:<40} {:>9.2} ms",

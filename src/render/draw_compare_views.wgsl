@@ -11,7 +11,7 @@ struct View {
     clip_from_world: mat4x4<f32>,
     // x, y: tile origin in atlas pixels; z: offset of the link map in `link_maps`; w: unused.
     tile: vec4<u32>,
-    // x: near, y: far; z: resolution (as f32).
+    // x: near, y: far; z: resolution (as f32); w: capsule radius / tan(fov/2).
     depth: vec4<f32>,
     // Tile placement for the single instanced draw: clip.xy · (x, y) + clip.w · (z, w).
     atlas: vec4<f32>,

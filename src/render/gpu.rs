@@ -90,6 +90,16 @@ struct LinkMaps {
 impl LinkMaps {
     const MAX_KEYS: usize = 64;
 
+    /// Forgets every map when too many link shapes piled up (radii changing at run time);
+    /// called between batches so that no offset of a batch goes stale.
+    fn trim(&mut self) {
+        if self.keys.len() >= Self::MAX_KEYS {
+            self.keys.clear();
+            self.data.clear();
+            self.buffer = None;
+        }
+    }
+
     /// The offset (in pixels) of the map of a link of `length` and `radius`, computing it the
     /// first time.
     fn offset(&mut self, length: f32, radius: f32, settings: &DepthSettings) -> u32 {
@@ -97,10 +107,6 @@ impl LinkMaps {
         let pixels = (settings.resolution * settings.resolution) as usize;
         if let Some(i) = self.keys.iter().position(|k| *k == key) {
             return (i * pixels) as u32;
-        }
-        if self.keys.len() == Self::MAX_KEYS {
-            self.keys.clear();
-            self.data.clear();
         }
         self.keys.push(key);
         self.data.extend_from_slice(
@@ -329,12 +335,25 @@ impl DepthViewRenderer {
             multiview_mask: None,
             cache: None,
         });
+        // With early depth tests forced, a fragment hidden behind an obstacle fragment already
+        // drawn at its pixel is never shaded (the nearest one always is, and "the nearest
+        // obstacle is nearer than the link's interior" is the whole test), cutting overdraw.
+        let early_depth = device
+            .features()
+            .contains(WgpuFeatures::SHADER_EARLY_DEPTH_TEST);
         let instanced_pipeline = device
             .features()
             .contains(WgpuFeatures::CLIP_DISTANCES)
             .then(|| {
+                let mut fragment_source = FRAGMENT_SHADER.to_string();
+                if early_depth {
+                    fragment_source = fragment_source.replace(
+                        "@fragment\nfn compare",
+                        "@fragment @early_depth_test(force)\nfn compare",
+                    );
+                }
                 let source =
-                    format!("enable clip_distances;\n{FRAGMENT_SHADER}\n{INSTANCED_SHADER}");
+                    format!("enable clip_distances;\n{fragment_source}\n{INSTANCED_SHADER}");
                 let module = wgpu.create_shader_module(ShaderModuleDescriptor {
                     label: Some("bevy_reach draw_instanced.wgsl"),
                     source: ShaderSource::Wgsl(source.into()),
@@ -355,8 +374,12 @@ impl DepthViewRenderer {
                     primitive: PrimitiveState::default(),
                     depth_stencil: Some(DepthStencilState {
                         format: TextureFormat::Depth32Float,
-                        depth_write_enabled: Some(false),
-                        depth_compare: Some(CompareFunction::Always),
+                        depth_write_enabled: Some(early_depth),
+                        depth_compare: Some(if early_depth {
+                            CompareFunction::Less
+                        } else {
+                            CompareFunction::Always
+                        }),
                         stencil: Default::default(),
                         bias: Default::default(),
                     }),
@@ -425,6 +448,7 @@ pub(crate) fn extract_depth_requests(
     registry: Res<GpuCollisionRegistry>,
     mut renderer: ResMut<DepthViewRenderer>,
     device: Res<RenderDevice>,
+    render_queue: Res<RenderQueue>,
 ) {
     let channels: Vec<Arc<Channel>> = {
         let mut list = registry
@@ -455,7 +479,7 @@ pub(crate) fn extract_depth_requests(
             backend.geometry = upload_geometry(&device, &mirror);
         }
         if let Some(transforms) = queue.transforms.take() {
-            update_transforms(&device, backend, &transforms);
+            update_transforms(&render_queue, backend, &transforms);
         }
         backend.pending.append(&mut queue.requests);
     }
@@ -516,22 +540,19 @@ fn upload_geometry(device: &RenderDevice, mirror: &SceneMirror) -> Option<Geomet
 }
 
 /// A move: rewrites the transforms in place (the geometry stays).
-fn update_transforms(device: &RenderDevice, backend: &mut BackendGpu, transforms: &[Mat4]) {
+fn update_transforms(queue: &RenderQueue, backend: &mut BackendGpu, transforms: &[Mat4]) {
     let Some(geometry) = backend.geometry.as_mut() else {
         return;
     };
-    if geometry.slot_count != transforms.len() {
-        return;
+    // The main world sends poses alone only when the obstacles are the same ones.
+    if geometry.slot_count == transforms.len() {
+        queue.write_buffer(&geometry.transforms, 0, &transforms_bytes(transforms));
     }
-    geometry.transforms = device.create_buffer_with_data(&BufferInitDescriptor {
-        label: Some("bevy_reach obstacle transforms"),
-        contents: &transforms_bytes(transforms),
-        usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
-    });
 }
 
-/// Renders every pending posture of every backend: one atlas pass, one compare dispatch and
-/// one verdict copy per backend, in one command buffer.
+/// Renders every pending posture of every backend: per backend one atlas pass (one instanced
+/// draw, or one draw per view), the comparison (in that pass's fragment shader, or one compute
+/// dispatch after it) and one verdict copy, all in one command buffer.
 pub(crate) fn render_depth_views(
     mut renderer: ResMut<DepthViewRenderer>,
     device: Res<RenderDevice>,
@@ -562,6 +583,7 @@ pub(crate) fn render_depth_views(
         let max_views = (tile_limit * tile_limit).min(MAX_VIEWS_PER_FRAME);
         let (postures, view_links, views_bytes, cols, rows, maps, triangles) = {
             let backend = renderer.backends.get_mut(&id).expect("listed above");
+            backend.link_maps.trim();
             let settings = backend.settings;
             // Take postures until their views fill the frame's budget.
             let mut cameras = Vec::new();
@@ -598,7 +620,8 @@ pub(crate) fn render_depth_views(
                     (n + 2.0 * tx as f32) / w - 1.0,
                     1.0 - (n + 2.0 * ty as f32) / h,
                 ];
-                for f in [cam.near, cam.far, n, 0.0].into_iter().chain(atlas) {
+                let prism = radius / (settings.fov * 0.5).tan();
+                for f in [cam.near, cam.far, n, prism].into_iter().chain(atlas) {
                     bytes.extend_from_slice(&f.to_le_bytes());
                 }
             }

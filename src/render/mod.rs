@@ -4,12 +4,17 @@
 //!
 //! Why batched: under Bevy every camera costs a full trip through view preparation, and the
 //! measured cost on software Vulkan grows with the number of cameras, not pixels. So the backend
-//! does not spawn cameras. Each frame it takes every posture submitted since the last frame,
-//! renders all their link views (three per posture) into the tiles of one depth atlas in a
-//! single render pass (one draw of the obstacle geometry per view, selected by instance index
-//! and confined to its tile by viewport and scissor), compares each tile with the link's
-//! interior depth map in one compute dispatch, and reads back only one counter per view. The
-//! verdicts arrive one or a few frames later through [`CollisionBackend::collect`].
+//! does not spawn cameras. Each frame it takes every posture submitted since the last frame and
+//! renders all their link views (the CPU depth backend's views: one or two per link) into the
+//! tiles of one atlas in a single render pass: one instanced draw of the obstacle geometry in
+//! which the instance is the view (its clip position squeezed into its tile, clip distances
+//! cutting at the tile's edges), or, without clip distances, one draw per view confined by
+//! viewport and scissor. The comparison with the link's interior depth map (uploaded once per
+//! link shape) runs on the GPU, by default in the fragment shader of that same pass
+//! ([`CompareStage::Fragment`]: a fragment nearer than the link's interior marks its view), or
+//! as a compute pass over the depth atlas ([`CompareStage::Compute`]). Only one word per view
+//! is read back; the verdicts arrive one or two frames later through
+//! [`CollisionBackend::collect`].
 //!
 //! The render world sees only the obstacles (the collision scene mirrored into GPU buffers,
 //! the equivalent of a render layer of its own), updated when the scene's epoch changes: a move
