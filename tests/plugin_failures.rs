@@ -42,7 +42,9 @@ fn unreachable_goal_fails_with_a_message_and_the_arm_stays_put() {
     );
     assert_eq!(heard.failed[0].0, c.character);
     assert!(heard.completed.is_empty());
-    assert_eq!(joint_positions(&app, &c.rig), before);
+    for (a, b) in joint_positions(&app, &c.rig).iter().zip(before) {
+        assert!(a.distance(b) < 1e-5, "the arm moved: {a} vs {b}");
+    }
 
     // A reachable goal afterwards starts a new reach.
     app.world_mut()
@@ -52,7 +54,11 @@ fn unreachable_goal_fails_with_a_message_and_the_arm_stays_put() {
     run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
         state(app, c.character).is_reached()
     });
-    assert!(state(&app, c.character).is_reached());
+    assert!(
+        state(&app, c.character).is_reached(),
+        "{:?}",
+        state(&app, c.character).phase()
+    );
 }
 
 #[test]

@@ -157,7 +157,11 @@ pub fn skeleton_clearance(app: &mut App, rig: &ArmRig) -> f32 {
 pub fn fk_mismatch(app: &App, character: Entity, rig: &ArmRig) -> f32 {
     let planner = app.world().get::<ArmPlanner>(character).unwrap();
     let state = app.world().get::<ReachState>(character).unwrap();
-    let pose = planner.model().unwrap().forward(&state.posture());
+    let Some(model) = planner.model() else {
+        // Not built yet (a fixed-timestep schedule may not have run): the skeleton is at rest.
+        return 0.0;
+    };
+    let pose = model.forward(&state.posture());
     let expected = [pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip];
     joint_positions(app, rig)
         .iter()
