@@ -18,7 +18,8 @@ use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::*;
 
 use crate::collision::{
-    self, CollisionBackend, CollisionScene, ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
+    self, ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
 };
 
 use super::config::{BackendFactory, BackendSharing};
@@ -268,6 +269,7 @@ pub struct ReachCollisionWorld {
     depth: collision::DepthSettings,
     sharing: BackendSharing,
     pub(crate) shared: Option<MirroredBackend>,
+    pub(crate) router: VerdictRouter,
     stale_meshes: Vec<AssetId<Mesh>>,
     warned: EntityHashMap<MeshObstacleError>,
 }
@@ -288,6 +290,7 @@ impl ReachCollisionWorld {
             depth,
             sharing,
             shared: None,
+            router: VerdictRouter::default(),
             stale_meshes: Vec::new(),
             warned: EntityHashMap::default(),
         };
@@ -469,4 +472,114 @@ pub(crate) fn sync_obstacles(
         }
     }
     world.commit(ops);
+}
+
+/// Verdicts of a shared backend, sorted by the character that asked for them.
+///
+/// [`CollisionBackend::collect`] hands over *every* verdict that has arrived, whoever
+/// submitted it, and a planner may leave checks in flight between its steps; with one backend
+/// shared by several planners each must get its own verdicts back and only those.
+#[derive(Default)]
+pub(crate) struct VerdictRouter {
+    owners: bevy::platform::collections::HashMap<CheckId, Entity>,
+    mailboxes: EntityHashMap<Vec<(CheckId, CollisionVerdict)>>,
+}
+
+impl VerdictRouter {
+    /// The shared backend as one character sees it.
+    pub(crate) fn view<'a>(
+        &'a mut self,
+        backend: &'a mut dyn CollisionBackend,
+        owner: Entity,
+    ) -> RoutedBackend<'a> {
+        RoutedBackend {
+            inner: backend,
+            router: self,
+            owner,
+        }
+    }
+
+    /// Forgets a despawned character's pending verdicts.
+    pub(crate) fn forget(&mut self, owner: Entity) {
+        self.mailboxes.remove(&owner);
+        self.owners.retain(|_, o| *o != owner);
+    }
+}
+
+/// One character's view of a shared backend: submissions are tagged with the character,
+/// collected verdicts are routed to their owners' mailboxes.
+pub(crate) struct RoutedBackend<'a> {
+    inner: &'a mut dyn CollisionBackend,
+    router: &'a mut VerdictRouter,
+    owner: Entity,
+}
+
+impl CollisionBackend for RoutedBackend<'_> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        let id = self.inner.submit(capsules);
+        self.router.owners.insert(id, self.owner);
+        id
+    }
+
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        let mut arrived = Vec::new();
+        self.inner.collect(&mut arrived);
+        for (id, verdict) in arrived {
+            match self.router.owners.remove(&id) {
+                Some(owner) if owner == self.owner => verdicts.push((id, verdict)),
+                Some(owner) => self
+                    .router
+                    .mailboxes
+                    .entry(owner)
+                    .or_default()
+                    .push((id, verdict)),
+                // Submitted by someone else directly on the backend: not ours to route.
+                None => {}
+            }
+        }
+        if let Some(mine) = self.router.mailboxes.get_mut(&self.owner) {
+            verdicts.append(mine);
+        }
+    }
+
+    fn in_flight(&self) -> usize {
+        self.router
+            .owners
+            .values()
+            .filter(|o| **o == self.owner)
+            .count()
+            + self
+                .router
+                .mailboxes
+                .get(&self.owner)
+                .map_or(0, |m| m.len())
+    }
+
+    fn scene(&self) -> &CollisionScene {
+        self.inner.scene()
+    }
+
+    fn scene_mut(&mut self) -> &mut CollisionScene {
+        self.inner.scene_mut()
+    }
+
+    fn epoch(&self) -> u64 {
+        self.inner.epoch()
+    }
+
+    fn is_synchronous(&self) -> bool {
+        self.inner.is_synchronous()
+    }
+
+    fn stats(&self) -> CheckStats {
+        self.inner.stats()
+    }
+
+    fn reset_stats(&mut self) {
+        self.inner.reset_stats();
+    }
 }

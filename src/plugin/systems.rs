@@ -526,7 +526,11 @@ pub(crate) fn plan_reaches(
     globals: Query<&'static GlobalTransform>,
     entities: &Entities,
     mut characters: CharacterQuery,
+    mut removed: RemovedComponents<ArmPlanner>,
 ) {
+    for gone in removed.read() {
+        collision.router.forget(gone);
+    }
     match collision.sharing() {
         BackendSharing::PerCharacter => {
             let ctx = PlanContext {
@@ -563,6 +567,7 @@ pub(crate) fn plan_reaches(
                 return;
             };
             shared.sync(&collision);
+            let mut router = std::mem::take(&mut collision.router);
             let ctx = PlanContext {
                 settings: &settings,
                 collision: &collision,
@@ -571,16 +576,18 @@ pub(crate) fn plan_reaches(
                 entities,
             };
             for (entity, rig, goal, mut planner, mut state) in &mut characters {
+                let mut view = router.view(&mut *shared.backend, entity);
                 plan_character(
                     entity,
                     &rig,
                     goal.as_ref(),
                     &mut planner,
                     &mut state,
-                    &mut *shared.backend,
+                    &mut view,
                     &ctx,
                 );
             }
+            collision.router = router;
             collision.shared = Some(shared);
         }
     }
@@ -676,14 +683,12 @@ pub(crate) fn execute_reaches(
     settings: Res<ReachSettings>,
     time: Res<Time>,
     mut collision: ResMut<ReachCollisionWorld>,
-    mut characters: Query<(&mut ArmPlanner, &mut ReachState)>,
+    mut characters: Query<(Entity, &mut ArmPlanner, &mut ReachState)>,
 ) {
     let dt = time.delta_secs_f64();
     match collision.sharing() {
         BackendSharing::PerCharacter => {
-            characters
-                .par_iter_mut()
-                .for_each(|(mut planner, mut state)| {
+            characters.par_iter_mut().for_each(|(_, mut planner, mut state)| {
                     let Some(mut backend) = planner.backend.take() else {
                         return;
                     };
@@ -701,15 +706,12 @@ pub(crate) fn execute_reaches(
             let Some(mut shared) = collision.shared.take() else {
                 return;
             };
-            for (mut planner, mut state) in &mut characters {
-                execute_character(
-                    &mut planner,
-                    &mut state,
-                    &mut *shared.backend,
-                    &settings,
-                    dt,
-                );
+            let mut router = std::mem::take(&mut collision.router);
+            for (entity, mut planner, mut state) in &mut characters {
+                let mut view = router.view(&mut *shared.backend, entity);
+                execute_character(&mut planner, &mut state, &mut view, &settings, dt);
             }
+            collision.router = router;
             collision.shared = Some(shared);
         }
     }
