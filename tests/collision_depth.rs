@@ -56,7 +56,10 @@ fn link_map_is_the_capsule_interior_surface() {
     // At a corner the ray leaves through the cylinder wall: lateral distance r.
     let t = (22.5f32.to_radians()).tan() * (99.5 / 50.0 - 1.0);
     let corner = map.depth(99, 99);
-    assert!((corner * t * 2f32.sqrt() - r).abs() < 1e-5, "corner {corner}");
+    assert!(
+        (corner * t * 2f32.sqrt() - r).abs() < 1e-5,
+        "corner {corner}"
+    );
     // Symmetric under the capsule's symmetry (roll does not matter).
     assert!((map.depth(10, 30) - map.depth(30, 10)).abs() < 1e-6);
     assert!((map.depth(10, 30) - map.depth(89, 69)).abs() < 1e-6);
@@ -68,7 +71,10 @@ fn penetrating_obstacles_are_found_on_the_right_link_and_clear_ones_are_not() {
     // A ball poking 1 cm into the middle of the forearm from above.
     let mid = Vec3::new(0.135, 0.0, -0.3);
     let mut d = DepthBackend::new(
-        CollisionScene::from_obstacles([sphere(mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 - 0.01), 0.03)]),
+        CollisionScene::from_obstacles([sphere(
+            mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 - 0.01),
+            0.03,
+        )]),
         settings,
     );
     let v = d.check_now(&arm()).unwrap();
@@ -76,7 +82,10 @@ fn penetrating_obstacles_are_found_on_the_right_link_and_clear_ones_are_not() {
     assert_eq!(v.link, Some(ArmLink::Forearm));
     // The same ball 5 mm clear.
     let mut d = DepthBackend::new(
-        CollisionScene::from_obstacles([sphere(mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 + 0.005), 0.03)]),
+        CollisionScene::from_obstacles([sphere(
+            mid + Vec3::new(0.0, 0.0, 0.045 + 0.03 + 0.005),
+            0.03,
+        )]),
         settings,
     );
     assert!(!d.check_now(&arm()).unwrap().colliding);
@@ -134,14 +143,21 @@ fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
     let (mut hits, mut misses) = (0, 0);
     for i in 0..120 {
         let a = i as f32 * 0.37;
-        let c = Vec3::new(0.15 + 0.2 * a.cos(), 0.12 * a.sin(), -0.3 + 0.1 * (a * 0.7).sin());
+        let c = Vec3::new(
+            0.15 + 0.2 * a.cos(),
+            0.12 * a.sin(),
+            -0.3 + 0.1 * (a * 0.7).sin(),
+        );
         d.scene_mut().set_pose(ball, c, Quat::from_rotation_y(a));
         let fused = d.check(&caps).colliding;
         let mut buffered = false;
         for seg in caps.links {
             let length = (seg.end - seg.start).length();
             let map = d.link_depth_map(length, caps.radius);
-            for view in LinkView::for_link(seg, caps.radius, &settings).into_iter().flatten() {
+            for view in LinkView::for_link(seg, caps.radius, &settings)
+                .into_iter()
+                .flatten()
+            {
                 let zbuf = d.obstacle_depth_map(&view, caps.radius);
                 buffered |= zbuf.iter().zip(map.depths()).any(|(e, a)| e < a);
             }
@@ -160,7 +176,11 @@ fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
 fn statistics_count_culled_drawn_triangles_and_compared_pixels() {
     let scene = CollisionScene::from_obstacles([
         sphere(Vec3::new(2.0, 2.0, 2.0), 0.2),
-        cuboid(Vec3::new(0.3, 0.0, -0.3), Vec3::new(0.02, 0.3, 0.3), Quat::IDENTITY),
+        cuboid(
+            Vec3::new(0.3, 0.0, -0.3),
+            Vec3::new(0.02, 0.3, 0.3),
+            Quat::IDENTITY,
+        ),
     ]);
     let total = scene.triangle_count() as u64;
     let mut d = DepthBackend::new(scene, DepthSettings::default());

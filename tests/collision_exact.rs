@@ -5,8 +5,8 @@ use std::sync::Arc;
 
 use bevy::math::{Quat, Vec3};
 use bevy_reach::collision::{
-    ArmCapsules, ArmLink, CollisionBackend, CollisionScene, ExactBackend, KindFilter,
-    LinkSegment, Obstacle, ObstacleKind, ObstacleShape, box_mesh, icosphere,
+    ArmCapsules, ArmLink, CollisionBackend, CollisionScene, ExactBackend, KindFilter, LinkSegment,
+    Obstacle, ObstacleKind, ObstacleShape, box_mesh, icosphere,
 };
 use bevy_reach::random::SplitMix64;
 
@@ -128,8 +128,15 @@ fn capsule_mesh_clearance_matches_brute_force_outside_and_is_negative_inside() {
         } else {
             // The axis is inside: penetrating, never deeper than the truth.
             inside_cases += 1;
-            assert!(exact <= -radius, "case {case}: {exact} should be at most {}", -radius);
-            assert!(exact >= expected - 1e-4, "case {case}: {exact} deeper than {expected}");
+            assert!(
+                exact <= -radius,
+                "case {case}: {exact} should be at most {}",
+                -radius
+            );
+            assert!(
+                exact >= expected - 1e-4,
+                "case {case}: {exact} deeper than {expected}"
+            );
         }
     }
     assert!(inside_cases > 50, "only {inside_cases} inside cases");
@@ -204,7 +211,10 @@ fn verdict_reports_the_penetrating_link_and_the_minimum_clearance() {
     assert!(backend.epoch() > e);
     let v = backend.check_now(&arm).unwrap();
     assert!(!v.colliding && v.link.is_none());
-    assert!((v.clearance.unwrap() - (0.8 - 0.55 - 0.04)).abs() < 1e-5, "{v:?}");
+    assert!(
+        (v.clearance.unwrap() - (0.8 - 0.55 - 0.04)).abs() < 1e-5,
+        "{v:?}"
+    );
     assert_eq!(backend.stats().checks, 2);
 }
 

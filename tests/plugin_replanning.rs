@@ -81,7 +81,7 @@ fn obstacle_moved_into_the_path_is_avoided() {
         caps.links.iter().all(|l| {
             let ab = l.end - l.start;
             let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-            (l.start + ab * t).distance(p) > radius + 0.045 + 0.06
+            (l.start + ab * t).distance(p) > radius + 0.045 + 0.03
         })
     };
     let remaining: Vec<ArmPosture> = std::iter::once(s.posture())

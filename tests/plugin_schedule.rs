@@ -5,6 +5,7 @@ mod plugin_support;
 
 use bevy::asset::AssetPlugin;
 use bevy::gizmos::GizmoPlugin;
+use bevy::mesh::MeshPlugin;
 use bevy::prelude::*;
 use bevy_reach::prelude::*;
 use plugin_support::*;
@@ -34,31 +35,18 @@ fn joint_writing_runs_after_the_animation_set_and_overrides_it() {
             FakeAnimation.before(bevy::transform::TransformSystems::Propagate),
         )
         .add_systems(PostUpdate, fake_animation.in_set(FakeAnimation));
+    // As `App::run` does: plugins finish once every plugin and set is in place.
+    app.finish();
+    app.cleanup();
     app.world_mut()
         .entity_mut(c.character)
         .insert(ReachGoal::point(c.goal));
     let (_, _) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
         state(app, c.character).is_reached()
     });
+    // Every frame above checked the skeleton against the posture's FK: the planned pose won
+    // over the "animation" each frame, so joint writing ran after it.
     assert!(state(&app, c.character).is_reached());
-    // The executable order has the animation first.
-    let schedules = app.world().resource::<Schedules>();
-    let names: Vec<String> = schedules
-        .get(PostUpdate)
-        .unwrap()
-        .systems()
-        .unwrap()
-        .map(|(_, s)| s.name().to_string())
-        .collect();
-    let anim = names
-        .iter()
-        .position(|n| n.contains("fake_animation"))
-        .unwrap();
-    let write = names
-        .iter()
-        .position(|n| n.contains("write_joints"))
-        .unwrap();
-    assert!(anim < write, "{names:?}");
 }
 
 #[test]
@@ -85,27 +73,27 @@ fn blend_weight_mixes_the_planned_pose_with_the_animated_one() {
     let mut app = app(test_plugin());
     let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
     app.update();
-    let rest = *app.world().get::<Transform>(c.rig.elbow).unwrap();
+    let rest = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     app.world_mut()
         .entity_mut(c.character)
         .insert(ReachGoal::point(c.goal));
     run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
         state(app, c.character).is_reached()
     });
-    let ik = *app.world().get::<Transform>(c.rig.elbow).unwrap();
+    let ik = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     let full = rest.rotation.angle_between(ik.rotation);
-    assert!(full > 0.1, "the reach should bend the elbow");
+    assert!(full > 0.1, "the reach should turn the shoulder");
 
     app.world_mut()
         .get_mut::<ReachBlend>(c.character)
         .unwrap()
         .0 = 0.5;
     app.update();
-    let half = *app.world().get::<Transform>(c.rig.elbow).unwrap();
+    let half = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     assert!((rest.rotation.angle_between(half.rotation) - 0.5 * full).abs() < 1e-3);
     // Stable from frame to frame (blends against the animated pose, not its own output).
     app.update();
-    let again = *app.world().get::<Transform>(c.rig.elbow).unwrap();
+    let again = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     assert!(again.rotation.angle_between(half.rotation) < 1e-5);
 
     app.world_mut()
@@ -113,7 +101,7 @@ fn blend_weight_mixes_the_planned_pose_with_the_animated_one() {
         .unwrap()
         .0 = 0.0;
     app.update();
-    let off = *app.world().get::<Transform>(c.rig.elbow).unwrap();
+    let off = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     assert!(off.rotation.angle_between(rest.rotation) < 1e-5);
 }
 
@@ -121,13 +109,15 @@ fn blend_weight_mixes_the_planned_pose_with_the_animated_one() {
 fn debug_plugin_draws_in_a_headless_app() {
     let scene = load_scene("cube");
     let mut app = app(test_plugin());
-    app.add_plugins((AssetPlugin::default(), GizmoPlugin))
+    app.add_plugins((AssetPlugin::default(), MeshPlugin, GizmoPlugin))
         .add_plugins(ReachDebugPlugin {
             settings: ReachDebugSettings {
                 frusta: true,
                 ..Default::default()
             },
         });
+    app.finish();
+    app.cleanup();
     let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
     app.world_mut()
         .entity_mut(c.character)

@@ -63,7 +63,9 @@ impl Aabb {
     /// Squared gap between two boxes (0 when they overlap): a cheap lower bound on the
     /// distance between anything inside them.
     pub fn gap_squared(&self, other: &Self) -> f32 {
-        let d = (self.min - other.max).max(other.min - self.max).max(Vec3::ZERO);
+        let d = (self.min - other.max)
+            .max(other.min - self.max)
+            .max(Vec3::ZERO);
         d.length_squared()
     }
 
@@ -321,7 +323,10 @@ mod tests {
                 }
             }
             if !node.is_leaf() {
-                let (l, r) = (&bvh.nodes[node.left as usize], &bvh.nodes[node.left as usize + 1]);
+                let (l, r) = (
+                    &bvh.nodes[node.left as usize],
+                    &bvh.nodes[node.left as usize + 1],
+                );
                 assert_eq!(l.start, node.start);
                 assert_eq!(l.count + r.count, node.count);
             }

@@ -75,11 +75,7 @@ pub fn segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
                 qb += d[i] * (o[i] - bounds[i]);
             }
         }
-        let t = if qa > 0.0 {
-            (-qb / qa).clamp(a, b)
-        } else {
-            a
-        };
+        let t = if qa > 0.0 { (-qb / qa).clamp(a, b) } else { a };
         let mut s = 0.0;
         for i in 0..3 {
             if active[i] {

@@ -16,8 +16,8 @@ use super::distance::{
 };
 use super::scene::SceneEntry;
 use super::{
-    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
-    CollisionVerdict, KindFilter, LinkSegment, ObstacleShape,
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    KindFilter, LinkSegment, ObstacleShape,
 };
 
 /// Exact geometric backend: verdicts and clearances from capsule–box, capsule–sphere and

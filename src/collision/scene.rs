@@ -10,8 +10,8 @@ use std::sync::Arc;
 
 use bevy::math::{Mat3, Quat, Vec3};
 
-use super::bvh::{Aabb, TriangleBvh};
 use super::KindFilter;
+use super::bvh::{Aabb, TriangleBvh};
 
 /// What an obstacle is to the character.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -224,10 +224,12 @@ impl CollisionScene {
         self.next_id += 1;
         // A mesh already in the scene (same `Arc`) shares its BVH instead of building another.
         let shared = match &obstacle.shape {
-            ObstacleShape::Mesh(mesh) => self.entries.iter().find_map(|e| match &e.obstacle.shape {
-                ObstacleShape::Mesh(m) if Arc::ptr_eq(m, mesh) => Some(e.geometry.clone()),
-                _ => None,
-            }),
+            ObstacleShape::Mesh(mesh) => {
+                self.entries.iter().find_map(|e| match &e.obstacle.shape {
+                    ObstacleShape::Mesh(m) if Arc::ptr_eq(m, mesh) => Some(e.geometry.clone()),
+                    _ => None,
+                })
+            }
             _ => None,
         };
         let geometry = shared.unwrap_or_else(|| Arc::new(ObstacleGeometry::of(&obstacle.shape)));
@@ -435,9 +437,7 @@ mod tests {
         let v = m.vertices();
         m.triangles()
             .iter()
-            .map(|t| {
-                v[t[0] as usize].dot(v[t[1] as usize].cross(v[t[2] as usize])) / 6.0
-            })
+            .map(|t| v[t[0] as usize].dot(v[t[1] as usize].cross(v[t[2] as usize])) / 6.0)
             .sum()
     }
 
@@ -489,7 +489,10 @@ mod tests {
         assert_eq!(s.triangle_count(), 24);
         let d = s.insert(cube(3.0));
         assert!(d > c);
-        assert_eq!(s.iter().map(|(id, _)| id).collect::<Vec<_>>(), vec![a, c, d]);
+        assert_eq!(
+            s.iter().map(|(id, _)| id).collect::<Vec<_>>(),
+            vec![a, c, d]
+        );
     }
 
     #[test]

@@ -688,7 +688,9 @@ pub(crate) fn execute_reaches(
     let dt = time.delta_secs_f64();
     match collision.sharing() {
         BackendSharing::PerCharacter => {
-            characters.par_iter_mut().for_each(|(_, mut planner, mut state)| {
+            characters
+                .par_iter_mut()
+                .for_each(|(_, mut planner, mut state)| {
                     let Some(mut backend) = planner.backend.take() else {
                         return;
                     };

@@ -116,7 +116,14 @@ impl MeshBuilder {
     /// A box whose six faces are `nx × ny × nz` grids, centred at `center`, rotated by `rot`.
     fn grid_box(&mut self, center: Vec3, half: Vec3, rot: Quat, n: [u32; 3]) {
         // Each face: its normal axis, the two in-plane axes, and the grid counts along them.
-        for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)] {
+        for (axis, sign) in [
+            (0, 1.0),
+            (0, -1.0),
+            (1, 1.0),
+            (1, -1.0),
+            (2, 1.0),
+            (2, -1.0),
+        ] {
             let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
             let (na, nb) = (n[a], n[b]);
             let first = self.vertices.len() as u32;
@@ -164,7 +171,12 @@ impl MeshBuilder {
         self.quad(b[0], b[3], b[2], b[1]);
         for j in 0..2 {
             for i in 0..2 {
-                self.quad(grid[j][i], grid[j][i + 1], grid[j + 1][i + 1], grid[j + 1][i]);
+                self.quad(
+                    grid[j][i],
+                    grid[j][i + 1],
+                    grid[j + 1][i + 1],
+                    grid[j + 1][i],
+                );
             }
         }
         // Sides: bottom edge to the matching top-grid border.
@@ -357,10 +369,18 @@ fn keyboard() -> Vec<Obstacle> {
     let rows: [&[f32]; 6] = [
         &[1.25, 1.25, 1.25, 6.25, 1.25, 1.25, 1.25, 1.25],
         &[2.25, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.75],
-        &[1.75, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.25],
-        &[1.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.5],
-        &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0],
-        &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+        &[
+            1.75, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.25,
+        ],
+        &[
+            1.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.5,
+        ],
+        &[
+            1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0,
+        ],
+        &[
+            1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+        ],
     ];
     for (r, row) in rows.iter().enumerate() {
         let x = cx - 0.0575 + r as f32 * pitch * 1.0;
@@ -383,14 +403,21 @@ fn keyboard() -> Vec<Obstacle> {
     for r in 0..5 {
         for c in 0..4 {
             keys.keycap(
-                Vec3::new(cx - 0.0575 + (r + 1) as f32 * pitch, cy + 0.13 + c as f32 * pitch, case_top),
+                Vec3::new(
+                    cx - 0.0575 + (r + 1) as f32 * pitch,
+                    cy + 0.13 + c as f32 * pitch,
+                    case_top,
+                ),
                 (pitch - 0.002, pitch - 0.002),
                 (pitch - 0.006, pitch - 0.006),
                 0.008,
             );
         }
     }
-    vec![case.obstacle("keyboard_case", env), keys.obstacle("keyboard_keys", env)]
+    vec![
+        case.obstacle("keyboard_case", env),
+        keys.obstacle("keyboard_keys", env),
+    ]
 }
 
 /// The thermos (as in `desk.json`: centre x = 0.5, y = −0.38, 0.25 m tall, radius 0.04): a
@@ -427,7 +454,10 @@ fn thermos() -> Vec<Obstacle> {
     }
     lid_profile.push((0.0, 0.25));
     lid.revolve(base, &lid_profile, 128, (1.0, 1.0));
-    vec![body.obstacle("thermos", env), lid.obstacle("thermos_lid", env)]
+    vec![
+        body.obstacle("thermos", env),
+        lid.obstacle("thermos_lid", env),
+    ]
 }
 
 /// The teacup (as in `desk.json`: centre x = 0.36, y = −0.22, 0.09 m tall) on a saucer, with a
@@ -582,9 +612,7 @@ mod tests {
             let volume: f32 = m
                 .triangles()
                 .iter()
-                .map(|t| {
-                    v[t[0] as usize].dot(v[t[1] as usize].cross(v[t[2] as usize])) / 6.0
-                })
+                .map(|t| v[t[0] as usize].dot(v[t[1] as usize].cross(v[t[2] as usize])) / 6.0)
                 .sum();
             assert!(volume > 0.0, "{} has volume {volume}", o.name);
         }

@@ -36,8 +36,8 @@ use bevy::math::{Mat3, Vec3};
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
 use super::{
-    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
-    CollisionVerdict, KindFilter,
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    KindFilter,
 };
 use crate::random::SplitMix64;
 use raster::{Projection, draw_triangle};
@@ -100,7 +100,12 @@ impl DepthSettings {
 /// The fraction of a capsule's volume that no view of a link checks: points outside every
 /// view's frustum or nearer than its near plane. Estimated from `samples` seeded uniform points
 /// of the capsule.
-pub fn blind_zone_fraction(length: f32, radius: f32, settings: &DepthSettings, samples: u32) -> f32 {
+pub fn blind_zone_fraction(
+    length: f32,
+    radius: f32,
+    settings: &DepthSettings,
+    samples: u32,
+) -> f32 {
     let seg = super::LinkSegment {
         start: Vec3::ZERO,
         end: Vec3::new(0.0, 0.0, length),
@@ -211,7 +216,10 @@ impl DepthBackend {
                 continue;
             }
             let map = self.link_depth_map(length, r);
-            for view in LinkView::for_link(seg, r, &self.settings).into_iter().flatten() {
+            for view in LinkView::for_link(seg, r, &self.settings)
+                .into_iter()
+                .flatten()
+            {
                 self.stats.links += 1;
                 if self.view_collides(&view, r, &map) {
                     return CollisionVerdict {
@@ -244,7 +252,10 @@ impl DepthBackend {
                 continue;
             }
             let bvh = &e.geometry.bvh;
-            if planes.iter().any(|(n, d)| e.world_aabb.outside_plane(*n, *d)) {
+            if planes
+                .iter()
+                .any(|(n, d)| e.world_aabb.outside_plane(*n, *d))
+            {
                 stats.triangles_culled += bvh.len() as u64;
                 continue;
             }
@@ -304,7 +315,8 @@ impl DepthBackend {
     /// Whether an obstacle is nearer than the link's interior surface in some pixel.
     fn view_collides(&mut self, view: &LinkView, radius: f32, map: &LinkDepthMap) -> bool {
         let inv = map.inverse_depths();
-        let disc = radius * Projection::new(self.settings.resolution, view.tan_half_fov(), 1.0).scale;
+        let disc =
+            radius * Projection::new(self.settings.resolution, view.tan_half_fov(), 1.0).scale;
         let mut stats = self.stats;
         // Fragment 1/z above the map's 1/z: nearer than the interior surface.
         let hit = self.draw_view(view, radius, Some(disc), &mut stats, |pixel, w| {
