@@ -39,6 +39,7 @@ fn twenty_characters_reach(plugin: ReachPlannerPlugin) {
         assert!(wrist(&app, rig).distance(*goal) <= 0.0101);
     }
     assert!(worst >= 0.0);
+    eprintln!("20 characters reached in {frames} frames, worst clearance {worst:.4} m");
     let heard = app.world().resource::<Heard>();
     assert_eq!(heard.completed.len(), 20);
     assert!(heard.failed.is_empty());

@@ -29,8 +29,29 @@ fn goal_behind_the_cube_is_reached_without_touching_it_in_any_frame() {
         d <= scene.goal.tolerance as f32 + 1e-4,
         "wrist {d} m from the goal"
     );
-    // The straight line from start to goal goes through the cube: the path is not trivial.
+    // The straight joint-space line from the start to the final posture goes through the
+    // cube: the reach had to go around it.
     assert!(s.path().len() >= 2);
+    let oracle = oracle(&mut app);
+    let straight = bevy_reach::planner::Plan {
+        waypoints: vec![scene.start, s.posture()],
+    }
+    .sample(0.01);
+    let straight_worst = straight
+        .iter()
+        .map(|q| {
+            oracle.clearance(&bevy_reach::collision::ArmCapsules::from_pose(
+                &c.model.forward(q),
+                c.model.link_radius,
+            ))
+        })
+        .fold(f32::INFINITY, f32::min);
+    assert!(straight_worst < 0.0, "the direct motion would not collide");
+    eprintln!(
+        "cube reach: {frames} frames, {} waypoints, worst clearance {worst:.4} m, {:?}",
+        s.path().len(),
+        s.stats()
+    );
     assert!(s.stats().visited_nodes > 0 && s.stats().collision_checks > 0);
     let heard = app.world().resource::<Heard>();
     assert_eq!(heard.started, vec![c.character]);

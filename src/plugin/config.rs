@@ -228,21 +228,22 @@ impl Default for ReachSettings {
 ///             .with_goal_removed(GoalRemoved::ReturnToRest),
 ///     );
 ///
-/// // A character facing +Z (glTF's convention) with a right arm hanging along -Y from the
-/// // shoulder: upper arm 0.30 m, forearm 0.27 m, hand 0.19 m.
+/// // A character facing +Z (glTF's convention), its right arm at -X with the upper arm
+/// // forward-down and the forearm pointing forward: upper arm 0.30 m, forearm 0.27 m,
+/// // hand 0.19 m. Any bone orientation works; the rig measures the joints' positions.
 /// let world = app.world_mut();
 /// let character = world.spawn(Transform::default()).id();
 /// let shoulder = world
 ///     .spawn((Transform::from_xyz(-0.2, 1.4, 0.0), ChildOf(character)))
 ///     .id();
 /// let elbow = world
-///     .spawn((Transform::from_xyz(0.0, -0.30, 0.0), ChildOf(shoulder)))
+///     .spawn((Transform::from_xyz(-0.03, -0.26, 0.15), ChildOf(shoulder)))
 ///     .id();
 /// let wrist = world
-///     .spawn((Transform::from_xyz(0.0, -0.27, 0.0), ChildOf(elbow)))
+///     .spawn((Transform::from_xyz(0.0, -0.02, 0.27), ChildOf(elbow)))
 ///     .id();
 /// let hand_end = world
-///     .spawn((Transform::from_xyz(0.0, -0.19, 0.0), ChildOf(wrist)))
+///     .spawn((Transform::from_xyz(0.0, 0.0, 0.19), ChildOf(wrist)))
 ///     .id();
 /// world.entity_mut(character).insert((
 ///     ArmRig::new(ArmSide::Right, shoulder, elbow, wrist, hand_end),
@@ -251,13 +252,13 @@ impl Default for ReachSettings {
 /// // Something to reach around.
 /// world.spawn((Obstacle::sphere(0.05), Transform::from_xyz(0.3, 1.0, 0.5)));
 ///
-/// for _ in 0..3 {
+/// for _ in 0..300 {
 ///     app.update();
 /// }
 /// let state = app.world().get::<ReachState>(character).unwrap();
-/// assert!(!state.is_failed(), "{:?}", state.phase());
+/// assert!(state.is_reached(), "{:?}", state.phase());
 /// ```
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct ReachPlannerPlugin {
     /// Collision backend.
     pub backend: ReachBackend,
@@ -272,19 +273,6 @@ pub struct ReachPlannerPlugin {
     pub joint_writes_after: Vec<InternedSystemSet>,
     /// The run-time settings, inserted as the [`ReachSettings`] resource.
     pub settings: ReachSettings,
-}
-
-impl Default for ReachPlannerPlugin {
-    fn default() -> Self {
-        Self {
-            backend: ReachBackend::default(),
-            sharing: None,
-            depth: DepthSettings::default(),
-            schedule: ReachSchedule::default(),
-            joint_writes_after: Vec::new(),
-            settings: ReachSettings::default(),
-        }
-    }
 }
 
 impl ReachPlannerPlugin {

@@ -373,17 +373,23 @@ pub(crate) fn track_mesh_changes(
     }
 }
 
+type ObstacleQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        Ref<'static, Obstacle>,
+        &'static GlobalTransform,
+        Option<Ref<'static, Mesh3d>>,
+        Option<&'static Name>,
+    ),
+>;
+
 /// Mirrors [`Obstacle`] entities into the collision scene.
 pub(crate) fn sync_obstacles(
     mut world: ResMut<ReachCollisionWorld>,
     meshes: Option<Res<Assets<Mesh>>>,
-    obstacles: Query<(
-        Entity,
-        Ref<Obstacle>,
-        &GlobalTransform,
-        Option<Ref<Mesh3d>>,
-        Option<&Name>,
-    )>,
+    obstacles: ObstacleQuery,
     mut removed: RemovedComponents<Obstacle>,
 ) {
     let world = &mut *world;

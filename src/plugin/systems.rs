@@ -896,8 +896,8 @@ mod tests {
                 }
                 attachments.push(attachment);
             }
-            for k in 0..3 {
-                assert!(attachments[0][k].angle_between(attachments[1][k]) < 1e-3);
+            for (a, b) in attachments[0].iter().zip(&attachments[1]) {
+                assert!(a.angle_between(*b) < 1e-3);
             }
         }
     }
