@@ -197,3 +197,41 @@ fn removed_goal_with_stay_holds_the_posture() {
     }
     assert_eq!(joint_positions(&app, &c.rig), held);
 }
+
+#[test]
+fn character_moved_mid_reach_replans_in_its_new_place() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 4);
+    // Character, its obstacles and its goal move together half a metre and turn a little.
+    let shift = Transform::from_xyz(0.5, 0.0, 0.2).with_rotation(Quat::from_rotation_y(0.3));
+    for e in std::iter::once(c.character).chain(c.obstacles.iter().copied()) {
+        let mut t = app.world_mut().get_mut::<Transform>(e).unwrap();
+        *t = shift * *t;
+    }
+    let new_goal = shift.transform_point(c.goal);
+    app.world_mut()
+        .get_mut::<ReachGoal>(c.character)
+        .unwrap()
+        .target = GoalTarget::Point(new_goal);
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(wrist(&app, &c.rig).distance(new_goal) <= 0.0101);
+    let model = app
+        .world()
+        .get::<ArmPlanner>(c.character)
+        .unwrap()
+        .model()
+        .unwrap()
+        .clone();
+    let shoulder = shift.transform_point(c.model.shoulder.as_vec3());
+    assert!(model.shoulder.as_vec3().distance(shoulder) < 1e-4);
+}

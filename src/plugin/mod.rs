@@ -15,7 +15,18 @@
 //!    [`TransformSystems::Propagate`]: the posture onto the skeleton, blended by
 //!    [`ReachBlend`].
 //!
-//! Steps 1–3 run in the schedule of [`ReachSchedule`] (per frame or fixed).
+//! Steps 1–3 run in the schedule of [`ReachSchedule`] (per frame or fixed). Obstacles are read
+//! from their [`GlobalTransform`], so a move made in frame f is planned against from frame
+//! f + 1 (after that frame's propagation).
+//!
+//! ## Execution
+//! A found plan is executed by joint-space interpolation between its waypoints, timed by
+//! minimum jerk (or constant speed) so that the fastest joint peaks at
+//! [`ReachSettings::speed`]. The arm holds still while a query searches (usually a frame or
+//! two); a retargeted goal continues from the current posture. Plans are made in world space
+//! for the character's current placement: if the character moves or turns by more than 1 cm
+//! or 0.02 rad the planner replans from the current posture, and every executed posture is
+//! checked against the true placement in the meantime.
 //!
 //! ## Many characters
 //! Every character has its own planner. With the CPU backends each character also owns a

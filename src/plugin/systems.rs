@@ -351,6 +351,7 @@ fn ensure_rig(
     if position.distance(built.model.shoulder) > 1e-6
         || frame.angle_between(built.model.frame) > 1e-6
     {
+        // Execution checks and joint writing always use the true placement.
         let model = built
             .model
             .clone()
@@ -359,16 +360,33 @@ fn ensure_rig(
         if let Some(built) = &mut planner.rig {
             built.model = model.clone();
         }
-        planner.planner = Some(ReachPlanner::new(model, ctx.settings.planner));
-        // Anything planned in the old world placement is void: replan from where the arm is.
-        if let Some(q) = planner.query.clone()
-            && !q.finished
-        {
-            planner.begin(state, q.target, q.to_rest, ctx.settings.planner);
+        // The search plans in world space: once the character has drifted noticeably from
+        // where its planner thinks it is, replan from the current posture. Smaller drifts
+        // are covered by the per-step check of every executed posture.
+        let drifted = planner.planner.as_ref().is_none_or(|p| {
+            p.model().shoulder.distance(position) > PLACEMENT_DRIFT
+                || p.model().frame.angle_between(frame) > PLACEMENT_DRIFT_ANGLE
+        });
+        if drifted {
+            let config = planner
+                .planner
+                .as_ref()
+                .map_or(ctx.settings.planner, |p| *p.config());
+            planner.planner = Some(ReachPlanner::new(model, config));
+            if let Some(q) = planner.query.clone()
+                && !q.finished
+            {
+                planner.begin(state, q.target, q.to_rest, config);
+            }
         }
     }
     true
 }
+
+/// How far (m) a character may move from where its planner placed it before it replans.
+const PLACEMENT_DRIFT: f64 = 0.01;
+/// How far (rad) a character may turn before it replans.
+const PLACEMENT_DRIFT_ANGLE: f64 = 0.02;
 
 /// Goal handling, revalidation and one bounded search step for one character.
 fn plan_character(
