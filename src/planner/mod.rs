@@ -124,19 +124,25 @@ impl PlannerConfig {
     }
 
     /// The improved planner with every improvement on.
+    ///
+    /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
+    /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
+    /// lets the search leave the near-singular hanging arm, whose shoulder angles change fast
+    /// per centimetre of wrist motion; weight 3 makes A* nearly greedy in open space; a 1 cm
+    /// margin halves the motion samples of backends without clearance compared with 5 mm.
     pub fn improved() -> Self {
         Self {
             mode: PlannerMode::Improved,
-            step_size: 0.03,
+            step_size: 0.05,
             time_limit: Duration::from_millis(200),
             node_budget: 20_000,
             neighbourhood: Neighbourhood::TwentySix,
             postures_per_cell: 6,
             swivel_spacing: 0.25,
-            max_joint_step: 0.35,
+            max_joint_step: 0.6,
             motion_checks: true,
-            safety_margin: 0.005,
-            heuristic_weight: 1.5,
+            safety_margin: 0.01,
+            heuristic_weight: 3.0,
             smoothing: true,
             max_in_flight: 64,
         }
@@ -442,7 +448,7 @@ impl Plan {
 /// The search a query runs.
 #[derive(Clone, Debug)]
 enum Search {
-    Paper(PaperSearch),
+    Paper(Box<PaperSearch>),
     AStar(AStarSearch),
 }
 
@@ -652,10 +658,7 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
-        loop {
-            let Some(ctx) = self.ctx.as_mut() else {
-                break;
-            };
+        while let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.collect(backend);
             let advance = self.advance_phase();
             let Some(ctx) = self.ctx.as_mut() else {
@@ -676,7 +679,9 @@ impl ReachPlanner {
                 self.fail(PlanFailure::NodeBudget);
                 break;
             }
-            if visited - visited_before >= budget.max_expansions || spent >= budget.max_time {
+            if visited.saturating_sub(visited_before) >= budget.max_expansions
+                || spent >= budget.max_time
+            {
                 break;
             }
             if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {
@@ -796,7 +801,7 @@ impl ReachPlanner {
                     return Advance::Progressed;
                 }
                 let search = match ctx.config.mode {
-                    PlannerMode::Paper => Search::Paper(PaperSearch::new(ctx, start)),
+                    PlannerMode::Paper => Search::Paper(Box::new(PaperSearch::new(ctx, start))),
                     PlannerMode::Improved => {
                         let parallel = if self.synchronous {
                             1
