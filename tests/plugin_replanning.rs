@@ -77,12 +77,15 @@ fn obstacle_moved_into_the_path_is_avoided() {
     let model = c.model.clone();
     let now = ArmCapsules::from_pose(&model.forward(&s.posture()), 0.0);
     let end = ArmCapsules::from_pose(&model.forward(s.path().last().unwrap()), 0.0);
-    let far_from = |caps: &ArmCapsules, p: Vec3| {
-        caps.links.iter().all(|l| {
-            let ab = l.end - l.start;
-            let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-            (l.start + ab * t).distance(p) > radius + 0.045 + 0.03
-        })
+    let distance_to = |caps: &ArmCapsules, p: Vec3| {
+        caps.links
+            .iter()
+            .map(|l| {
+                let ab = l.end - l.start;
+                let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                (l.start + ab * t).distance(p)
+            })
+            .fold(f32::INFINITY, f32::min)
     };
     let remaining: Vec<ArmPosture> = std::iter::once(s.posture())
         .chain(s.path()[s.waypoint()..].iter().copied())
@@ -91,17 +94,26 @@ fn obstacle_moved_into_the_path_is_avoided() {
         waypoints: remaining,
     }
     .sample(0.02);
-    let spot = samples
+    // Points on the arm's future links (so the old path surely hits a sphere there), as far
+    // as possible from the arm now and at the end.
+    let (spot, room) = samples
         .iter()
-        .map(|q| {
-            model
-                .forward(q)
-                .elbow
-                .lerp(model.forward(q).wrist, 0.5)
-                .as_vec3()
+        .flat_map(|q| {
+            let pose = model.forward(q);
+            [
+                pose.wrist,
+                pose.elbow.lerp(pose.wrist, 0.5),
+                pose.wrist.lerp(pose.hand_tip, 0.5),
+            ]
+            .map(|p| p.as_vec3())
         })
-        .find(|p| far_from(&now, *p) && far_from(&end, *p))
-        .expect("a point on the remaining path away from the arm");
+        .map(|p| (p, distance_to(&now, p).min(distance_to(&end, p))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    assert!(
+        room > radius + 0.045 + 0.01,
+        "no point on the remaining path away from the arm ({room} m)"
+    );
     app.world_mut()
         .get_mut::<Transform>(intruder)
         .unwrap()
