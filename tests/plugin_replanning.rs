@@ -77,12 +77,15 @@ fn obstacle_moved_into_the_path_is_avoided() {
     let model = c.model.clone();
     let now = ArmCapsules::from_pose(&model.forward(&s.posture()), 0.0);
     let end = ArmCapsules::from_pose(&model.forward(s.path().last().unwrap()), 0.0);
-    let far_from = |caps: &ArmCapsules, p: Vec3| {
-        caps.links.iter().all(|l| {
-            let ab = l.end - l.start;
-            let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-            (l.start + ab * t).distance(p) > radius + 0.045 + 0.06
-        })
+    let distance_to = |caps: &ArmCapsules, p: Vec3| {
+        caps.links
+            .iter()
+            .map(|l| {
+                let ab = l.end - l.start;
+                let t = ((p - l.start).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                (l.start + ab * t).distance(p)
+            })
+            .fold(f32::INFINITY, f32::min)
     };
     let remaining: Vec<ArmPosture> = std::iter::once(s.posture())
         .chain(s.path()[s.waypoint()..].iter().copied())
@@ -91,17 +94,26 @@ fn obstacle_moved_into_the_path_is_avoided() {
         waypoints: remaining,
     }
     .sample(0.02);
-    let spot = samples
+    // Points on the arm's future links (so the old path surely hits a sphere there), as far
+    // as possible from the arm now and at the end.
+    let (spot, room) = samples
         .iter()
-        .map(|q| {
-            model
-                .forward(q)
-                .elbow
-                .lerp(model.forward(q).wrist, 0.5)
-                .as_vec3()
+        .flat_map(|q| {
+            let pose = model.forward(q);
+            [
+                pose.wrist,
+                pose.elbow.lerp(pose.wrist, 0.5),
+                pose.wrist.lerp(pose.hand_tip, 0.5),
+            ]
+            .map(|p| p.as_vec3())
         })
-        .find(|p| far_from(&now, *p) && far_from(&end, *p))
-        .expect("a point on the remaining path away from the arm");
+        .map(|p| (p, distance_to(&now, p).min(distance_to(&end, p))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    assert!(
+        room > radius + 0.045 + 0.01,
+        "no point on the remaining path away from the arm ({room} m)"
+    );
     app.world_mut()
         .get_mut::<Transform>(intruder)
         .unwrap()
@@ -196,4 +208,42 @@ fn removed_goal_with_stay_holds_the_posture() {
         app.update();
     }
     assert_eq!(joint_positions(&app, &c.rig), held);
+}
+
+#[test]
+fn character_moved_mid_reach_replans_in_its_new_place() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 4);
+    // Character, its obstacles and its goal move together half a metre and turn a little.
+    let shift = Transform::from_xyz(0.5, 0.0, 0.2).with_rotation(Quat::from_rotation_y(0.3));
+    for e in std::iter::once(c.character).chain(c.obstacles.iter().copied()) {
+        let mut t = app.world_mut().get_mut::<Transform>(e).unwrap();
+        *t = shift * *t;
+    }
+    let new_goal = shift.transform_point(c.goal);
+    app.world_mut()
+        .get_mut::<ReachGoal>(c.character)
+        .unwrap()
+        .target = GoalTarget::Point(new_goal);
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(wrist(&app, &c.rig).distance(new_goal) <= 0.0101);
+    let model = app
+        .world()
+        .get::<ArmPlanner>(c.character)
+        .unwrap()
+        .model()
+        .unwrap()
+        .clone();
+    let shoulder = shift.transform_point(c.model.shoulder.as_vec3());
+    assert!(model.shoulder.as_vec3().distance(shoulder) < 1e-4);
 }

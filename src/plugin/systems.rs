@@ -351,6 +351,7 @@ fn ensure_rig(
     if position.distance(built.model.shoulder) > 1e-6
         || frame.angle_between(built.model.frame) > 1e-6
     {
+        // Execution checks and joint writing always use the true placement.
         let model = built
             .model
             .clone()
@@ -359,16 +360,33 @@ fn ensure_rig(
         if let Some(built) = &mut planner.rig {
             built.model = model.clone();
         }
-        planner.planner = Some(ReachPlanner::new(model, ctx.settings.planner));
-        // Anything planned in the old world placement is void: replan from where the arm is.
-        if let Some(q) = planner.query.clone()
-            && !q.finished
-        {
-            planner.begin(state, q.target, q.to_rest, ctx.settings.planner);
+        // The search plans in world space: once the character has drifted noticeably from
+        // where its planner thinks it is, replan from the current posture. Smaller drifts
+        // are covered by the per-step check of every executed posture.
+        let drifted = planner.planner.as_ref().is_none_or(|p| {
+            p.model().shoulder.distance(position) > PLACEMENT_DRIFT
+                || p.model().frame.angle_between(frame) > PLACEMENT_DRIFT_ANGLE
+        });
+        if drifted {
+            let config = planner
+                .planner
+                .as_ref()
+                .map_or(ctx.settings.planner, |p| *p.config());
+            planner.planner = Some(ReachPlanner::new(model, config));
+            if let Some(q) = planner.query.clone()
+                && !q.finished
+            {
+                planner.begin(state, q.target, q.to_rest, config);
+            }
         }
     }
     true
 }
+
+/// How far (m) a character may move from where its planner placed it before it replans.
+const PLACEMENT_DRIFT: f64 = 0.01;
+/// How far (rad) a character may turn before it replans.
+const PLACEMENT_DRIFT_ANGLE: f64 = 0.02;
 
 /// Goal handling, revalidation and one bounded search step for one character.
 fn plan_character(
@@ -526,7 +544,11 @@ pub(crate) fn plan_reaches(
     globals: Query<&'static GlobalTransform>,
     entities: &Entities,
     mut characters: CharacterQuery,
+    mut removed: RemovedComponents<ArmPlanner>,
 ) {
+    for gone in removed.read() {
+        collision.router.forget(gone);
+    }
     match collision.sharing() {
         BackendSharing::PerCharacter => {
             let ctx = PlanContext {
@@ -563,6 +585,7 @@ pub(crate) fn plan_reaches(
                 return;
             };
             shared.sync(&collision);
+            let mut router = std::mem::take(&mut collision.router);
             let ctx = PlanContext {
                 settings: &settings,
                 collision: &collision,
@@ -571,16 +594,18 @@ pub(crate) fn plan_reaches(
                 entities,
             };
             for (entity, rig, goal, mut planner, mut state) in &mut characters {
+                let mut view = router.view(&mut *shared.backend, entity);
                 plan_character(
                     entity,
                     &rig,
                     goal.as_ref(),
                     &mut planner,
                     &mut state,
-                    &mut *shared.backend,
+                    &mut view,
                     &ctx,
                 );
             }
+            collision.router = router;
             collision.shared = Some(shared);
         }
     }
@@ -676,14 +701,14 @@ pub(crate) fn execute_reaches(
     settings: Res<ReachSettings>,
     time: Res<Time>,
     mut collision: ResMut<ReachCollisionWorld>,
-    mut characters: Query<(&mut ArmPlanner, &mut ReachState)>,
+    mut characters: Query<(Entity, &mut ArmPlanner, &mut ReachState)>,
 ) {
     let dt = time.delta_secs_f64();
     match collision.sharing() {
         BackendSharing::PerCharacter => {
             characters
                 .par_iter_mut()
-                .for_each(|(mut planner, mut state)| {
+                .for_each(|(_, mut planner, mut state)| {
                     let Some(mut backend) = planner.backend.take() else {
                         return;
                     };
@@ -701,15 +726,12 @@ pub(crate) fn execute_reaches(
             let Some(mut shared) = collision.shared.take() else {
                 return;
             };
-            for (mut planner, mut state) in &mut characters {
-                execute_character(
-                    &mut planner,
-                    &mut state,
-                    &mut *shared.backend,
-                    &settings,
-                    dt,
-                );
+            let mut router = std::mem::take(&mut collision.router);
+            for (entity, mut planner, mut state) in &mut characters {
+                let mut view = router.view(&mut *shared.backend, entity);
+                execute_character(&mut planner, &mut state, &mut view, &settings, dt);
             }
+            collision.router = router;
             collision.shared = Some(shared);
         }
     }
@@ -892,8 +914,8 @@ mod tests {
                 }
                 attachments.push(attachment);
             }
-            for k in 0..3 {
-                assert!(attachments[0][k].angle_between(attachments[1][k]) < 1e-3);
+            for (a, b) in attachments[0].iter().zip(&attachments[1]) {
+                assert!(a.angle_between(*b) < 1e-3);
             }
         }
     }
