@@ -139,3 +139,25 @@ fn depth_backend_plans_a_reach_that_is_exactly_collision_free() {
         state(&app, c.character).phase()
     );
 }
+
+#[test]
+fn desk_scene_reach_is_collision_free_in_every_frame() {
+    let scene = load_scene("desk");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal).with_tolerance(scene.goal.tolerance as f32));
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(wrist(&app, &c.rig).distance(c.goal) <= scene.goal.tolerance as f32 + 1e-4);
+    eprintln!(
+        "desk reach: {frames} frames, {} waypoints, worst clearance {worst:.4} m, {:?}",
+        s.path().len(),
+        s.stats()
+    );
+}
