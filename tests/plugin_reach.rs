@@ -161,3 +161,36 @@ fn desk_scene_reach_is_collision_free_in_every_frame() {
         s.stats()
     );
 }
+
+#[test]
+fn goal_with_a_hand_orientation_ends_with_the_hand_turned_so() {
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    // A hand orientation the arm can take at the goal: from an IK posture there, with the
+    // wrist flexed a little.
+    let mut q = c
+        .model
+        .solve_ik(
+            &bevy_reach::arm::IkGoal::Position(c.goal.as_dvec3()),
+            Some(&scene.start),
+        )
+        .expect("goal reachable");
+    q.0[5] += 0.3;
+    let orientation = c.model.forward(&q).hand_rotation.as_quat();
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal).with_orientation(orientation));
+    run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "{:?}", s.phase());
+    let hand = c.model.forward(&s.posture()).hand_rotation.as_quat();
+    assert!(
+        hand.angle_between(orientation) < 0.02,
+        "{}",
+        hand.angle_between(orientation)
+    );
+    assert!(wrist(&app, &c.rig).distance(c.goal) <= 0.0101);
+}
