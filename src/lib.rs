@@ -10,6 +10,7 @@
 #![deny(unsafe_code)]
 
 pub mod arm;
+pub mod bench_report;
 pub mod collision;
 pub mod planner;
 pub mod plugin;
