@@ -30,8 +30,9 @@ impl ArmModel {
     /// `R_h = R_fa·Rz(q4)·Ry(−q5)·Rx(q6)`, each link along its frame's −z.
     pub fn forward(&self, q: &ArmPosture) -> ArmPose {
         let [q0, q1, q2, q3, q4, q5, q6] = q.0;
-        let r_sh =
-            DQuat::from_rotation_y(-q0) * DQuat::from_rotation_x(-q1) * DQuat::from_rotation_z(q2);
+        let r_sh = DQuat::from_rotation_y(-q0)
+            * DQuat::from_rotation_x(-q1)
+            * DQuat::from_rotation_z(q2);
         let r_fa = r_sh * DQuat::from_rotation_y(-q3);
         let r_h = r_fa
             * DQuat::from_rotation_z(q4)
@@ -78,11 +79,7 @@ mod tests {
         let left = right.mirrored();
         let q = ArmPosture([0.4, 0.7, -0.3, 1.1, 0.2, 0.3, -0.1]);
         let (r, l) = (right.forward(&q), left.forward(&q));
-        for (a, b) in [
-            (r.elbow, l.elbow),
-            (r.wrist, l.wrist),
-            (r.hand_tip, l.hand_tip),
-        ] {
+        for (a, b) in [(r.elbow, l.elbow), (r.wrist, l.wrist), (r.hand_tip, l.hand_tip)] {
             assert!(a.abs_diff_eq(DVec3::new(b.x, -b.y, b.z), 1e-12));
         }
         // Abduction moves a left arm towards +y, away from the body.

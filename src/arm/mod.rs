@@ -19,7 +19,7 @@ mod model;
 
 pub use ik::{IkError, IkGoal, ReachIk, SwivelInterval};
 pub use kinematics::ArmPose;
-pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JOINT_NAMES, JointLimit};
+pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JointLimit, JOINT_NAMES};
 
 use bevy::math::{DMat3, DQuat, DVec3};
 

@@ -215,7 +215,8 @@ impl ArmModel {
             return Err(ArmModelError::NonFiniteShoulder);
         }
         for (joint, limit) in self.limits.iter().enumerate() {
-            if !(limit.lower.is_finite() && limit.upper.is_finite() && limit.lower <= limit.upper) {
+            if !(limit.lower.is_finite() && limit.upper.is_finite() && limit.lower <= limit.upper)
+            {
                 return Err(ArmModelError::BadLimit {
                     joint,
                     limit: *limit,

@@ -29,7 +29,8 @@ impl TriangleMesh {
     /// not finite.
     pub fn new(vertices: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Option<Self> {
         let n = vertices.len() as u32;
-        if vertices.iter().any(|v| !v.is_finite()) || triangles.iter().flatten().any(|&i| i >= n) {
+        if vertices.iter().any(|v| !v.is_finite()) || triangles.iter().flatten().any(|&i| i >= n)
+        {
             return None;
         }
         Some(Self {

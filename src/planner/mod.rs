@@ -313,9 +313,7 @@ impl Plan {
     pub fn sample(&self, max_joint_step: f64) -> Vec<ArmPosture> {
         let mut out = Vec::new();
         for pair in self.waypoints.windows(2) {
-            let n = (pair[0].max_abs_diff(&pair[1]) / max_joint_step)
-                .ceil()
-                .max(1.0) as usize;
+            let n = (pair[0].max_abs_diff(&pair[1]) / max_joint_step).ceil().max(1.0) as usize;
             for i in 0..n {
                 out.push(pair[0].lerp(&pair[1], i as f64 / n as f64));
             }
@@ -326,10 +324,7 @@ impl Plan {
 
     /// Joint-space path length (rad).
     pub fn joint_length(&self) -> f64 {
-        self.waypoints
-            .windows(2)
-            .map(|w| w[0].distance(&w[1]))
-            .sum()
+        self.waypoints.windows(2).map(|w| w[0].distance(&w[1])).sum()
     }
 
     /// Wrist path length (m) of the executed motion.
@@ -337,11 +332,7 @@ impl Plan {
         let samples = self.sample(0.01);
         samples
             .windows(2)
-            .map(|w| {
-                model
-                    .wrist_position(&w[0])
-                    .distance(model.wrist_position(&w[1]))
-            })
+            .map(|w| model.wrist_position(&w[0]).distance(model.wrist_position(&w[1])))
             .sum()
     }
 }
