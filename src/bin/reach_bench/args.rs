@@ -77,7 +77,7 @@ pub struct Args {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Command {
     Help,
-    Run(Args),
+    Run(Box<Args>),
 }
 
 fn list<T>(value: &str, one: impl Fn(&str) -> Result<T, String>) -> Result<Vec<T>, String> {
@@ -222,7 +222,7 @@ pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Command, String> 
     if args.scenes.is_empty() && !args.paper_tasks {
         return Err("no scene files given (and no --paper-tasks)".to_string());
     }
-    Ok(Command::Run(args))
+    Ok(Command::Run(Box::new(args)))
 }
 
 #[cfg(test)]
@@ -231,7 +231,7 @@ mod tests {
 
     fn run(args: &[&str]) -> Result<Args, String> {
         match parse(args.iter().map(|s| s.to_string()))? {
-            Command::Run(a) => Ok(a),
+            Command::Run(a) => Ok(*a),
             Command::Help => Err("help".to_string()),
         }
     }
