@@ -305,3 +305,51 @@ fn written_paths_replay_densely_from_the_start_onto_the_goal_without_penetration
         }
     }
 }
+
+#[test]
+fn paper_tasks_run_both_desk_tasks_at_both_paper_step_sizes() {
+    let dir = scratch("paper");
+    let json = dir.join("out.json");
+    let out = bench(&[
+        "--paper-tasks",
+        "--backend",
+        "exact",
+        "--mode",
+        "improved",
+        "--runs",
+        "1",
+        "--warmup",
+        "0",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let entries = read_json(&json);
+    let entries = entries.as_array().unwrap();
+    let mut cases: Vec<(String, f64)> = entries
+        .iter()
+        .map(|e| {
+            assert!(e.get("error").is_none(), "{e}");
+            assert!(
+                num(e, "triangles") >= 30_000.0,
+                "the 30k-triangle desk: {e}"
+            );
+            assert_eq!(e["successes"], 1, "{e}");
+            assert!(num(e, "min_clearance_m") >= 0.0, "{e}");
+            (
+                e["scene_name"].as_str().unwrap().to_string(),
+                num(e, "step_size"),
+            )
+        })
+        .collect();
+    cases.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    assert_eq!(
+        cases,
+        [
+            ("desk30k".to_string(), 0.015),
+            ("desk30k".to_string(), 0.025),
+            ("desk30k_task_b".to_string(), 0.015),
+            ("desk30k_task_b".to_string(), 0.025),
+        ]
+    );
+}

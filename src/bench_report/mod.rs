@@ -277,6 +277,10 @@ pub struct CaseReport {
     pub mode: String,
     /// Workspace cell size (m).
     pub step_size: f64,
+    /// The planner's time limit (ms): runs that reach it fail.
+    pub time_limit_ms: f64,
+    /// The planner's node budget.
+    pub node_budget: usize,
     /// Depth-map resolution (pixels per side), depth backends only.
     pub resolution: Option<u32>,
     /// Depth camera field of view (degrees), depth backends only.
@@ -404,6 +408,8 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         backend: case.backend.name().to_string(),
         mode: mode_name(case.config.mode).to_string(),
         step_size: case.config.step_size,
+        time_limit_ms: case.config.time_limit.as_secs_f64() * 1e3,
+        node_budget: case.config.node_budget,
         resolution: depth.map(|d| d.resolution),
         fov_deg: depth.map(|d| f64::from(d.fov).to_degrees()),
         camera_setback_m: depth.map(|d| f64::from(d.camera_setback)),

@@ -18,6 +18,7 @@ mod output;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use bevy_reach::bench_report::{BenchCase, BenchScene, CaseResult, mode_config, run_case};
 
@@ -32,11 +33,18 @@ const PAPER_TASKS: [(&str, &str); 2] = [
 /// The paper's step sizes (0.06 and 0.1 for an arm of radius 0.18) scaled to the 0.045 m arm.
 const PAPER_STEPS: [f64; 2] = [0.015, 0.025];
 
-/// One scene to run: where it comes from, the label of its table, its step sizes.
+/// The paper's tasks' time limit unless `--time-limit` says otherwise: the paper's planner
+/// had none and took about a second per task, so the planner's interactive default (a
+/// fraction of that) would turn slow successes into failures instead of figures.
+const PAPER_TASK_TIME_LIMIT: Duration = Duration::from_secs(5);
+
+/// One scene to run: where it comes from, the label of its table, its step sizes and the
+/// time limit it gets when the command line sets none.
 struct SceneJob {
     path: PathBuf,
     title: Option<&'static str>,
     steps: Vec<f64>,
+    time_limit: Option<Duration>,
 }
 
 fn main() -> ExitCode {
@@ -62,6 +70,7 @@ fn jobs(args: &Args) -> Vec<SceneJob> {
             path: path.clone(),
             title: None,
             steps: args.steps.clone(),
+            time_limit: args.time_limit,
         })
         .collect();
     if args.paper_tasks {
@@ -70,6 +79,7 @@ fn jobs(args: &Args) -> Vec<SceneJob> {
             path: root.join(rel),
             title: Some(*title),
             steps: PAPER_STEPS.to_vec(),
+            time_limit: Some(args.time_limit.unwrap_or(PAPER_TASK_TIME_LIMIT)),
         }));
     }
     jobs
@@ -104,7 +114,7 @@ fn run(args: &Args) -> ExitCode {
             for &step in &job.steps {
                 for &mode in &args.modes {
                     let mut config = mode_config(mode).with_step_size(step);
-                    if let Some(limit) = args.time_limit {
+                    if let Some(limit) = job.time_limit {
                         config = config.with_time_limit(limit);
                     }
                     if let Some(budget) = args.node_budget {

@@ -32,7 +32,8 @@ options:
   --paths DIR        write each case's first executed motion, sampled at most
                      0.01 rad apart, as DIR/<scene>_<backend>_<mode>_<step>.json
   --paper-tasks      also run the paper's Task A and Task B on the 30k-triangle desk
-                     (assets/scenes) at step sizes 0.015 and 0.025
+                     (assets/scenes) at step sizes 0.015 and 0.025, with a 5 s time
+                     limit unless --time-limit is given (the paper's planner had none)
   -h, --help         this text
 
 exit status: 0 when the benchmark ran (unloadable scenes are reported and skipped),
