@@ -88,6 +88,7 @@ fn jobs(args: &Args) -> Vec<SceneJob> {
 fn run(args: &Args) -> ExitCode {
     let jobs = jobs(args);
     let mut entries: Vec<serde_json::Value> = Vec::new();
+    let mut tables = Vec::new();
     let mut loaded = 0;
     let mut io_failed = false;
     if let Some(dir) = &args.paths
@@ -137,6 +138,11 @@ fn run(args: &Args) -> ExitCode {
             }
         }
         output::print_failures(&results);
+        let title = match job.title {
+            Some(t) => format!("{t}: {} ({label})", scene.file.name),
+            None => format!("{} ({label})", scene.file.name),
+        };
+        tables.push((title, results.iter().map(|r| r.report.clone()).collect()));
         entries.extend(
             results
                 .iter()
@@ -150,6 +156,12 @@ fn run(args: &Args) -> ExitCode {
             eprintln!("reach-bench: cannot write {}: {e}", file.display());
             io_failed = true;
         }
+    }
+    if let Some(file) = &args.markdown
+        && let Err(e) = std::fs::write(file, output::markdown(&tables))
+    {
+        eprintln!("reach-bench: cannot write {}: {e}", file.display());
+        io_failed = true;
     }
     if io_failed || (loaded == 0 && !jobs.is_empty()) {
         if loaded == 0 {

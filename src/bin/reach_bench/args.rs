@@ -29,6 +29,7 @@ options:
   --node-budget N    planner node budget                     [the mode's default]
   --json FILE        write one JSON object per scene x backend x step x mode
                      (a scene that fails to load: {\"scene\": PATH, \"error\": ...})
+  --markdown FILE    write the tables as Markdown (for docs/performance.md)
   --paths DIR        write each case's first executed motion, sampled at most
                      0.01 rad apart, as DIR/<scene>_<backend>_<mode>_<step>.json
   --paper-tasks      also run the paper's Task A and Task B on the 30k-triangle desk
@@ -71,6 +72,7 @@ pub struct Args {
     pub node_budget: Option<usize>,
     pub json: Option<PathBuf>,
     pub paths: Option<PathBuf>,
+    pub markdown: Option<PathBuf>,
     pub paper_tasks: bool,
 }
 
@@ -124,6 +126,7 @@ pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Command, String> 
         node_budget: None,
         json: None,
         paths: None,
+        markdown: None,
         paper_tasks: false,
     };
     let argv: Vec<String> = argv.into_iter().collect();
@@ -215,6 +218,7 @@ pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Command, String> 
                     "--node-budget" => args.node_budget = Some(number(o, &value)?),
                     "--json" => args.json = Some(PathBuf::from(value)),
                     "--paths" => args.paths = Some(PathBuf::from(value)),
+                    "--markdown" => args.markdown = Some(PathBuf::from(value)),
                     _ => return Err(format!("unknown option `{option}`")),
                 }
             }
@@ -271,6 +275,8 @@ mod tests {
             "o.json",
             "--paths",
             "p",
+            "--markdown",
+            "m.md",
             "a.json",
             "--paper-tasks",
             "b.json",
@@ -287,6 +293,7 @@ mod tests {
         assert_eq!(a.node_budget, Some(900));
         assert_eq!(a.json, Some(PathBuf::from("o.json")));
         assert_eq!(a.paths, Some(PathBuf::from("p")));
+        assert_eq!(a.markdown, Some(PathBuf::from("m.md")));
         assert!(a.paper_tasks);
         assert_eq!(
             a.scenes,

@@ -135,3 +135,39 @@ pub fn write_path(dir: &Path, scene: &BenchScene, result: &CaseResult) -> std::i
     let text = serde_json::to_string(&value).map_err(std::io::Error::other)?;
     std::fs::write(path_file(dir, scene, r), text + "\n")
 }
+
+/// The tables as Markdown, one per scene, for docs/performance.md.
+pub fn markdown(results: &[(String, Vec<CaseReport>)]) -> String {
+    let mut out = String::new();
+    for (title, reports) in results {
+        out.push_str(&format!("\n#### {title}\n\n"));
+        out.push_str(
+            "| backend | mode | step | ok | valid | visited | solution | total ms (median) \
+             | p95 ms | min ms | ms/step | checks | IK | wrist m | joint rad | min clearance mm |\n",
+        );
+        out.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for r in reports {
+            out.push_str(&format!(
+                "| {} | {} | {} | {}/{} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} |\n",
+                r.backend,
+                r.mode,
+                r.step_size,
+                r.successes,
+                r.runs,
+                r.valid_successes,
+                r.visited_nodes,
+                r.solution_nodes,
+                r.plan_ms_median,
+                r.plan_ms_p95,
+                r.plan_ms_min,
+                opt(r.per_step_ms_median, 1.0, 4),
+                r.collision_checks,
+                r.ik_solves,
+                opt(r.wrist_path_m, 1.0, 3),
+                opt(r.joint_path_rad, 1.0, 3),
+                opt(r.min_clearance_m, 1e3, 2),
+            ));
+        }
+    }
+    out
+}
