@@ -42,6 +42,8 @@ const PAPER_TASK_TIME_LIMIT: Duration = Duration::from_secs(5);
 /// time limit it gets when the command line sets none.
 struct SceneJob {
     path: PathBuf,
+    /// How tables name the file: as given, or relative to the crate for the paper's tasks.
+    shown: String,
     title: Option<&'static str>,
     steps: Vec<f64>,
     time_limit: Option<Duration>,
@@ -68,6 +70,7 @@ fn jobs(args: &Args) -> Vec<SceneJob> {
         .iter()
         .map(|path| SceneJob {
             path: path.clone(),
+            shown: path.display().to_string(),
             title: None,
             steps: args.steps.clone(),
             time_limit: args.time_limit,
@@ -77,6 +80,7 @@ fn jobs(args: &Args) -> Vec<SceneJob> {
         let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
         jobs.extend(PAPER_TASKS.iter().map(|(title, rel)| SceneJob {
             path: root.join(rel),
+            shown: rel.to_string(),
             title: Some(*title),
             steps: PAPER_STEPS.to_vec(),
             time_limit: Some(args.time_limit.unwrap_or(PAPER_TASK_TIME_LIMIT)),
@@ -109,7 +113,7 @@ fn run(args: &Args) -> ExitCode {
             }
         };
         loaded += 1;
-        output::print_scene_header(&scene, job.title);
+        output::print_scene_header(&scene, &job.shown, job.title);
         let mut results: Vec<CaseResult> = Vec::new();
         for backend in &args.backends {
             for &step in &job.steps {
@@ -139,8 +143,8 @@ fn run(args: &Args) -> ExitCode {
         }
         output::print_failures(&results);
         let title = match job.title {
-            Some(t) => format!("{t}: {} ({label})", scene.file.name),
-            None => format!("{} ({label})", scene.file.name),
+            Some(t) => format!("{t}: {} ({})", scene.file.name, job.shown),
+            None => format!("{} ({})", scene.file.name, job.shown),
         };
         tables.push((title, results.iter().map(|r| r.report.clone()).collect()));
         entries.extend(

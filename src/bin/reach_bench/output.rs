@@ -4,14 +4,14 @@ use std::path::{Path, PathBuf};
 
 use bevy_reach::bench_report::{BenchScene, CaseReport, CaseResult, REPLAY_JOINT_STEP};
 
-pub fn print_scene_header(scene: &BenchScene, title: Option<&str>) {
+pub fn print_scene_header(scene: &BenchScene, shown: &str, title: Option<&str>) {
     let g = scene.target.position;
     println!();
     println!(
         "== {}{} ({}): {} obstacles, {} triangles; goal ({:.3}, {:.3}, {:.3}) ± {:.3} m",
         title.map(|t| format!("{t}: ")).unwrap_or_default(),
         scene.file.name,
-        scene.label,
+        shown,
         scene.obstacles.len(),
         scene.obstacles.triangle_count(),
         g.x,
