@@ -331,7 +331,7 @@ pub struct CaseReport {
     /// Median joint path length (rad).
     pub joint_path_rad: Option<f64>,
     /// Worst exact clearance of any successful run's executed motion (m); negative is
-    /// penetration.
+    /// penetration. Infinite, and so `null` in JSON, for a scene without obstacles.
     pub min_clearance_m: Option<f64>,
     /// Worst final wrist distance to the goal (m).
     pub goal_error_m: Option<f64>,

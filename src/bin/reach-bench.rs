@@ -93,6 +93,7 @@ fn run(args: &Args) -> ExitCode {
     let jobs = jobs(args);
     let mut entries: Vec<serde_json::Value> = Vec::new();
     let mut tables = Vec::new();
+    let mut path_files = std::collections::HashSet::new();
     let mut loaded = 0;
     let mut io_failed = false;
     if let Some(dir) = &args.paths
@@ -132,7 +133,7 @@ fn run(args: &Args) -> ExitCode {
                     let result = run_case(&scene, &case, args.runs, args.warmup);
                     output::print_row(&result.report);
                     if let Some(dir) = &args.paths
-                        && let Err(e) = output::write_path(dir, &scene, &result)
+                        && let Err(e) = output::write_path(dir, &scene, &result, &mut path_files)
                     {
                         eprintln!("reach-bench: cannot write path: {e}");
                         io_failed = true;

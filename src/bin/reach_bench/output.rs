@@ -1,5 +1,6 @@
 //! The printed table and the replayable path files.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use bevy_reach::bench_report::{BenchScene, CaseReport, CaseResult, REPLAY_JOINT_STEP};
@@ -96,19 +97,38 @@ fn stem(scene: &BenchScene) -> String {
         .collect()
 }
 
-/// Where a case's motion goes inside `dir`.
-pub fn path_file(dir: &Path, scene: &BenchScene, report: &CaseReport) -> PathBuf {
-    dir.join(format!(
-        "{}_{}_{}_{}.json",
+/// Where a case's motion goes inside `dir`: `<scene>_<backend>_<mode>_<step>.json`, with a
+/// `-2`, `-3`, ... before the extension when two scenes share a file stem in one run.
+pub fn path_file(
+    dir: &Path,
+    scene: &BenchScene,
+    report: &CaseReport,
+    used: &mut HashSet<PathBuf>,
+) -> PathBuf {
+    let base = format!(
+        "{}_{}_{}_{}",
         stem(scene),
         report.backend,
         report.mode,
         report.step_size
-    ))
+    );
+    let mut file = dir.join(format!("{base}.json"));
+    let mut n = 1;
+    while used.contains(&file) {
+        n += 1;
+        file = dir.join(format!("{base}-{n}.json"));
+    }
+    used.insert(file.clone());
+    file
 }
 
 /// Writes the first run's executed motion (file frame, file joint convention).
-pub fn write_path(dir: &Path, scene: &BenchScene, result: &CaseResult) -> std::io::Result<()> {
+pub fn write_path(
+    dir: &Path,
+    scene: &BenchScene,
+    result: &CaseResult,
+    used: &mut HashSet<PathBuf>,
+) -> std::io::Result<()> {
     let r = &result.report;
     let g = scene.target.position;
     let mut value = serde_json::json!({
@@ -133,7 +153,7 @@ pub fn write_path(dir: &Path, scene: &BenchScene, result: &CaseResult) -> std::i
         }
     }
     let text = serde_json::to_string(&value).map_err(std::io::Error::other)?;
-    std::fs::write(path_file(dir, scene, r), text + "\n")
+    std::fs::write(path_file(dir, scene, r, used), text + "\n")
 }
 
 /// The tables as Markdown, one per scene, for docs/performance.md.
