@@ -458,3 +458,99 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         first_motion,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use bevy::math::{Quat, Vec3};
+
+    use super::*;
+    use crate::collision::{Obstacle, ObstacleKind, ObstacleShape};
+
+    const CUBE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/cube.json");
+
+    fn cube() -> SceneFile {
+        SceneFile::load(CUBE).expect("shared cube scene loads")
+    }
+
+    #[test]
+    fn motion_check_samples_densely_and_measures_path_lengths() {
+        let scene = BenchScene::from_file("cube".into(), cube());
+        let start = scene.file.start;
+        let mut end = start;
+        end.0[0] += 0.2;
+        end.0[3] += 0.1;
+        let check = check_motion(
+            &scene,
+            &Plan {
+                waypoints: vec![start, end],
+            },
+        );
+        assert_eq!(check.samples.first(), Some(&start));
+        assert_eq!(check.samples.last(), Some(&end));
+        assert!(
+            check
+                .samples
+                .windows(2)
+                .all(|w| w[0].max_abs_diff(&w[1]) <= REPLAY_JOINT_STEP + 1e-12)
+        );
+        assert!((check.joint_path_rad - start.distance(&end)).abs() < 1e-12);
+        let chord = scene
+            .model
+            .wrist_position(&start)
+            .distance(scene.model.wrist_position(&end));
+        assert!(check.wrist_path_m >= chord - 1e-9);
+        assert!(check.starts_at_start && check.within_limits);
+        assert!((check.max_waypoint_step_rad - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn motion_through_an_obstacle_has_negative_clearance_and_is_not_valid() {
+        let free = BenchScene::from_file("cube".into(), cube());
+        let start = free.file.start;
+        let still = Plan {
+            waypoints: vec![start, start],
+        };
+        let goal_error = free
+            .model
+            .wrist_position(&start)
+            .distance(free.target.position);
+        let check = check_motion(&free, &still);
+        assert!(check.min_clearance_m >= 0.0);
+        assert!(
+            !check.is_valid(free.target.tolerance),
+            "ends {goal_error} m from the goal"
+        );
+        assert!(check.is_valid(goal_error));
+
+        let mut blocked = cube();
+        blocked.obstacles.push(Obstacle {
+            name: "blob on the elbow".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Sphere { radius: 0.05 },
+            translation: free.model.forward(&start).elbow.as_vec3() + Vec3::new(0.0, 0.0, 0.01),
+            rotation: Quat::IDENTITY,
+        });
+        let blocked = BenchScene::from_file("blocked".into(), blocked);
+        let check = check_motion(&blocked, &still);
+        assert!(check.min_clearance_m < -0.05, "{}", check.min_clearance_m);
+        assert!(!check.is_valid(goal_error));
+    }
+
+    #[test]
+    fn a_case_on_the_cube_reports_every_run_and_the_first_motion() {
+        let scene = BenchScene::from_file("cube".into(), cube());
+        let case = BenchCase {
+            backend: BenchBackend::Exact,
+            config: PlannerConfig::improved(),
+        };
+        let result = run_case(&scene, &case, 2, 0);
+        let r = &result.report;
+        assert_eq!((r.runs, r.successes, r.valid_successes), (2, 2, 2));
+        assert_eq!((r.backend.as_str(), r.mode.as_str()), ("exact", "improved"));
+        assert!(r.failures.is_empty());
+        assert!(r.plan_ms_min <= r.plan_ms_median && r.plan_ms_median <= r.plan_ms_p95);
+        assert!(r.min_clearance_m.is_some_and(|c| c >= 0.0));
+        let motion = result.first_motion.expect("first run found a plan");
+        assert_eq!(motion.first(), Some(&scene.file.start));
+    }
+}
