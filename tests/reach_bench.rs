@@ -8,6 +8,7 @@ use std::process::{Command, Output};
 use bevy::math::{DQuat, DVec3};
 use bevy_reach::arm::ArmPosture;
 use bevy_reach::collision::{ArmCapsules, ExactBackend};
+use bevy_reach::planner::PlannerConfig;
 use bevy_reach::scene::{SceneFile, SceneFrame};
 use serde_json::Value;
 
@@ -128,7 +129,7 @@ fn json_report_has_every_field_with_sane_values_for_each_case() {
         }
         assert_eq!(
             num(e, "step_size"),
-            0.03,
+            PlannerConfig::improved().step_size,
             "the improved planner's default step"
         );
         let plan_ms = num(e, "plan_ms_median");
