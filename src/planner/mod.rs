@@ -448,7 +448,7 @@ impl Plan {
 /// The search a query runs.
 #[derive(Clone, Debug)]
 enum Search {
-    Paper(PaperSearch),
+    Paper(Box<PaperSearch>),
     AStar(AStarSearch),
 }
 
@@ -658,10 +658,7 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
-        loop {
-            let Some(ctx) = self.ctx.as_mut() else {
-                break;
-            };
+        while let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.collect(backend);
             let advance = self.advance_phase();
             let Some(ctx) = self.ctx.as_mut() else {
@@ -804,7 +801,7 @@ impl ReachPlanner {
                     return Advance::Progressed;
                 }
                 let search = match ctx.config.mode {
-                    PlannerMode::Paper => Search::Paper(PaperSearch::new(ctx, start)),
+                    PlannerMode::Paper => Search::Paper(Box::new(PaperSearch::new(ctx, start))),
                     PlannerMode::Improved => {
                         let parallel = if self.synchronous {
                             1
@@ -976,6 +973,13 @@ impl ReachPlanner {
     /// The found path, once [`PlanStatus::Found`].
     pub fn plan(&self) -> Option<&Plan> {
         self.plan.as_ref()
+    }
+
+    /// The backend epoch the planner's verdicts (and so its plan) were checked in; when
+    /// [`CollisionBackend::epoch`] differs, call [`ReachPlanner::revalidate`] before executing
+    /// more of the plan.
+    pub fn checked_epoch(&self) -> Option<u64> {
+        self.ctx.as_ref().and_then(|c| c.broker.epoch())
     }
 
     /// Centres of the workspace cells visited so far (for debug drawing).
