@@ -1,11 +1,10 @@
-//! # bevy_reach
+#![doc = include_str!("../README.md")]
 //!
-//! Real-time, collision-free reach planning for animated characters, after Liu & Badler's
-//! planner: a best-first search over a lazily discretised workspace for the wrist, analytic
-//! IKAN-style inverse kinematics for a 7-DOF human arm, and per-link depth-map collision checks.
+//! ## Crate layout
 //!
-//! The pure cores ([`arm`], [`collision`], [`planner`], [`scene`]) use glam types only and can
-//! be used without an ECS; [`plugin`] is the Bevy face of the crate.
+//! The pure cores ([`arm`], [`collision`], [`planner`], [`scene`]) use glam types only (through
+//! `bevy::math`) and are tested without an ECS; [`plugin`] is the Bevy face of the crate and
+//! [`render`] the GPU collision backend, added only to apps that render.
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
 
@@ -22,4 +21,5 @@ pub mod scene;
 pub mod prelude {
     pub use crate::arm::{ArmModel, ArmPosture, ArmSide};
     pub use crate::plugin::*;
+    pub use crate::render::{GpuCollision, GpuCollisionPlugin};
 }
