@@ -55,16 +55,78 @@ impl ExactBackend {
     /// negative, with the link nearest (deepest into) an obstacle.
     pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
         let mut pairs = 0;
-        let (clearance, link) = self.nearest(capsules, &mut pairs);
+        let per_link = self.nearest_per_link(capsules, &mut pairs);
+        let mut link = 0;
+        for i in 1..3 {
+            if per_link[i] < per_link[link] {
+                link = i;
+            }
+        }
+        let clearance = per_link[link];
         self.stats.checks += 1;
         self.stats.links += 3;
         self.stats.exact_pair_tests += pairs;
         let colliding = clearance < 0.0;
         CollisionVerdict {
             colliding,
-            link: colliding.then_some(link),
+            link: colliding.then_some(ArmLink::ALL[link]),
             clearance: Some(clearance),
+            link_clearance: Some(per_link),
         }
+    }
+
+    /// Each link's signed distance to its nearest obstacle, pruned per link: the pair with the
+    /// smallest bound first, then only pairs whose bound beats that link's best so far.
+    fn nearest_per_link(&self, capsules: &ArmCapsules, pairs: &mut u64) -> [f32; 3] {
+        let r = capsules.radius;
+        let entries = self.scene.entries();
+        let mut best = [f32::INFINITY; 3];
+        let mut stack = [(0f32, 0u32); 32];
+        let mut heap = Vec::new();
+        for (li, seg) in capsules.links.iter().enumerate() {
+            let seg_box = Aabb::from_points([seg.start, seg.end]);
+            let mut n = 0;
+            heap.clear();
+            for (ei, e) in entries.iter().enumerate() {
+                if !e.passes(self.filter) {
+                    continue;
+                }
+                let item = (lower_bound(e, *seg, &seg_box) - r, ei as u32);
+                if n < stack.len() {
+                    stack[n] = item;
+                } else {
+                    heap.push(item);
+                }
+                n += 1;
+            }
+            let bounds: &[(f32, u32)] = if n <= stack.len() {
+                &stack[..n]
+            } else {
+                heap.extend_from_slice(&stack);
+                &heap
+            };
+            let Some(first) =
+                (0..bounds.len()).min_by(|&a, &b| bounds[a].0.total_cmp(&bounds[b].0))
+            else {
+                continue;
+            };
+            let mut link_best = f32::INFINITY;
+            let mut measure = |(lb, ei): (f32, u32)| {
+                if lb < link_best {
+                    *pairs += 1;
+                    let c = exact_clearance(&entries[ei as usize], *seg, r, link_best);
+                    link_best = link_best.min(c);
+                }
+            };
+            measure(bounds[first]);
+            for (i, b) in bounds.iter().enumerate() {
+                if i != first {
+                    measure(*b);
+                }
+            }
+            best[li] = link_best;
+        }
+        best
     }
 
     /// Signed distance from the capsules to the nearest obstacle (negative: penetration);

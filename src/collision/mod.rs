@@ -112,6 +112,10 @@ pub struct CollisionVerdict {
     /// Signed distance from the capsules to the nearest obstacle (negative: penetration
     /// depth), for backends that measure it (the exact one).
     pub clearance: Option<f32>,
+    /// Per-link clearances in [`ArmLink::ALL`] order (each a lower bound on that link's signed
+    /// distance; `clearance` is their minimum), for backends that measure them. A planner uses
+    /// them to let each link move by its own clearance rather than by the arm's smallest one.
+    pub link_clearance: Option<[f32; 3]>,
 }
 
 impl CollisionVerdict {
@@ -120,6 +124,7 @@ impl CollisionVerdict {
         colliding: false,
         link: None,
         clearance: None,
+        link_clearance: None,
     };
 }
 

@@ -43,6 +43,9 @@ pub fn posture_key(q: &ArmPosture) -> PostureKey {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotionBound {
     rho: [f64; 7],
+    /// Per link (upper arm, forearm, hand), the lever arm of each joint on that link alone:
+    /// zero for the joints that do not move it.
+    link_rho: [[f64; 7]; 3],
 }
 
 impl MotionBound {
@@ -54,9 +57,30 @@ impl MotionBound {
         let whole = model.upper_arm + model.forearm + model.hand + r;
         let from_elbow = model.forearm + model.hand + r;
         let hand = model.hand + r;
+        let upper = model.upper_arm + r;
+        let to_wrist = model.upper_arm + model.forearm + r;
+        let fore = model.forearm + r;
         Self {
             rho: [whole, whole, whole, from_elbow, hand, hand, hand],
+            link_rho: [
+                // The upper arm moves only with the shoulder.
+                [upper, upper, upper, 0.0, 0.0, 0.0, 0.0],
+                // The forearm with the shoulder and the elbow; pronation twists it about its
+                // own axis, which leaves its capsule where it is.
+                [to_wrist, to_wrist, to_wrist, fore, 0.0, 0.0, 0.0],
+                [whole, whole, whole, from_elbow, hand, hand, hand],
+            ],
         }
+    }
+
+    /// Upper bounds on each link's displacement (upper arm, forearm, hand) along the straight
+    /// joint-space motion from `a` to `b`: each counts only the joints that move that link.
+    pub fn link_displacements(&self, a: &ArmPosture, b: &ArmPosture) -> [f64; 3] {
+        std::array::from_fn(|l| {
+            (0..7)
+                .map(|i| (a.0[i] - b.0[i]).abs() * self.link_rho[l][i])
+                .sum()
+        })
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -115,6 +139,8 @@ pub struct CheckBroker {
     max_in_flight: usize,
     epoch: Option<u64>,
     cache: FastMap<CacheKey, Verdict>,
+    /// Per-link covers of the free postures whose backend measured per-link clearances.
+    link_covers: FastMap<CacheKey, [f64; 3]>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
     /// Keys queued or in flight, so that nothing is submitted twice.
@@ -134,6 +160,7 @@ impl CheckBroker {
             max_in_flight: max_in_flight.max(1),
             epoch: None,
             cache: FastMap::default(),
+            link_covers: FastMap::default(),
             queue: VecDeque::new(),
             requested: FastMap::default(),
             in_flight: FastMap::default(),
@@ -151,6 +178,7 @@ impl CheckBroker {
     /// in flight are dropped when they arrive.
     pub fn invalidate(&mut self) {
         self.cache.clear();
+        self.link_covers.clear();
         self.queue.clear();
         self.requested.clear();
         self.in_flight.clear();
@@ -198,6 +226,20 @@ impl CheckBroker {
             .copied()
     }
 
+    /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
+    /// hand): the cover every link may move by, the verdict's cover, when the backend measured
+    /// no per-link clearance.
+    pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
+        let key = (posture_key(q), CheckRadius::Inflated);
+        if let Some(l) = self.link_covers.get(&key) {
+            return Some(*l);
+        }
+        match self.cache.get(&key) {
+            Some(Verdict::Free { cover }) => Some([*cover; 3]),
+            _ => None,
+        }
+    }
+
     /// Checks waiting to be submitted plus checks in flight.
     pub fn outstanding(&self) -> usize {
         self.queue.len() + self.in_flight.len()
@@ -238,13 +280,17 @@ impl CheckBroker {
             let verdict = if v.colliding {
                 Verdict::Blocked
             } else {
-                let clearance = v
-                    .clearance
-                    .map_or(0.0, |c| (c as f64 - CLEARANCE_SLACK).max(0.0));
+                let covered = |c: f32| (c as f64 - CLEARANCE_SLACK).max(0.0);
+                let clearance = v.clearance.map_or(0.0, covered);
                 let base = match key.1 {
                     CheckRadius::Inflated => self.margin,
                     CheckRadius::Real => 0.0,
                 };
+                if let Some(links) = v.link_clearance {
+                    // Never below the verdict's own clearance, whatever the backend reports.
+                    let links = links.map(|c| base + covered(c).max(clearance));
+                    self.link_covers.insert(key, links);
+                }
                 Verdict::Free {
                     cover: base + clearance,
                 }
@@ -263,10 +309,13 @@ pub struct MotionCheck {
     pub from: ArmPosture,
     /// Motion end.
     pub to: ArmPosture,
-    total: f64,
-    /// Samples in motion order: parameter and cover once known (start included).
-    samples: Vec<(f64, Option<f64>)>,
+    /// Displacement bound of each link over the whole motion.
+    total: [f64; 3],
+    /// Samples in motion order: parameter and per-link covers once known (start included).
+    samples: Vec<(f64, Option<[f64; 3]>)>,
     check_motion: bool,
+    /// Whether the start's given cover has been refined with the broker's per-link covers.
+    start_refined: bool,
 }
 
 /// Where a [`MotionCheck`] stands.
@@ -292,16 +341,17 @@ impl MotionCheck {
         check_motion: bool,
     ) -> Self {
         let samples = if check_motion || from_cover.is_none() {
-            vec![(0.0, from_cover), (1.0, None)]
+            vec![(0.0, from_cover.map(|c| [c; 3])), (1.0, None)]
         } else {
             vec![(1.0, None)]
         };
         Self {
             from,
             to,
-            total: bound.displacement(&from, &to),
+            total: bound.link_displacements(&from, &to),
             samples,
             check_motion,
+            start_refined: false,
         }
     }
 
@@ -310,9 +360,10 @@ impl MotionCheck {
         Self {
             from: q,
             to: q,
-            total: 0.0,
+            total: [0.0; 3],
             samples: vec![(1.0, None)],
             check_motion: false,
+            start_refined: true,
         }
     }
 
@@ -328,6 +379,18 @@ impl MotionCheck {
 
     /// Advances the check with what the broker knows; queues the samples it needs next.
     pub fn poll(&mut self, broker: &mut CheckBroker) -> MotionState {
+        if !self.start_refined {
+            self.start_refined = true;
+            // A given start cover holds for every link; a link's own cover, where the broker
+            // knows it, may be larger.
+            if let (Some((0.0, Some(given))), Some(links)) =
+                (self.samples.first_mut(), broker.link_covers(&self.from))
+            {
+                for (g, l) in given.iter_mut().zip(links) {
+                    *g = g.max(l);
+                }
+            }
+        }
         loop {
             let mut waiting = false;
             for i in 0..self.samples.len() {
@@ -337,14 +400,20 @@ impl MotionCheck {
                 let q = self.at(self.samples[i].0);
                 match broker.request(&q) {
                     Some(Verdict::Blocked) => return MotionState::Blocked,
-                    Some(Verdict::Free { cover }) => self.samples[i].1 = Some(cover),
+                    Some(Verdict::Free { cover }) => {
+                        self.samples[i].1 = Some(broker.link_covers(&q).unwrap_or([cover; 3]));
+                    }
                     None => waiting = true,
                 }
             }
             if waiting {
                 return MotionState::Waiting;
             }
-            let end_cover = self.samples.last().and_then(|s| s.1).unwrap_or(0.0);
+            let end_cover = self
+                .samples
+                .last()
+                .and_then(|s| s.1)
+                .map_or(0.0, |c| c[0].min(c[1]).min(c[2]));
             if !self.check_motion {
                 return MotionState::Free(end_cover);
             }
@@ -353,17 +422,26 @@ impl MotionCheck {
             let mut next = Vec::with_capacity(self.samples.len() * 2);
             let mut refined = false;
             for pair in self.samples.windows(2) {
-                let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or(0.0));
-                let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or(0.0));
+                let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or([0.0; 3]));
+                let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or([0.0; 3]));
                 next.push(pair[0]);
-                let length = self.total * (t1 - t0);
-                if c0 + c1 >= length {
+                // Each link must be covered by its own ends' covers over its own displacement.
+                let mut by_cover: f64 = 0.0;
+                let mut by_margin: f64 = 0.0;
+                for l in 0..3 {
+                    let length = self.total[l] * (t1 - t0);
+                    if c0[l] + c1[l] >= length {
+                        continue;
+                    }
+                    // Enough new samples that, were their covers like the ends', the pieces
+                    // would certify; never sparser than the margin-only spacing needs.
+                    by_cover = by_cover.max((length / (c0[l] + c1[l]).max(2.0 * margin)).ceil());
+                    by_margin = by_margin.max((length / (2.0 * margin)).ceil());
+                }
+                if by_cover == 0.0 {
                     continue;
                 }
-                // Enough new samples that, were their covers like the ends', the pieces would
-                // certify; never sparser than the margin-only spacing needs.
-                let by_cover = (length / (c0 + c1).max(2.0 * margin)).ceil();
-                let pieces = by_cover.clamp(2.0, (length / (2.0 * margin)).ceil().max(2.0));
+                let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9 {
                     // Cannot refine further: a posture with no cover next to the motion.
                     return MotionState::Blocked;

@@ -235,6 +235,7 @@ impl DepthBackend {
                         colliding: true,
                         link: Some(link),
                         clearance: None,
+                        link_clearance: None,
                     };
                 }
             }
