@@ -44,6 +44,8 @@ use bevy::math::{Mat3, Vec3};
 
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
+use super::bvh::Aabb;
+use super::exact::lower_bound;
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     KindFilter,
@@ -216,12 +218,30 @@ impl DepthBackend {
     }
 
     /// The depth verdict for one posture.
+    ///
+    /// Geometry culling first (the paper's future work): each link gets a conservative lower
+    /// bound on its clearance from the obstacles' bounding spheres and world boxes. A link with
+    /// a positive bound cannot touch anything, so its views are not drawn at all, and the bound
+    /// is reported as its clearance (a free verdict's `clearance` is the smallest link bound,
+    /// zero for a link the depth maps had to clear) so that a planner can take long covered
+    /// steps in open space. The depth maps stay the narrow phase for every other link.
     pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
         self.stats.checks += 1;
         let r = capsules.radius;
+        let mut bounds = [0f32; 3];
+        for (li, seg) in capsules.links.iter().enumerate() {
+            let seg_box = Aabb::from_points([seg.start, seg.end]);
+            bounds[li] = self
+                .scene
+                .entries()
+                .iter()
+                .filter(|e| e.passes(self.filter))
+                .map(|e| lower_bound(e, *seg, &seg_box) - r)
+                .fold(f32::INFINITY, f32::min);
+        }
         for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
             let length = (seg.end - seg.start).length();
-            if !(length > 1e-6 && r > 0.0) {
+            if !(length > 1e-6 && r > 0.0) || bounds[link as usize] > 0.0 {
                 continue;
             }
             let map = self.link_depth_map(length, r);
@@ -240,7 +260,17 @@ impl DepthBackend {
                 }
             }
         }
-        CollisionVerdict::FREE
+        let link_clearance = bounds.map(|b| b.max(0.0));
+        CollisionVerdict {
+            colliding: false,
+            link: None,
+            clearance: Some(
+                link_clearance[0]
+                    .min(link_clearance[1])
+                    .min(link_clearance[2]),
+            ),
+            link_clearance: Some(link_clearance),
+        }
     }
 
     /// Draws the obstacles into one view, calling `fragment(pixel, 1/z)` per fragment until it
