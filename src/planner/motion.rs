@@ -46,6 +46,8 @@ pub struct MotionBound {
     /// Per link (upper arm, forearm, hand), the lever arm of each joint on that link alone:
     /// zero for the joints that do not move it.
     link_rho: [[f64; 7]; 3],
+    /// Upper arm, forearm, hand lengths and the link radius.
+    lengths: [f64; 4],
 }
 
 impl MotionBound {
@@ -70,17 +72,36 @@ impl MotionBound {
                 [to_wrist, to_wrist, to_wrist, fore, 0.0, 0.0, 0.0],
                 [whole, whole, whole, from_elbow, hand, hand, hand],
             ],
+            lengths: [model.upper_arm, model.forearm, model.hand, r],
         }
     }
 
     /// Upper bounds on each link's displacement (upper arm, forearm, hand) along the straight
     /// joint-space motion from `a` to `b`: each counts only the joints that move that link.
+    ///
+    /// The shoulder joints' lever arms on the forearm and hand follow the elbow: the
+    /// shoulder–wrist distance is `√(u² + f² + 2uf·cos q3)` (the chain has no offsets), so over
+    /// the motion it is at most that with the largest `cos q3` of the swept elbow interval; a
+    /// bent elbow brings the wrist and hand closer to the shoulder's axes.
     pub fn link_displacements(&self, a: &ArmPosture, b: &ArmPosture) -> [f64; 3] {
-        std::array::from_fn(|l| {
-            (0..7)
-                .map(|i| (a.0[i] - b.0[i]).abs() * self.link_rho[l][i])
-                .sum()
-        })
+        let [u, f, h, r] = self.lengths;
+        let (lo, hi) = (a.0[3].min(b.0[3]), a.0[3].max(b.0[3]));
+        let tau = std::f64::consts::TAU;
+        let max_cos = if (lo / tau).ceil() * tau <= hi {
+            1.0
+        } else {
+            lo.cos().max(hi.cos())
+        };
+        let shoulder_wrist = (u * u + f * f + 2.0 * u * f * max_cos).max(0.0).sqrt();
+        // Never above the configuration-free lever arms (float safety).
+        let fore_arm = (u.max(shoulder_wrist) + r).min(self.link_rho[1][0]);
+        let hand_arm = (shoulder_wrist + h + r).min(self.link_rho[2][0]);
+        let mut rho = self.link_rho;
+        for i in 0..3 {
+            rho[1][i] = fore_arm;
+            rho[2][i] = hand_arm;
+        }
+        std::array::from_fn(|l| (0..7).map(|i| (a.0[i] - b.0[i]).abs() * rho[l][i]).sum())
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -456,6 +477,65 @@ impl MotionCheck {
             if !refined {
                 return MotionState::Free(end_cover);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmSide;
+    use crate::random::SplitMix64;
+    use bevy::math::DVec3;
+
+    /// Points of each link's axis (start, middle, end) at a posture.
+    fn link_points(model: &ArmModel, q: &ArmPosture) -> [[DVec3; 3]; 3] {
+        let p = model.forward(q);
+        let seg = |a: DVec3, b: DVec3| [a, (a + b) * 0.5, b];
+        [
+            seg(p.shoulder, p.elbow),
+            seg(p.elbow, p.wrist),
+            seg(p.wrist, p.hand_tip),
+        ]
+    }
+
+    #[test]
+    fn per_link_displacement_bounds_hold_along_random_motions() {
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let bound = MotionBound::new(&model);
+        let mut rng = SplitMix64::new(7);
+        let random = |rng: &mut SplitMix64| {
+            ArmPosture(std::array::from_fn(|i| {
+                let l = model.limits[i];
+                rng.range(l.lower, l.upper)
+            }))
+        };
+        for _ in 0..300 {
+            let a = random(&mut rng);
+            // Short and long motions, the elbow crossing straight or not.
+            let b = if rng.next_f64() < 0.5 {
+                a.lerp(&random(&mut rng), 0.1)
+            } else {
+                random(&mut rng)
+            };
+            let total = bound.link_displacements(&a, &b);
+            let start = link_points(&model, &a);
+            for k in 1..=50 {
+                let t = k as f64 / 50.0;
+                let now = link_points(&model, &a.lerp(&b, t));
+                for l in 0..3 {
+                    for p in 0..3 {
+                        let moved = now[l][p].distance(start[l][p]);
+                        assert!(
+                            moved <= total[l] * t + 1e-9,
+                            "link {l}: {moved} > {}",
+                            total[l] * t
+                        );
+                    }
+                }
+            }
+            let whole = bound.displacement(&a, &b);
+            assert!(total.iter().all(|d| *d <= whole + 1e-12));
         }
     }
 }
