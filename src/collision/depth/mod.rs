@@ -228,16 +228,21 @@ impl DepthBackend {
     pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
         self.stats.checks += 1;
         let r = capsules.radius;
-        let mut bounds = [0f32; 3];
+        let mut bounds = [f32::INFINITY; 3];
+        // Per link, the obstacles (of the first 64; later ones always) that may touch it.
+        let mut near = [u64::MAX; 3];
         for (li, seg) in capsules.links.iter().enumerate() {
             let seg_box = Aabb::from_points([seg.start, seg.end]);
-            bounds[li] = self
-                .scene
-                .entries()
-                .iter()
-                .filter(|e| e.passes(self.filter))
-                .map(|e| lower_bound(e, *seg, &seg_box) - r)
-                .fold(f32::INFINITY, f32::min);
+            for (ei, e) in self.scene.entries().iter().enumerate() {
+                if !e.passes(self.filter) {
+                    continue;
+                }
+                let lb = lower_bound(e, *seg, &seg_box) - r;
+                bounds[li] = bounds[li].min(lb);
+                if lb > 0.0 && ei < 64 {
+                    near[li] &= !(1u64 << ei);
+                }
+            }
         }
         for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
             let length = (seg.end - seg.start).length();
@@ -250,7 +255,7 @@ impl DepthBackend {
                 .flatten()
             {
                 self.stats.links += 1;
-                if self.view_collides(&view, r, &map) {
+                if self.view_collides(&view, r, &map, near[link as usize]) {
                     return CollisionVerdict {
                         colliding: true,
                         link: Some(link),
@@ -274,12 +279,15 @@ impl DepthBackend {
     }
 
     /// Draws the obstacles into one view, calling `fragment(pixel, 1/z)` per fragment until it
-    /// returns `true`; `scissor` restricts drawing to where the capsule can be.
+    /// returns `true`; `scissor` restricts drawing to where the capsule can be, and only the
+    /// obstacles whose bit is set in `near` are drawn (bit `i` for entry `i < 64`; later
+    /// entries always are).
     fn draw_view(
         &self,
         view: &LinkView,
         radius: f32,
         scissor: Option<Scissor>,
+        near: u64,
         stats: &mut CheckStats,
         mut fragment: impl FnMut(usize, f32) -> bool,
     ) -> bool {
@@ -287,14 +295,15 @@ impl DepthBackend {
         let proj = Projection::new(self.settings.resolution, view.tan_half_fov(), view.near);
         let basis_t = Mat3::from_cols(view.right, view.up, view.forward).transpose();
         let t = view.tan_half_fov();
-        for e in self.scene.entries() {
+        for (ei, e) in self.scene.entries().iter().enumerate() {
             if !e.passes(self.filter) {
                 continue;
             }
             let bvh = &e.geometry.bvh;
-            if planes
-                .iter()
-                .any(|(n, d)| e.world_aabb.outside_plane(*n, *d))
+            if (ei < 64 && near & (1u64 << ei) == 0)
+                || planes
+                    .iter()
+                    .any(|(n, d)| e.world_aabb.outside_plane(*n, *d))
             {
                 stats.triangles_culled += bvh.len() as u64;
                 continue;
@@ -353,7 +362,13 @@ impl DepthBackend {
     }
 
     /// Whether an obstacle is nearer than the link's interior surface in some pixel.
-    fn view_collides(&mut self, view: &LinkView, radius: f32, map: &LinkDepthMap) -> bool {
+    fn view_collides(
+        &mut self,
+        view: &LinkView,
+        radius: f32,
+        map: &LinkDepthMap,
+        near: u64,
+    ) -> bool {
         let inv = map.inverse_depths();
         let scissor = Scissor {
             radius,
@@ -361,7 +376,7 @@ impl DepthBackend {
         };
         let mut stats = self.stats;
         // Fragment 1/z above the map's 1/z: nearer than the interior surface.
-        let hit = self.draw_view(view, radius, Some(scissor), &mut stats, |pixel, w| {
+        let hit = self.draw_view(view, radius, Some(scissor), near, &mut stats, |pixel, w| {
             w > inv[pixel]
         });
         self.stats = stats;
@@ -375,7 +390,7 @@ impl DepthBackend {
         let n = self.settings.resolution as usize;
         let mut zbuf = vec![f32::INFINITY; n * n];
         let mut stats = CheckStats::default();
-        self.draw_view(view, radius, None, &mut stats, |pixel, w| {
+        self.draw_view(view, radius, None, u64::MAX, &mut stats, |pixel, w| {
             let z = 1.0 / w;
             if z < zbuf[pixel] {
                 zbuf[pixel] = z;
