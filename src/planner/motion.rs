@@ -159,9 +159,9 @@ pub struct CheckBroker {
     margin: f64,
     max_in_flight: usize,
     epoch: Option<u64>,
-    cache: FastMap<CacheKey, Verdict>,
-    /// Per-link covers of the free postures whose backend measured per-link clearances.
-    link_covers: FastMap<CacheKey, [f64; 3]>,
+    /// Verdicts with each link's own cover (all the verdict's cover when the backend measured
+    /// no per-link clearance; zero when blocked).
+    cache: FastMap<CacheKey, (Verdict, [f64; 3])>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
     /// Keys queued or in flight, so that nothing is submitted twice.
@@ -180,8 +180,7 @@ impl CheckBroker {
             margin: margin.max(0.0),
             max_in_flight: max_in_flight.max(1),
             epoch: None,
-            cache: FastMap::default(),
-            link_covers: FastMap::default(),
+            cache: FastMap::with_capacity_and_hasher(1024, Default::default()),
             queue: VecDeque::new(),
             requested: FastMap::default(),
             in_flight: FastMap::default(),
@@ -199,7 +198,6 @@ impl CheckBroker {
     /// in flight are dropped when they arrive.
     pub fn invalidate(&mut self) {
         self.cache.clear();
-        self.link_covers.clear();
         self.queue.clear();
         self.requested.clear();
         self.in_flight.clear();
@@ -230,6 +228,16 @@ impl CheckBroker {
 
     /// The verdict on `q` at `radius` if known; otherwise queues a check.
     pub fn request_at(&mut self, q: &ArmPosture, radius: CheckRadius) -> Option<Verdict> {
+        self.request_with_links(q, radius).map(|(v, _)| v)
+    }
+
+    /// The verdict on `q` at `radius` with each link's own cover if known; otherwise queues a
+    /// check.
+    fn request_with_links(
+        &mut self,
+        q: &ArmPosture,
+        radius: CheckRadius,
+    ) -> Option<(Verdict, [f64; 3])> {
         let key = (posture_key(q), radius);
         if let Some(v) = self.cache.get(&key) {
             return Some(*v);
@@ -244,19 +252,15 @@ impl CheckBroker {
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
-            .copied()
+            .map(|(v, _)| *v)
     }
 
     /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
     /// hand): the cover every link may move by, the verdict's cover, when the backend measured
     /// no per-link clearance.
     pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
-        let key = (posture_key(q), CheckRadius::Inflated);
-        if let Some(l) = self.link_covers.get(&key) {
-            return Some(*l);
-        }
-        match self.cache.get(&key) {
-            Some(Verdict::Free { cover }) => Some([*cover; 3]),
+        match self.cache.get(&(posture_key(q), CheckRadius::Inflated)) {
+            Some((Verdict::Free { .. }, links)) => Some(*links),
             _ => None,
         }
     }
@@ -299,7 +303,7 @@ impl CheckBroker {
             };
             self.requested.remove(&key);
             let verdict = if v.colliding {
-                Verdict::Blocked
+                (Verdict::Blocked, [0.0; 3])
             } else {
                 let covered = |c: f32| (c as f64 - CLEARANCE_SLACK).max(0.0);
                 let clearance = v.clearance.map_or(0.0, covered);
@@ -307,14 +311,16 @@ impl CheckBroker {
                     CheckRadius::Inflated => self.margin,
                     CheckRadius::Real => 0.0,
                 };
-                if let Some(links) = v.link_clearance {
-                    // Never below the verdict's own clearance, whatever the backend reports.
-                    let links = links.map(|c| base + covered(c).max(clearance));
-                    self.link_covers.insert(key, links);
-                }
-                Verdict::Free {
-                    cover: base + clearance,
-                }
+                // Never below the verdict's own clearance, whatever the backend reports.
+                let links = v.link_clearance.map_or([base + clearance; 3], |l| {
+                    l.map(|c| base + covered(c).max(clearance))
+                });
+                (
+                    Verdict::Free {
+                        cover: base + clearance,
+                    },
+                    links,
+                )
             };
             self.cache.insert(key, verdict);
             filed += 1;
@@ -419,11 +425,9 @@ impl MotionCheck {
                     continue;
                 }
                 let q = self.at(self.samples[i].0);
-                match broker.request(&q) {
-                    Some(Verdict::Blocked) => return MotionState::Blocked,
-                    Some(Verdict::Free { cover }) => {
-                        self.samples[i].1 = Some(broker.link_covers(&q).unwrap_or([cover; 3]));
-                    }
+                match broker.request_with_links(&q, CheckRadius::Inflated) {
+                    Some((Verdict::Blocked, _)) => return MotionState::Blocked,
+                    Some((Verdict::Free { .. }, links)) => self.samples[i].1 = Some(links),
                     None => waiting = true,
                 }
             }
