@@ -129,17 +129,33 @@ impl SearchContext {
         first_only: bool,
     ) -> Vec<ArmPosture> {
         let mut out = Vec::new();
+        self.extend_postures(goal, previous, first_only, false, &mut out);
+        out
+    }
+
+    /// [`SearchContext::postures_for`] into `out`; with `nearest_known` (what an earlier
+    /// `first_only` call returned, already in `out`), the nearest solution is not solved again.
+    fn extend_postures(
+        &mut self,
+        goal: &IkGoal,
+        previous: &ArmPosture,
+        first_only: bool,
+        nearest_known: bool,
+        out: &mut Vec<ArmPosture>,
+    ) {
         let Ok(ik) = ReachIk::new(&self.model, goal) else {
-            return out;
+            return;
         };
         let wanted = self.config.postures_per_cell.max(1);
         let max_step = self.config.max_joint_step;
         let continuous = |q: &ArmPosture| q.max_abs_diff(previous) <= max_step;
-        self.ik_solves += 1;
-        if let Ok(q) = ik.solve(Some(previous))
-            && continuous(&q)
-        {
-            out.push(q);
+        if !nearest_known {
+            self.ik_solves += 1;
+            if let Ok(q) = ik.solve(Some(previous))
+                && continuous(&q)
+            {
+                out.push(q);
+            }
         }
         if wanted > 1 && (!first_only || out.is_empty()) {
             let phi = ik.swivel_of(previous);
@@ -160,7 +176,6 @@ impl SearchContext {
                 }
             }
         }
-        out
     }
 
     /// Extends `candidates` (whose first was computed with `first_only`) with the remaining
@@ -174,11 +189,9 @@ impl SearchContext {
         if self.config.postures_per_cell <= 1 {
             return;
         }
-        for q in self.postures_for(goal, previous, false) {
-            if candidates.iter().all(|c| c.max_abs_diff(&q) > 1e-9) {
-                candidates.push(q);
-            }
-        }
+        // The nearest solution (or, were it discontinuous, the first alternative) is already
+        // in `candidates`: only the other alternatives are new.
+        self.extend_postures(goal, previous, false, true, candidates);
     }
 }
 
