@@ -97,10 +97,8 @@ impl MotionBound {
         let fore_arm = (u.max(shoulder_wrist) + r).min(self.link_rho[1][0]);
         let hand_arm = (shoulder_wrist + h + r).min(self.link_rho[2][0]);
         let mut rho = self.link_rho;
-        for i in 0..3 {
-            rho[1][i] = fore_arm;
-            rho[2][i] = hand_arm;
-        }
+        rho[1][..3].fill(fore_arm);
+        rho[2][..3].fill(hand_arm);
         std::array::from_fn(|l| (0..7).map(|i| (a.0[i] - b.0[i]).abs() * rho[l][i]).sum())
     }
 
