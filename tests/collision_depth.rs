@@ -195,3 +195,34 @@ fn statistics_count_culled_drawn_triangles_and_compared_pixels() {
     d.reset_stats();
     assert_eq!(d.stats().checks, 0);
 }
+
+#[test]
+fn culled_links_report_conservative_clearances_below_the_exact_ones() {
+    use bevy_reach::collision::ExactBackend;
+    let scene = CollisionScene::from_obstacles([
+        sphere(Vec3::new(0.0, 0.0, 0.5), 0.1),
+        cuboid(
+            Vec3::new(0.23, 0.0, -0.5),
+            Vec3::new(0.2, 0.2, 0.05),
+            Quat::from_rotation_z(0.3),
+        ),
+    ]);
+    let exact = ExactBackend::new(scene.clone());
+    let mut d = DepthBackend::new(scene, DepthSettings::default());
+    let v = d.check(&arm());
+    assert!(!v.colliding, "{v:?}");
+    let links = v.link_clearance.expect("per-link bounds");
+    let caps = arm();
+    for (i, link) in caps.links.iter().enumerate() {
+        let c = exact.link_clearance(*link, caps.radius);
+        assert!(
+            links[i] >= 0.0 && links[i] <= c + 1e-6,
+            "link {i}: {} vs {c}",
+            links[i]
+        );
+    }
+    assert_eq!(v.clearance, Some(links[0].min(links[1]).min(links[2])));
+    // Far from everything: every link is culled, nothing is drawn, the bound is positive.
+    assert!(v.clearance.unwrap() > 0.0);
+    assert_eq!(d.stats().links, 0);
+}

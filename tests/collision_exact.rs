@@ -243,3 +243,41 @@ fn environment_only_filter_ignores_the_body() {
     let v = env_only.check(&arm);
     assert!(!v.colliding && v.clearance == Some(f32::INFINITY));
 }
+
+#[test]
+fn verdicts_carry_each_links_clearance_with_the_minimum_as_the_clearance() {
+    let mut rng = SplitMix64::new(11);
+    for _ in 0..50 {
+        let scene = CollisionScene::from_obstacles((0..4).map(|_| {
+            obstacle(
+                ObstacleShape::Box {
+                    half_extents: Vec3::splat(0.1) + rv(&mut rng, 0.05).abs(),
+                },
+                rv(&mut rng, 0.6),
+                random_rotation(&mut rng),
+            )
+        }));
+        let mut backend = ExactBackend::new(scene);
+        let start = rv(&mut rng, 0.3);
+        let e = start + rv(&mut rng, 0.3);
+        let w = e + rv(&mut rng, 0.3);
+        let h = w + rv(&mut rng, 0.2);
+        let caps = ArmCapsules {
+            links: [
+                LinkSegment { start, end: e },
+                LinkSegment { start: e, end: w },
+                LinkSegment { start: w, end: h },
+            ],
+            radius: 0.04,
+        };
+        let v = backend.check(&caps);
+        let links = v.link_clearance.expect("exact backends measure every link");
+        for (i, link) in caps.links.iter().enumerate() {
+            let c = backend.link_clearance(*link, caps.radius);
+            assert!((links[i] - c).abs() < 1e-5, "link {i}: {} vs {c}", links[i]);
+        }
+        let min = links[0].min(links[1]).min(links[2]);
+        assert_eq!(v.clearance, Some(min));
+        assert_eq!(v.colliding, min < 0.0);
+    }
+}
