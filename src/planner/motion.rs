@@ -15,6 +15,14 @@
 //! backend's small false negatives (penetrations shallower than `m`); with the exact backend's
 //! clearances, open space is proven free with a handful of samples.
 //!
+//! The certificate is kept per link: each link's displacement is bounded only by the joints
+//! that move it (the upper arm by the shoulder, the forearm by the shoulder and elbow — the
+//! pronation twist leaves its capsule in place — the hand by all), with the shoulder's lever
+//! arm on the forearm and hand shrunk to the shoulder–wrist distance the swept elbow angle
+//! allows, and covered by that link's own clearance when the backend reports per-link
+//! clearances ([`crate::collision::CollisionVerdict::link_clearance`]). The upper arm, which
+//! hugs the torso but barely moves, then no longer forces the whole arm to fine samples.
+//!
 //! ## Why a broker
 //! The search never calls the backend directly: it asks the [`CheckBroker`] for verdicts by
 //! posture. The broker queues what it does not know, submits at most `max_in_flight` checks,
