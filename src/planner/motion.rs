@@ -15,6 +15,14 @@
 //! backend's small false negatives (penetrations shallower than `m`); with the exact backend's
 //! clearances, open space is proven free with a handful of samples.
 //!
+//! The certificate is kept per link: each link's displacement is bounded only by the joints
+//! that move it (the upper arm by the shoulder, the forearm by the shoulder and elbow — the
+//! pronation twist leaves its capsule in place — the hand by all), with the shoulder's lever
+//! arm on the forearm and hand shrunk to the shoulder–wrist distance the swept elbow angle
+//! allows, and covered by that link's own clearance when the backend reports per-link
+//! clearances ([`crate::collision::CollisionVerdict::link_clearance`]). The upper arm, which
+//! hugs the torso but barely moves, then no longer forces the whole arm to fine samples.
+//!
 //! ## Why a broker
 //! The search never calls the backend directly: it asks the [`CheckBroker`] for verdicts by
 //! posture. The broker queues what it does not know, submits at most `max_in_flight` checks,
@@ -43,6 +51,11 @@ pub fn posture_key(q: &ArmPosture) -> PostureKey {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotionBound {
     rho: [f64; 7],
+    /// Per link (upper arm, forearm, hand), the lever arm of each joint on that link alone:
+    /// zero for the joints that do not move it.
+    link_rho: [[f64; 7]; 3],
+    /// Upper arm, forearm, hand lengths and the link radius.
+    lengths: [f64; 4],
 }
 
 impl MotionBound {
@@ -54,9 +67,47 @@ impl MotionBound {
         let whole = model.upper_arm + model.forearm + model.hand + r;
         let from_elbow = model.forearm + model.hand + r;
         let hand = model.hand + r;
+        let upper = model.upper_arm + r;
+        let to_wrist = model.upper_arm + model.forearm + r;
+        let fore = model.forearm + r;
         Self {
             rho: [whole, whole, whole, from_elbow, hand, hand, hand],
+            link_rho: [
+                // The upper arm moves only with the shoulder.
+                [upper, upper, upper, 0.0, 0.0, 0.0, 0.0],
+                // The forearm with the shoulder and the elbow; pronation twists it about its
+                // own axis, which leaves its capsule where it is.
+                [to_wrist, to_wrist, to_wrist, fore, 0.0, 0.0, 0.0],
+                [whole, whole, whole, from_elbow, hand, hand, hand],
+            ],
+            lengths: [model.upper_arm, model.forearm, model.hand, r],
         }
+    }
+
+    /// Upper bounds on each link's displacement (upper arm, forearm, hand) along the straight
+    /// joint-space motion from `a` to `b`: each counts only the joints that move that link.
+    ///
+    /// The shoulder joints' lever arms on the forearm and hand follow the elbow: the
+    /// shoulder–wrist distance is `√(u² + f² + 2uf·cos q3)` (the chain has no offsets), so over
+    /// the motion it is at most that with the largest `cos q3` of the swept elbow interval; a
+    /// bent elbow brings the wrist and hand closer to the shoulder's axes.
+    pub fn link_displacements(&self, a: &ArmPosture, b: &ArmPosture) -> [f64; 3] {
+        let [u, f, h, r] = self.lengths;
+        let (lo, hi) = (a.0[3].min(b.0[3]), a.0[3].max(b.0[3]));
+        let tau = std::f64::consts::TAU;
+        let max_cos = if (lo / tau).ceil() * tau <= hi {
+            1.0
+        } else {
+            lo.cos().max(hi.cos())
+        };
+        let shoulder_wrist = (u * u + f * f + 2.0 * u * f * max_cos).max(0.0).sqrt();
+        // Never above the configuration-free lever arms (float safety).
+        let fore_arm = (u.max(shoulder_wrist) + r).min(self.link_rho[1][0]);
+        let hand_arm = (shoulder_wrist + h + r).min(self.link_rho[2][0]);
+        let mut rho = self.link_rho;
+        rho[1][..3].fill(fore_arm);
+        rho[2][..3].fill(hand_arm);
+        std::array::from_fn(|l| (0..7).map(|i| (a.0[i] - b.0[i]).abs() * rho[l][i]).sum())
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -114,7 +165,9 @@ pub struct CheckBroker {
     margin: f64,
     max_in_flight: usize,
     epoch: Option<u64>,
-    cache: FastMap<CacheKey, Verdict>,
+    /// Verdicts with each link's own cover (all the verdict's cover when the backend measured
+    /// no per-link clearance; zero when blocked).
+    cache: FastMap<CacheKey, (Verdict, [f64; 3])>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
     /// Keys queued or in flight, so that nothing is submitted twice.
@@ -133,7 +186,7 @@ impl CheckBroker {
             margin: margin.max(0.0),
             max_in_flight: max_in_flight.max(1),
             epoch: None,
-            cache: FastMap::default(),
+            cache: FastMap::with_capacity_and_hasher(1024, Default::default()),
             queue: VecDeque::new(),
             requested: FastMap::default(),
             in_flight: FastMap::default(),
@@ -181,6 +234,16 @@ impl CheckBroker {
 
     /// The verdict on `q` at `radius` if known; otherwise queues a check.
     pub fn request_at(&mut self, q: &ArmPosture, radius: CheckRadius) -> Option<Verdict> {
+        self.request_with_links(q, radius).map(|(v, _)| v)
+    }
+
+    /// The verdict on `q` at `radius` with each link's own cover if known; otherwise queues a
+    /// check.
+    fn request_with_links(
+        &mut self,
+        q: &ArmPosture,
+        radius: CheckRadius,
+    ) -> Option<(Verdict, [f64; 3])> {
         let key = (posture_key(q), radius);
         if let Some(v) = self.cache.get(&key) {
             return Some(*v);
@@ -195,7 +258,17 @@ impl CheckBroker {
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
-            .copied()
+            .map(|(v, _)| *v)
+    }
+
+    /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
+    /// hand): the cover every link may move by, the verdict's cover, when the backend measured
+    /// no per-link clearance.
+    pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
+        match self.cache.get(&(posture_key(q), CheckRadius::Inflated)) {
+            Some((Verdict::Free { .. }, links)) => Some(*links),
+            _ => None,
+        }
     }
 
     /// Checks waiting to be submitted plus checks in flight.
@@ -236,18 +309,24 @@ impl CheckBroker {
             };
             self.requested.remove(&key);
             let verdict = if v.colliding {
-                Verdict::Blocked
+                (Verdict::Blocked, [0.0; 3])
             } else {
-                let clearance = v
-                    .clearance
-                    .map_or(0.0, |c| (c as f64 - CLEARANCE_SLACK).max(0.0));
+                let covered = |c: f32| (c as f64 - CLEARANCE_SLACK).max(0.0);
+                let clearance = v.clearance.map_or(0.0, covered);
                 let base = match key.1 {
                     CheckRadius::Inflated => self.margin,
                     CheckRadius::Real => 0.0,
                 };
-                Verdict::Free {
-                    cover: base + clearance,
-                }
+                // Never below the verdict's own clearance, whatever the backend reports.
+                let links = v.link_clearance.map_or([base + clearance; 3], |l| {
+                    l.map(|c| base + covered(c).max(clearance))
+                });
+                (
+                    Verdict::Free {
+                        cover: base + clearance,
+                    },
+                    links,
+                )
             };
             self.cache.insert(key, verdict);
             filed += 1;
@@ -263,10 +342,13 @@ pub struct MotionCheck {
     pub from: ArmPosture,
     /// Motion end.
     pub to: ArmPosture,
-    total: f64,
-    /// Samples in motion order: parameter and cover once known (start included).
-    samples: Vec<(f64, Option<f64>)>,
+    /// Displacement bound of each link over the whole motion.
+    total: [f64; 3],
+    /// Samples in motion order: parameter and per-link covers once known (start included).
+    samples: Vec<(f64, Option<[f64; 3]>)>,
     check_motion: bool,
+    /// Whether the start's given cover has been refined with the broker's per-link covers.
+    start_refined: bool,
 }
 
 /// Where a [`MotionCheck`] stands.
@@ -292,16 +374,17 @@ impl MotionCheck {
         check_motion: bool,
     ) -> Self {
         let samples = if check_motion || from_cover.is_none() {
-            vec![(0.0, from_cover), (1.0, None)]
+            vec![(0.0, from_cover.map(|c| [c; 3])), (1.0, None)]
         } else {
             vec![(1.0, None)]
         };
         Self {
             from,
             to,
-            total: bound.displacement(&from, &to),
+            total: bound.link_displacements(&from, &to),
             samples,
             check_motion,
+            start_refined: false,
         }
     }
 
@@ -310,9 +393,10 @@ impl MotionCheck {
         Self {
             from: q,
             to: q,
-            total: 0.0,
+            total: [0.0; 3],
             samples: vec![(1.0, None)],
             check_motion: false,
+            start_refined: true,
         }
     }
 
@@ -328,6 +412,18 @@ impl MotionCheck {
 
     /// Advances the check with what the broker knows; queues the samples it needs next.
     pub fn poll(&mut self, broker: &mut CheckBroker) -> MotionState {
+        if !self.start_refined {
+            self.start_refined = true;
+            // A given start cover holds for every link; a link's own cover, where the broker
+            // knows it, may be larger.
+            if let (Some((0.0, Some(given))), Some(links)) =
+                (self.samples.first_mut(), broker.link_covers(&self.from))
+            {
+                for (g, l) in given.iter_mut().zip(links) {
+                    *g = g.max(l);
+                }
+            }
+        }
         loop {
             let mut waiting = false;
             for i in 0..self.samples.len() {
@@ -335,16 +431,20 @@ impl MotionCheck {
                     continue;
                 }
                 let q = self.at(self.samples[i].0);
-                match broker.request(&q) {
-                    Some(Verdict::Blocked) => return MotionState::Blocked,
-                    Some(Verdict::Free { cover }) => self.samples[i].1 = Some(cover),
+                match broker.request_with_links(&q, CheckRadius::Inflated) {
+                    Some((Verdict::Blocked, _)) => return MotionState::Blocked,
+                    Some((Verdict::Free { .. }, links)) => self.samples[i].1 = Some(links),
                     None => waiting = true,
                 }
             }
             if waiting {
                 return MotionState::Waiting;
             }
-            let end_cover = self.samples.last().and_then(|s| s.1).unwrap_or(0.0);
+            let end_cover = self
+                .samples
+                .last()
+                .and_then(|s| s.1)
+                .map_or(0.0, |c| c[0].min(c[1]).min(c[2]));
             if !self.check_motion {
                 return MotionState::Free(end_cover);
             }
@@ -353,17 +453,26 @@ impl MotionCheck {
             let mut next = Vec::with_capacity(self.samples.len() * 2);
             let mut refined = false;
             for pair in self.samples.windows(2) {
-                let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or(0.0));
-                let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or(0.0));
+                let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or([0.0; 3]));
+                let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or([0.0; 3]));
                 next.push(pair[0]);
-                let length = self.total * (t1 - t0);
-                if c0 + c1 >= length {
+                // Each link must be covered by its own ends' covers over its own displacement.
+                let mut by_cover: f64 = 0.0;
+                let mut by_margin: f64 = 0.0;
+                for l in 0..3 {
+                    let length = self.total[l] * (t1 - t0);
+                    if c0[l] + c1[l] >= length {
+                        continue;
+                    }
+                    // Enough new samples that, were their covers like the ends', the pieces
+                    // would certify; never sparser than the margin-only spacing needs.
+                    by_cover = by_cover.max((length / (c0[l] + c1[l]).max(2.0 * margin)).ceil());
+                    by_margin = by_margin.max((length / (2.0 * margin)).ceil());
+                }
+                if by_cover == 0.0 {
                     continue;
                 }
-                // Enough new samples that, were their covers like the ends', the pieces would
-                // certify; never sparser than the margin-only spacing needs.
-                let by_cover = (length / (c0 + c1).max(2.0 * margin)).ceil();
-                let pieces = by_cover.clamp(2.0, (length / (2.0 * margin)).ceil().max(2.0));
+                let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9 {
                     // Cannot refine further: a posture with no cover next to the motion.
                     return MotionState::Blocked;
@@ -378,6 +487,65 @@ impl MotionCheck {
             if !refined {
                 return MotionState::Free(end_cover);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmSide;
+    use crate::random::SplitMix64;
+    use bevy::math::DVec3;
+
+    /// Points of each link's axis (start, middle, end) at a posture.
+    fn link_points(model: &ArmModel, q: &ArmPosture) -> [[DVec3; 3]; 3] {
+        let p = model.forward(q);
+        let seg = |a: DVec3, b: DVec3| [a, (a + b) * 0.5, b];
+        [
+            seg(p.shoulder, p.elbow),
+            seg(p.elbow, p.wrist),
+            seg(p.wrist, p.hand_tip),
+        ]
+    }
+
+    #[test]
+    fn per_link_displacement_bounds_hold_along_random_motions() {
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let bound = MotionBound::new(&model);
+        let mut rng = SplitMix64::new(7);
+        let random = |rng: &mut SplitMix64| {
+            ArmPosture(std::array::from_fn(|i| {
+                let l = model.limits[i];
+                rng.range(l.lower, l.upper)
+            }))
+        };
+        for _ in 0..300 {
+            let a = random(&mut rng);
+            // Short and long motions, the elbow crossing straight or not.
+            let b = if rng.next_f64() < 0.5 {
+                a.lerp(&random(&mut rng), 0.1)
+            } else {
+                random(&mut rng)
+            };
+            let total = bound.link_displacements(&a, &b);
+            let start = link_points(&model, &a);
+            for k in 1..=50 {
+                let t = k as f64 / 50.0;
+                let now = link_points(&model, &a.lerp(&b, t));
+                for l in 0..3 {
+                    for p in 0..3 {
+                        let moved = now[l][p].distance(start[l][p]);
+                        assert!(
+                            moved <= total[l] * t + 1e-9,
+                            "link {l}: {moved} > {}",
+                            total[l] * t
+                        );
+                    }
+                }
+            }
+            let whole = bound.displacement(&a, &b);
+            assert!(total.iter().all(|d| *d <= whole + 1e-12));
         }
     }
 }
