@@ -888,6 +888,7 @@ pub(crate) fn read_back_depth_verdicts(
                             colliding: link.is_some(),
                             link,
                             clearance: None,
+                            link_clearance: None,
                         },
                     ));
                 }
@@ -906,6 +907,7 @@ pub(crate) fn read_back_depth_verdicts(
                             colliding: true,
                             link: None,
                             clearance: None,
+                            link_clearance: None,
                         },
                     ));
                 }
