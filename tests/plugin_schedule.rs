@@ -91,10 +91,12 @@ fn blend_weight_mixes_the_planned_pose_with_the_animated_one() {
     app.update();
     let half = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
     assert!((rest.rotation.angle_between(half.rotation) - 0.5 * full).abs() < 1e-3);
-    // Stable from frame to frame (blends against the animated pose, not its own output).
+    // Stable from frame to frame (blends against the animated pose, not its own output):
+    // blending its own output would move the shoulder another quarter of `full` (> 0.025 rad).
+    // The tolerance is f32 `acos` resolution near 1 (about 3.5e-4 rad), not a blend error.
     app.update();
     let again = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
-    assert!(again.rotation.angle_between(half.rotation) < 1e-5);
+    assert!(again.rotation.angle_between(half.rotation) < 1e-3);
 
     app.world_mut()
         .get_mut::<ReachBlend>(c.character)
@@ -102,7 +104,7 @@ fn blend_weight_mixes_the_planned_pose_with_the_animated_one() {
         .0 = 0.0;
     app.update();
     let off = *app.world().get::<Transform>(c.rig.shoulder).unwrap();
-    assert!(off.rotation.angle_between(rest.rotation) < 1e-5);
+    assert!(off.rotation.angle_between(rest.rotation) < 1e-3);
 }
 
 #[test]
