@@ -10,6 +10,7 @@
 #![deny(unsafe_code)]
 
 pub mod arm;
+pub mod character;
 pub mod collision;
 pub mod planner;
 pub mod plugin;

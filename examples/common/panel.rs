@@ -1,0 +1,136 @@
+//! The examples' egui panel: planner settings, live statistics in the manner of the paper's
+//! Table 1 (visited nodes, solution nodes, total time, time per step), and a replan button.
+
+use std::time::Duration;
+
+use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
+use bevy_reach::planner::{Neighbourhood, PlannerMode};
+use bevy_reach::prelude::*;
+
+use super::ReachTally;
+
+pub struct PanelPlugin;
+
+impl Plugin for PanelPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_plugins(EguiPlugin::default())
+            .add_systems(EguiPrimaryContextPass, reach_panel);
+    }
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.2} ms", d.as_secs_f64() * 1e3)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn reach_panel(
+    mut commands: Commands,
+    mut contexts: EguiContexts,
+    mut settings: ResMut<ReachSettings>,
+    collision: Res<ReachCollisionWorld>,
+    mut debug: ResMut<ReachDebugSettings>,
+    diagnostics: Res<DiagnosticsStore>,
+    tally: Res<ReachTally>,
+    characters: Query<(Entity, &ReachState, Option<&ReachGoal>)>,
+) -> Result {
+    let ctx = contexts.ctx_mut()?;
+    egui::SidePanel::left("reach_panel")
+        .default_width(260.0)
+        .show(ctx, |ui| {
+            ui.heading("Reach planner");
+            let fps = diagnostics
+                .get(&FrameTimeDiagnosticsPlugin::FPS)
+                .and_then(|d| d.smoothed())
+                .unwrap_or(0.0);
+            ui.label(format!("{fps:.0} fps, {} characters", characters.iter().len()));
+            ui.separator();
+
+            ui.label(format!(
+                "Backend: {:?} ({} obstacles, {} triangles)",
+                collision.sharing(),
+                collision.scene().len(),
+                collision.scene().triangle_count()
+            ));
+            let depth = collision.depth_settings();
+            ui.label(format!(
+                "Depth maps: {} px, fov {:.0}°",
+                depth.resolution,
+                depth.fov.to_degrees()
+            ));
+            ui.separator();
+
+            let planner = &mut settings.planner;
+            ui.add(egui::Slider::new(&mut planner.step_size, 0.01..=0.15).text("step size (m)"));
+            let mut limit_ms = planner.time_limit.as_secs_f64() * 1e3;
+            if ui
+                .add(egui::Slider::new(&mut limit_ms, 10.0..=5000.0).logarithmic(true).text("time limit (ms)"))
+                .changed()
+            {
+                planner.time_limit = Duration::from_secs_f64(limit_ms / 1e3);
+            }
+            egui::ComboBox::from_label("mode")
+                .selected_text(format!("{:?}", planner.mode))
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut planner.mode, PlannerMode::Paper, "Paper");
+                    ui.selectable_value(&mut planner.mode, PlannerMode::Improved, "Improved");
+                });
+            egui::ComboBox::from_label("neighbours")
+                .selected_text(format!("{:?}", planner.neighbourhood))
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::Six, "6");
+                    ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::TwentySix, "26");
+                });
+            ui.add(egui::Slider::new(&mut planner.heuristic_weight, 0.5..=3.0).text("heuristic weight"));
+            ui.add(egui::Slider::new(&mut planner.safety_margin, 0.0..=0.05).text("safety margin (m)"));
+            ui.checkbox(&mut planner.motion_checks, "check motions between postures");
+            ui.checkbox(&mut planner.smoothing, "smooth the path");
+            ui.add(egui::Slider::new(&mut settings.speed, 0.2..=6.0).text("joint speed (rad/s)"));
+            ui.separator();
+            ui.checkbox(&mut debug.visited_cells, "draw visited cells");
+            ui.checkbox(&mut debug.path, "draw path");
+            ui.checkbox(&mut debug.frusta, "draw link view frusta");
+            // A goal that is added anew starts a fresh search from the current posture, even
+            // where it has not moved.
+            if ui.button("Replan").clicked() {
+                for (entity, _, goal) in &characters {
+                    if let Some(goal) = goal {
+                        commands
+                            .entity(entity)
+                            .remove::<ReachGoal>()
+                            .insert(goal.clone());
+                    }
+                }
+            }
+            ui.separator();
+            ui.label(format!(
+                "reaches: {} completed, {} failed",
+                tally.completed, tally.failed
+            ));
+            egui::Grid::new("stats").striped(true).show(ui, |ui| {
+                ui.label("");
+                ui.label("visited");
+                ui.label("solution");
+                ui.label("total");
+                ui.label("per step");
+                ui.end_row();
+                for (entity, state, _) in characters.iter().take(12) {
+                    let stats = state.stats();
+                    ui.label(format!("{entity}"))
+                        .on_hover_text(format!("{:?}", state.phase()));
+                    ui.label(stats.visited_nodes.to_string());
+                    ui.label(stats.solution_nodes.to_string());
+                    ui.label(ms(stats.elapsed));
+                    ui.label(ms(stats.time_per_step()));
+                    ui.end_row();
+                }
+            });
+            for (entity, state, _) in characters.iter().take(12) {
+                if let Some(f) = state.failure() {
+                    ui.colored_label(egui::Color32::RED, format!("{entity}: {f}"));
+                }
+            }
+        });
+    Ok(())
+}
