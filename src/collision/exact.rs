@@ -1,14 +1,31 @@
 //! Exact capsule-against-obstacle geometry: the crate's ground truth.
 //!
-//! SKELETON: the collision work fills in the bodies.
+//! A capsule's clearance to an obstacle is the signed distance from its axis to the obstacle
+//! minus its radius: positive when apart, negative by the penetration depth when the capsule
+//! overlaps the obstacle (for an axis that enters a box or sphere, the deepest point of the
+//! axis counts; for meshes the depth inside is measured at evenly spaced axis points). Bounding
+//! spheres and boxes prune whole obstacles against the best clearance found so far, and BVHs
+//! prune triangles, so a three-link check against a handful of boxes costs well under a
+//! microsecond.
 
-use super::{ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict};
+use bevy::math::Vec3;
+
+use super::bvh::Aabb;
+use super::distance::{
+    mesh_segment_signed_distance, point_segment_distance_squared, segment_box_signed_distance,
+};
+use super::scene::SceneEntry;
+use super::{
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
+    CollisionVerdict, KindFilter, LinkSegment, ObstacleShape,
+};
 
 /// Exact geometric backend: verdicts and clearances from capsule–box, capsule–sphere and
 /// capsule–triangle distances.
 #[derive(Clone, Debug, Default)]
 pub struct ExactBackend {
     scene: CollisionScene,
+    filter: KindFilter,
     next_id: u64,
     ready: Vec<(CheckId, CollisionVerdict)>,
     stats: CheckStats,
@@ -23,17 +40,127 @@ impl ExactBackend {
         }
     }
 
-    /// The exact verdict with clearance for one posture.
-    pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
-        let _ = capsules;
-        todo!("collision work")
+    /// Builder: which obstacle kinds to check against.
+    pub fn with_filter(mut self, filter: KindFilter) -> Self {
+        self.filter = filter;
+        self
     }
 
-    /// Signed distance from the capsules to the nearest obstacle (negative: penetration).
-    pub fn clearance(&self, capsules: &ArmCapsules) -> f32 {
-        let _ = capsules;
-        todo!("collision work")
+    /// The kinds checked against.
+    pub fn filter(&self) -> KindFilter {
+        self.filter
     }
+
+    /// The exact verdict with clearance for one posture: colliding when the clearance is
+    /// negative, with the link nearest (deepest into) an obstacle.
+    pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
+        let mut pairs = 0;
+        let (clearance, link) = self.nearest(capsules, &mut pairs);
+        self.stats.checks += 1;
+        self.stats.links += 3;
+        self.stats.exact_pair_tests += pairs;
+        let colliding = clearance < 0.0;
+        CollisionVerdict {
+            colliding,
+            link: colliding.then_some(link),
+            clearance: Some(clearance),
+        }
+    }
+
+    /// Signed distance from the capsules to the nearest obstacle (negative: penetration);
+    /// `f32::INFINITY` when there is nothing to hit.
+    pub fn clearance(&self, capsules: &ArmCapsules) -> f32 {
+        self.nearest(capsules, &mut 0).0
+    }
+
+    /// Signed distance from one capsule to the nearest obstacle.
+    pub fn link_clearance(&self, segment: LinkSegment, radius: f32) -> f32 {
+        let seg_box = Aabb::from_points([segment.start, segment.end]);
+        let mut best = f32::INFINITY;
+        for e in self.scene.entries() {
+            if e.passes(self.filter) && lower_bound(e, segment, &seg_box) - radius < best {
+                best = best.min(exact_clearance(e, segment, radius, best));
+            }
+        }
+        best
+    }
+
+    /// The smallest clearance over links and obstacles, and the link that has it.
+    ///
+    /// Every (link, obstacle) pair first gets a cheap lower bound; pairs are then measured in
+    /// the order of their bounds, and the search stops once the next bound is no better than
+    /// the best clearance found, so most pairs never reach exact geometry.
+    fn nearest(&self, capsules: &ArmCapsules, pairs: &mut u64) -> (f32, ArmLink) {
+        let r = capsules.radius;
+        let entries = self.scene.entries();
+        let mut stack = [(0f32, 0u32, 0u8); 96];
+        let mut heap = Vec::new();
+        let mut n = 0;
+        for (li, seg) in capsules.links.iter().enumerate() {
+            let seg_box = Aabb::from_points([seg.start, seg.end]);
+            for (ei, e) in entries.iter().enumerate() {
+                if !e.passes(self.filter) {
+                    continue;
+                }
+                let item = (lower_bound(e, *seg, &seg_box) - r, ei as u32, li as u8);
+                if n < stack.len() {
+                    stack[n] = item;
+                } else {
+                    heap.push(item);
+                }
+                n += 1;
+            }
+        }
+        let mut best = f32::INFINITY;
+        let mut best_link = ArmLink::UpperArm;
+        let order: &mut [(f32, u32, u8)] = if n <= stack.len() {
+            &mut stack[..n]
+        } else {
+            heap.extend_from_slice(&stack);
+            &mut heap
+        };
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for &(lb, ei, li) in order.iter() {
+            if lb >= best {
+                break;
+            }
+            *pairs += 1;
+            let c = exact_clearance(&entries[ei as usize], capsules.links[li as usize], r, best);
+            if c < best {
+                best = c;
+                best_link = ArmLink::ALL[li as usize];
+            }
+        }
+        (best, best_link)
+    }
+}
+
+/// A cheap lower bound on the signed distance from a segment to an obstacle: the larger of
+/// the bounding-sphere and world-box gaps (inside points lie no deeper than the bounding
+/// sphere's surface, so the sphere bound holds for penetration too).
+fn lower_bound(e: &SceneEntry, seg: LinkSegment, seg_box: &Aabb) -> f32 {
+    let sphere = point_segment_distance_squared(e.world_center, seg.start, seg.end - seg.start)
+        .sqrt()
+        - e.geometry.sphere_radius;
+    let gap = seg_box.gap_squared(&e.world_aabb).sqrt();
+    sphere.max(gap)
+}
+
+/// Exact clearance of one capsule to one obstacle, exact when below `best` (meshes stop
+/// refining above it).
+fn exact_clearance(e: &SceneEntry, seg: LinkSegment, radius: f32, best: f32) -> f32 {
+    let a = e.to_local(seg.start);
+    let b = e.to_local(seg.end);
+    let axis = match &e.obstacle.shape {
+        ObstacleShape::Box { half_extents } => segment_box_signed_distance(a, b - a, *half_extents),
+        ObstacleShape::Sphere { radius } => {
+            point_segment_distance_squared(Vec3::ZERO, a, b - a).sqrt() - radius
+        }
+        ObstacleShape::Mesh(_) => {
+            mesh_segment_signed_distance(&e.geometry.bvh, a, b, best + radius)
+        }
+    };
+    axis - radius
 }
 
 impl CollisionBackend for ExactBackend {
