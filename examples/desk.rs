@@ -1,6 +1,6 @@
 //! Figure 4 of Liu & Badler: a seated character at a desk with a computer, a keyboard, a
-//! thermos and a teacup — more than 30,000 triangles of obstacles (`assets/scenes/desk30k.json`,
-//! made by the project's own generator, `bevy_reach::scene::figure4`). Task A reaches for the
+//! thermos and a teacup — more than 30,000 triangles of obstacles, from the project's own
+//! generator (`bevy_reach::scene::figure4`, the scene of `assets/scenes/desk30k.json`). Task A reaches for the
 //! thermos; Task B then moves the hand from the thermos to the teacup. The depth-map backend
 //! (the paper's method) checks postures; the gizmos show visited cells and the path.
 //!
@@ -10,22 +10,13 @@
 
 mod common;
 
-use bevy::math::DVec3;
 use bevy::prelude::*;
 use bevy_reach::prelude::*;
-use bevy_reach::scene::{SceneFile, SceneFrame};
+use bevy_reach::scene::{SceneFile, figure4};
 use common::{ExampleSpec, GoalSequence, Seated, example_app, humanoid_in_scene_frame, to_bevy};
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/desk30k.json");
-
 fn main() -> AppExit {
-    let scene = match SceneFile::load(SCENE) {
-        Ok(scene) => scene,
-        Err(e) => {
-            eprintln!("cannot load {SCENE}: {e}");
-            return AppExit::from_code(2);
-        }
-    };
+    let scene = figure4::desk30k();
     let mut app = example_app(ExampleSpec {
         title: "desk (Figure 4)",
         expected_reaches: 2,
@@ -66,24 +57,9 @@ fn setup(
     commands.entity(character).insert(Seated);
     spawn_chair(&mut commands, &mut meshes, &mut materials, drop);
 
-    // Task A: the scene's goal (beside the thermos). Task B: beside the teacup, at the same
-    // standoff from it as Task A's goal has from the thermos, but no lower than 6 cm above it.
+    // Task A: the scene's goal, beside the thermos. Task B: from there to the teacup.
     let task_a = scene.goal.wrist_position;
-    let centre_of = |needle: &str| {
-        scene
-            .collision_scene(SceneFrame::File)
-            .iter()
-            .filter(|(_, o)| o.name.contains(needle))
-            .map(|(_, o)| o.translation.as_dvec3())
-            .next()
-    };
-    let task_b = match (centre_of("thermos"), centre_of("teacup")) {
-        (Some(thermos), Some(cup)) => {
-            let standoff = task_a - thermos;
-            cup + DVec3::new(standoff.x, standoff.y, standoff.z.max(0.06))
-        }
-        _ => task_a + DVec3::new(-0.1, 0.15, -0.05),
-    };
+    let task_b = figure4::TEACUP_GOAL;
     let goals = vec![to_bevy(task_a), to_bevy(task_b)];
     common::spawn_goal_markers(&mut commands, &mut meshes, &mut materials, character, &goals);
     commands.entity(character).insert(GoalSequence::new(goals));
@@ -99,12 +75,12 @@ fn spawn_chair(
     let seat_height = 0.9 - drop - 0.06;
     let material = materials.add(Color::srgb(0.2, 0.2, 0.22));
     commands.spawn((
-        Mesh3d(meshes.add(Cuboid::new(0.45, 0.05, 0.45))),
+        Mesh3d(meshes.add(Cuboid::new(0.32, 0.05, 0.45))),
         MeshMaterial3d(material.clone()),
         Transform::from_xyz(0.0, seat_height, 0.05),
     ));
     commands.spawn((
-        Mesh3d(meshes.add(Cuboid::new(0.45, 0.55, 0.05))),
+        Mesh3d(meshes.add(Cuboid::new(0.32, 0.55, 0.05))),
         MeshMaterial3d(material.clone()),
         Transform::from_xyz(0.0, seat_height + 0.3, 0.3),
     ));
