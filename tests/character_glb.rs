@@ -27,15 +27,16 @@ fn loader_app() -> App {
             ..default()
         })
         .set(RenderPlugin {
-            render_creation: RenderCreation::Automatic(WgpuSettings {
+            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
                 backends: None,
                 ..default()
-            }),
+            })),
             ..default()
         });
     #[cfg(feature = "window")]
     let plugins = plugins.disable::<bevy::winit::WinitPlugin>();
     app.add_plugins(plugins);
+    bevy_reach::character::register_gltf_character_types(&mut app);
     app.finish();
     app.cleanup();
     app

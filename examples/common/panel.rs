@@ -36,10 +36,10 @@ fn reach_panel(
     characters: Query<(Entity, &ReachState, Option<&ReachGoal>)>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
-    egui::SidePanel::left("reach_panel")
-        .default_width(260.0)
+    egui::Window::new("Reach planner")
+        .default_width(280.0)
+        .default_pos((8.0, 8.0))
         .show(ctx, |ui| {
-            ui.heading("Reach planner");
             let fps = diagnostics
                 .get(&FrameTimeDiagnosticsPlugin::FPS)
                 .and_then(|d| d.smoothed())

@@ -115,6 +115,8 @@ pub struct CharacterRigPlugin;
 
 impl Plugin for CharacterRigPlugin {
     fn build(&self, app: &mut App) {
+        #[cfg(feature = "gltf")]
+        register_gltf_character_types(app);
         app.add_systems(
             Update,
             rig_from_skeleton.before(crate::plugin::ReachPlannerSystems::SyncObstacles),
@@ -294,4 +296,41 @@ fn spawn_body_obstacles(
             BodyPart::Head,
         );
     }
+}
+
+/// Registers for reflection the components a spawned glTF character is made of.
+///
+/// Bevy copies a glTF scene into the world by reflection, so every component type in it must
+/// be registered. Bevy's `reflect_auto_register` feature does that for all types but is not
+/// among the features this crate enables; this list covers what the glTF loader puts in a
+/// skinned character's scene.
+#[cfg(feature = "gltf")]
+pub fn register_gltf_character_types(app: &mut App) {
+    use bevy::camera::primitives::Aabb;
+    use bevy::camera::visibility::{
+        DynamicSkinnedMeshBounds, InheritedVisibility, NoFrustumCulling, ViewVisibility,
+        VisibilityClass,
+    };
+    use bevy::gltf::{GltfExtras, GltfMaterialName, GltfMeshName, GltfSceneName};
+    use bevy::mesh::skinning::SkinnedMesh;
+    app.register_type::<Transform>()
+        .register_type::<GlobalTransform>()
+        .register_type::<bevy::transform::components::TransformTreeChanged>()
+        .register_type::<Name>()
+        .register_type::<ChildOf>()
+        .register_type::<Children>()
+        .register_type::<Visibility>()
+        .register_type::<InheritedVisibility>()
+        .register_type::<ViewVisibility>()
+        .register_type::<VisibilityClass>()
+        .register_type::<NoFrustumCulling>()
+        .register_type::<DynamicSkinnedMeshBounds>()
+        .register_type::<Aabb>()
+        .register_type::<Mesh3d>()
+        .register_type::<MeshMaterial3d<StandardMaterial>>()
+        .register_type::<SkinnedMesh>()
+        .register_type::<GltfExtras>()
+        .register_type::<GltfMeshName>()
+        .register_type::<GltfMaterialName>()
+        .register_type::<GltfSceneName>();
 }
