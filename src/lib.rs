@@ -10,6 +10,7 @@
 
 pub mod arm;
 pub mod bench_report;
+pub mod character;
 pub mod collision;
 pub mod planner;
 pub mod plugin;
