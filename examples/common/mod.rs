@@ -97,7 +97,11 @@ pub fn example_app(spec: ExampleSpec) -> App {
         })
         .unwrap_or(UVec2::new(640, 400));
     let mut app = App::new();
-    let defaults = DefaultPlugins.build();
+    // Assets from the repository, wherever the binary is run from.
+    let defaults = DefaultPlugins.build().set(AssetPlugin {
+        file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+        ..default()
+    });
     if let Some(frames) = headless_frames {
         app.add_plugins(
             defaults
@@ -208,6 +212,8 @@ fn spawn_camera_and_lights(
         Camera3d::default(),
         Transform::from_translation(spec.0).looking_at(spec.1, Vec3::Y),
         OrbitCamera { focus: spec.1 },
+        // Bevy's default tone mapping needs the `tonemapping_luts` feature.
+        bevy::core_pipeline::tonemapping::Tonemapping::Reinhard,
     ));
     if let Some(h) = headless {
         camera.insert(RenderTarget::Image(h.target.clone().into()));
