@@ -48,6 +48,12 @@ fn setup(
     ));
     let character = common::spawn_humanoid(&mut commands, &assets, humanoid_in_scene_frame(0.0));
     let goals = vec![start_wrist, goal_wrist];
-    common::spawn_goal_markers(&mut commands, &mut meshes, &mut materials, character, &goals);
+    common::spawn_goal_markers(
+        &mut commands,
+        &mut meshes,
+        &mut materials,
+        character,
+        &goals,
+    );
     commands.entity(character).insert(GoalSequence::new(goals));
 }

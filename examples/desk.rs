@@ -61,7 +61,13 @@ fn setup(
     let task_a = scene.goal.wrist_position;
     let task_b = figure4::TEACUP_GOAL;
     let goals = vec![to_bevy(task_a), to_bevy(task_b)];
-    common::spawn_goal_markers(&mut commands, &mut meshes, &mut materials, character, &goals);
+    common::spawn_goal_markers(
+        &mut commands,
+        &mut meshes,
+        &mut materials,
+        character,
+        &goals,
+    );
     commands.entity(character).insert(GoalSequence::new(goals));
 }
 

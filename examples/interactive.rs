@@ -79,8 +79,18 @@ fn setup(
             .observe(drag_in_view_plane);
     }
     let movers = [
-        (Vec3::new(0.1, 1.45, -0.5), Vec3::new(0.25, 0.0, 0.0), 6.0, 0.05),
-        (Vec3::new(0.45, 1.0, -0.3), Vec3::new(0.0, 0.15, -0.1), 4.0, 0.06),
+        (
+            Vec3::new(0.1, 1.45, -0.5),
+            Vec3::new(0.25, 0.0, 0.0),
+            6.0,
+            0.05,
+        ),
+        (
+            Vec3::new(0.45, 1.0, -0.3),
+            Vec3::new(0.0, 0.15, -0.1),
+            4.0,
+            0.06,
+        ),
     ];
     for (i, (centre, axis, period, radius)) in movers.into_iter().enumerate() {
         commands

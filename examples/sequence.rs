@@ -48,15 +48,60 @@ fn setup(
     let red = materials.add(Color::srgb(0.7, 0.2, 0.2));
     // (name, centre, half extents, material)
     let boxes = [
-        ("table top", Vec3::new(0.1, 0.88, -0.55), Vec3::new(0.45, 0.02, 0.25), &wood),
-        ("table leg", Vec3::new(-0.3, 0.43, -0.75), Vec3::new(0.03, 0.43, 0.03), &wood),
-        ("table leg", Vec3::new(0.5, 0.43, -0.75), Vec3::new(0.03, 0.43, 0.03), &wood),
-        ("books", Vec3::new(0.25, 0.98, -0.52), Vec3::new(0.05, 0.08, 0.04), &paper),
-        ("box", Vec3::new(-0.12, 0.96, -0.47), Vec3::new(0.06, 0.06, 0.06), &red),
-        ("shelf board", Vec3::new(0.55, 1.2, -0.3), Vec3::new(0.12, 0.015, 0.2), &wood),
-        ("shelf board", Vec3::new(0.55, 1.5, -0.3), Vec3::new(0.12, 0.015, 0.2), &wood),
-        ("shelf side", Vec3::new(0.68, 1.1, -0.3), Vec3::new(0.015, 0.5, 0.2), &wood),
-        ("lamp pole", Vec3::new(-0.05, 1.1, -0.75), Vec3::new(0.015, 0.2, 0.015), &metal),
+        (
+            "table top",
+            Vec3::new(0.1, 0.88, -0.55),
+            Vec3::new(0.45, 0.02, 0.25),
+            &wood,
+        ),
+        (
+            "table leg",
+            Vec3::new(-0.3, 0.43, -0.75),
+            Vec3::new(0.03, 0.43, 0.03),
+            &wood,
+        ),
+        (
+            "table leg",
+            Vec3::new(0.5, 0.43, -0.75),
+            Vec3::new(0.03, 0.43, 0.03),
+            &wood,
+        ),
+        (
+            "books",
+            Vec3::new(0.25, 0.98, -0.52),
+            Vec3::new(0.05, 0.08, 0.04),
+            &paper,
+        ),
+        (
+            "box",
+            Vec3::new(-0.12, 0.96, -0.47),
+            Vec3::new(0.06, 0.06, 0.06),
+            &red,
+        ),
+        (
+            "shelf board",
+            Vec3::new(0.55, 1.2, -0.3),
+            Vec3::new(0.12, 0.015, 0.2),
+            &wood,
+        ),
+        (
+            "shelf board",
+            Vec3::new(0.55, 1.5, -0.3),
+            Vec3::new(0.12, 0.015, 0.2),
+            &wood,
+        ),
+        (
+            "shelf side",
+            Vec3::new(0.68, 1.1, -0.3),
+            Vec3::new(0.015, 0.5, 0.2),
+            &wood,
+        ),
+        (
+            "lamp pole",
+            Vec3::new(-0.05, 1.1, -0.75),
+            Vec3::new(0.015, 0.2, 0.015),
+            &metal,
+        ),
     ];
     for (name, centre, half, material) in boxes {
         commands.spawn((
@@ -80,7 +125,13 @@ fn setup(
         ));
     }
     let character = common::spawn_humanoid(&mut commands, &assets, humanoid_in_scene_frame(0.0));
-    common::spawn_goal_markers(&mut commands, &mut meshes, &mut materials, character, &GOALS);
+    common::spawn_goal_markers(
+        &mut commands,
+        &mut meshes,
+        &mut materials,
+        character,
+        &GOALS,
+    );
     commands
         .entity(character)
         .insert(GoalSequence::new(GOALS.to_vec()));

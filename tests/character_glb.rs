@@ -72,7 +72,10 @@ fn committed_humanoid_glb_is_what_the_generator_writes() {
 #[test]
 fn gltf_loader_reads_arm_bones_with_the_generators_lengths() {
     let mut app = loader_app();
-    let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load(HUMANOID_ASSET_PATH);
+    let handle: Handle<Gltf> = app
+        .world()
+        .resource::<AssetServer>()
+        .load(HUMANOID_ASSET_PATH);
     update_until(&mut app, |app| {
         let server = app.world().resource::<AssetServer>();
         if let Some(bevy::asset::LoadState::Failed(e)) = server.get_load_state(&handle) {
@@ -104,7 +107,10 @@ fn gltf_loader_reads_arm_bones_with_the_generators_lengths() {
 
     let spec = HumanoidSpec::default();
     let naming = BoneNaming::reach();
-    for side in [bevy_reach::arm::ArmSide::Right, bevy_reach::arm::ArmSide::Left] {
+    for side in [
+        bevy_reach::arm::ArmSide::Right,
+        bevy_reach::arm::ArmSide::Left,
+    ] {
         let [s, e, w, h] = naming.arm(side).clone().map(|names| {
             model
                 .iter()
@@ -116,7 +122,11 @@ fn gltf_loader_reads_arm_bones_with_the_generators_lengths() {
         assert!((e.distance(w) - spec.forearm).abs() < 1e-5, "forearm");
         assert!((w.distance(h) - spec.hand).abs() < 1e-5, "hand");
         // The right arm is on the character's right: glTF faces +z, so right is −x.
-        let expected_side = if side == bevy_reach::arm::ArmSide::Right { -1.0 } else { 1.0 };
+        let expected_side = if side == bevy_reach::arm::ArmSide::Right {
+            -1.0
+        } else {
+            1.0
+        };
         assert!(s.x * expected_side > 0.1, "{side:?} shoulder at {s}");
     }
     // Bones point along +y of their own frame: the upper arm's local +y is the way to the elbow.
@@ -162,5 +172,9 @@ fn spawned_scene_has_named_bones_at_the_generators_positions() {
     let mut skinned = app
         .world_mut()
         .query::<&bevy::mesh::skinning::SkinnedMesh>();
-    assert_eq!(skinned.iter(app.world()).count(), 4, "one skinned primitive per material");
+    assert_eq!(
+        skinned.iter(app.world()).count(),
+        4,
+        "one skinned primitive per material"
+    );
 }

@@ -8,14 +8,18 @@ use std::time::Duration;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_reach::arm::ArmSide;
-use bevy_reach::character::{BodyPart, BoneNaming, CharacterRigError, CharacterRigPlugin, RigFromSkeleton};
+use bevy_reach::character::{
+    BodyPart, BoneNaming, CharacterRigError, CharacterRigPlugin, RigFromSkeleton,
+};
 use bevy_reach::collision::ObstacleKind;
 use bevy_reach::prelude::*;
 
 fn app() -> App {
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, TransformPlugin))
-        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(16)))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+            16,
+        )))
         .add_plugins((ReachPlannerPlugin::default(), CharacterRigPlugin));
     app
 }
@@ -34,8 +38,13 @@ fn skeleton(world: &mut World, names: [&str; 11]) -> (Entity, Vec<Entity>) {
             rotation: parent_world.rotation.inverse() * twist,
             scale: Vec3::ONE,
         };
-        let e = world.spawn((Name::new(name.to_string()), local, ChildOf(parent))).id();
-        (e, Transform::from_translation(world_pos).with_rotation(twist))
+        let e = world
+            .spawn((Name::new(name.to_string()), local, ChildOf(parent)))
+            .id();
+        (
+            e,
+            Transform::from_translation(world_pos).with_rotation(twist),
+        )
     };
     let root_t = Transform::IDENTITY;
     let (hips, hips_t) = spawn(names[0], root, root_t, Vec3::new(0.0, 0.9, 0.0));
@@ -64,10 +73,12 @@ fn check_rig(names: [&str; 11], naming: Option<BoneNaming>) {
     for _ in 0..3 {
         app.update();
     }
-    let rig = app
-        .world()
-        .get::<ArmRig>(root)
-        .unwrap_or_else(|| panic!("no rig for {names:?}: {:?}", app.world().get::<CharacterRigError>(root)));
+    let rig = app.world().get::<ArmRig>(root).unwrap_or_else(|| {
+        panic!(
+            "no rig for {names:?}: {:?}",
+            app.world().get::<CharacterRigError>(root)
+        )
+    });
     assert_eq!(rig.joints(), [bones[3], bones[4], bones[5], bones[6]]);
     let planner = app.world().get::<ArmPlanner>(root).unwrap();
     let model = planner
@@ -90,7 +101,13 @@ fn check_rig(names: [&str; 11], naming: Option<BoneNaming>) {
     assert_eq!(torso.1, ObstacleKind::Body);
     assert_eq!(torso.2, bones[0], "torso hangs on the hips");
     let root_pos = Vec3::new(2.0, 0.0, 1.0);
-    assert!(torso.3.abs_diff_eq(root_pos + Vec3::new(0.0, 1.175, 0.0), 1e-3), "{}", torso.3);
+    assert!(
+        torso
+            .3
+            .abs_diff_eq(root_pos + Vec3::new(0.0, 1.175, 0.0), 1e-3),
+        "{}",
+        torso.3
+    );
     let head = found.iter().find(|f| f.0 == BodyPart::Head).unwrap();
     assert_eq!(head.2, bones[2]);
     assert!(head.3.y > 1.55 + root_pos.y, "head above its joint");
@@ -104,8 +121,17 @@ fn check_rig(names: [&str; 11], naming: Option<BoneNaming>) {
 fn rig_found_by_our_bone_names() {
     check_rig(
         [
-            "hips", "neck", "head", "upper_arm_r", "forearm_r", "hand_r", "hand_end_r",
-            "upper_arm_l", "forearm_l", "hand_l", "hand_end_l",
+            "hips",
+            "neck",
+            "head",
+            "upper_arm_r",
+            "forearm_r",
+            "hand_r",
+            "hand_end_r",
+            "upper_arm_l",
+            "forearm_l",
+            "hand_l",
+            "hand_end_l",
         ],
         None,
     );
@@ -135,8 +161,17 @@ fn rig_found_by_mixamo_bone_names() {
 fn rig_found_by_vrm_humanoid_bone_names() {
     check_rig(
         [
-            "hips", "neck", "head", "rightUpperArm", "rightLowerArm", "rightHand",
-            "rightMiddleDistal", "leftUpperArm", "leftLowerArm", "leftHand", "leftMiddleDistal",
+            "hips",
+            "neck",
+            "head",
+            "rightUpperArm",
+            "rightLowerArm",
+            "rightHand",
+            "rightMiddleDistal",
+            "leftUpperArm",
+            "leftLowerArm",
+            "leftHand",
+            "leftMiddleDistal",
         ],
         None,
     );
@@ -145,8 +180,17 @@ fn rig_found_by_vrm_humanoid_bone_names() {
 #[test]
 fn rig_found_by_a_custom_naming() {
     let names = [
-        "Pelvis", "Neck01", "Head01", "R_Shoulder", "R_Elbow", "R_Wrist", "R_Tip", "L_Shoulder",
-        "L_Elbow", "L_Wrist", "L_Tip",
+        "Pelvis",
+        "Neck01",
+        "Head01",
+        "R_Shoulder",
+        "R_Elbow",
+        "R_Wrist",
+        "R_Tip",
+        "L_Shoulder",
+        "L_Elbow",
+        "L_Wrist",
+        "L_Tip",
     ];
     let naming = BoneNaming::custom(
         "custom",
@@ -163,16 +207,22 @@ fn rig_found_by_a_custom_naming() {
 fn unknown_skeleton_gives_an_error_component_not_a_panic() {
     let mut app = app();
     let names = [
-        "Bone", "Bone.001", "Bone.002", "Bone.003", "Bone.004", "Bone.005", "Bone.006",
-        "Bone.007", "Bone.008", "Bone.009", "Bone.010",
+        "Bone", "Bone.001", "Bone.002", "Bone.003", "Bone.004", "Bone.005", "Bone.006", "Bone.007",
+        "Bone.008", "Bone.009", "Bone.010",
     ];
     let (root, _) = skeleton(app.world_mut(), names);
     app.world_mut()
         .entity_mut(root)
         .insert(RigFromSkeleton::new(ArmSide::Right));
     app.update();
-    let error = app.world().get::<CharacterRigError>(root).expect("error recorded");
-    assert!(matches!(error, CharacterRigError::UnknownNaming { .. }), "{error}");
+    let error = app
+        .world()
+        .get::<CharacterRigError>(root)
+        .expect("error recorded");
+    assert!(
+        matches!(error, CharacterRigError::UnknownNaming { .. }),
+        "{error}"
+    );
     assert!(app.world().get::<ArmRig>(root).is_none());
 
     // A naming that matches the arm but misses the hand end names the missing role.
@@ -190,7 +240,10 @@ fn unknown_skeleton_gives_an_error_component_not_a_panic() {
         .entity_mut(root)
         .insert(RigFromSkeleton::new(ArmSide::Right).with_naming(naming));
     app.update();
-    let error = app.world().get::<CharacterRigError>(root).expect("error recorded");
+    let error = app
+        .world()
+        .get::<CharacterRigError>(root)
+        .expect("error recorded");
     assert_eq!(
         *error,
         CharacterRigError::MissingBone {
@@ -206,8 +259,17 @@ fn left_arm_rig_uses_the_left_bones() {
     let (root, bones) = skeleton(
         app.world_mut(),
         [
-            "hips", "neck", "head", "upper_arm_r", "forearm_r", "hand_r", "hand_end_r",
-            "upper_arm_l", "forearm_l", "hand_l", "hand_end_l",
+            "hips",
+            "neck",
+            "head",
+            "upper_arm_r",
+            "forearm_r",
+            "hand_r",
+            "hand_end_r",
+            "upper_arm_l",
+            "forearm_l",
+            "hand_l",
+            "hand_end_l",
         ],
     );
     app.world_mut()

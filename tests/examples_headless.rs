@@ -33,7 +33,12 @@ fn examples_dir() -> PathBuf {
 fn build_examples() {
     let profile_dir = examples_dir()
         .parent()
-        .map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+        .map(|p| {
+            p.file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        })
         .unwrap_or_default();
     let mut cargo = Command::new(env!("CARGO"));
     cargo
@@ -60,7 +65,10 @@ fn run_headless(name: &str, frames: u32, out: &std::path::Path) -> (bool, String
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env("REACH_HEADLESS_FRAMES", frames.to_string())
         .env("REACH_SCREENSHOT", &screenshot)
-        .env("REACH_SIZE", std::env::var("REACH_SIZE").unwrap_or("480x300".into()))
+        .env(
+            "REACH_SIZE",
+            std::env::var("REACH_SIZE").unwrap_or("480x300".into()),
+        )
         .env("CARGO_MANIFEST_DIR", env!("CARGO_MANIFEST_DIR"))
         .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .env("RUST_LOG", "warn,bevy_reach=info")
@@ -106,7 +114,10 @@ fn every_example_reaches_its_goals_headless() {
     let only = std::env::var("REACH_EXAMPLES").ok();
     let mut failures = Vec::new();
     for (name, frames) in EXAMPLES {
-        if only.as_deref().is_some_and(|o| !o.split(',').any(|n| n == name)) {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|n| n == name))
+        {
             continue;
         }
         let (ok, log, took) = run_headless(name, frames, &out);
@@ -115,10 +126,18 @@ fn every_example_reaches_its_goals_headless() {
             .filter(|l| l.contains("headless run") || l.contains("ERROR") || l.contains("panicked"))
             .collect::<Vec<_>>()
             .join("\n");
-        eprintln!("{name}: {} in {:.1} s\n{summary}", if ok { "ok" } else { "FAILED" }, took.as_secs_f64());
+        eprintln!(
+            "{name}: {} in {:.1} s\n{summary}",
+            if ok { "ok" } else { "FAILED" },
+            took.as_secs_f64()
+        );
         if !ok {
             failures.push(format!("{name}:\n{log}"));
         }
     }
-    assert!(failures.is_empty(), "examples failed:\n{}", failures.join("\n\n"));
+    assert!(
+        failures.is_empty(),
+        "examples failed:\n{}",
+        failures.join("\n\n")
+    );
 }

@@ -266,7 +266,8 @@ fn orbit_camera(
         if scroll.delta.y != 0.0 {
             offset *= (1.0 - scroll.delta.y * 0.1).clamp(0.5, 1.5);
         }
-        *transform = Transform::from_translation(orbit.focus + offset).looking_at(orbit.focus, Vec3::Y);
+        *transform =
+            Transform::from_translation(orbit.focus + offset).looking_at(orbit.focus, Vec3::Y);
     }
 }
 
@@ -315,9 +316,8 @@ fn headless_progress(
         if !headless.shot_requested {
             headless.shot_requested = true;
             let target = headless.target.clone();
-            commands
-                .spawn(Screenshot::image(target))
-                .observe(move |shot: On<ScreenshotCaptured>, mut h: ResMut<Headless>| {
+            commands.spawn(Screenshot::image(target)).observe(
+                move |shot: On<ScreenshotCaptured>, mut h: ResMut<Headless>| {
                     match shot.image.clone().try_into_dynamic() {
                         Ok(image) => match image.to_rgb8().save(&path) {
                             Ok(()) => info!("screenshot saved to {}", path.display()),
@@ -326,7 +326,8 @@ fn headless_progress(
                         Err(e) => error!("cannot convert the screenshot: {e:?}"),
                     }
                     h.shot_saved = true;
-                });
+                },
+            );
         }
         // Screenshots arrive a few frames later; give up after 60.
         if !headless.shot_saved && frame < headless.frames.max(headless.done_at.unwrap_or(0)) + 60 {
@@ -357,7 +358,11 @@ fn headless_progress(
 }
 
 /// Spawns the generated humanoid at `transform` with a rig built from its skeleton.
-pub fn spawn_humanoid(commands: &mut Commands, assets: &AssetServer, transform: Transform) -> Entity {
+pub fn spawn_humanoid(
+    commands: &mut Commands,
+    assets: &AssetServer,
+    transform: Transform,
+) -> Entity {
     commands
         .spawn((
             WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(HUMANOID_ASSET_PATH))),
@@ -479,7 +484,9 @@ fn advance_goal_sequences(
             continue;
         }
         if let Some(goal) = seq.goals.get(seq.current) {
-            commands.entity(entity).insert(ReachGoal::point(*goal).with_tolerance(0.02));
+            commands
+                .entity(entity)
+                .insert(ReachGoal::point(*goal).with_tolerance(0.02));
         }
     }
 }

@@ -44,7 +44,10 @@ fn reach_panel(
                 .get(&FrameTimeDiagnosticsPlugin::FPS)
                 .and_then(|d| d.smoothed())
                 .unwrap_or(0.0);
-            ui.label(format!("{fps:.0} fps, {} characters", characters.iter().len()));
+            ui.label(format!(
+                "{fps:.0} fps, {} characters",
+                characters.iter().len()
+            ));
             ui.separator();
 
             ui.label(format!(
@@ -65,7 +68,11 @@ fn reach_panel(
             ui.add(egui::Slider::new(&mut planner.step_size, 0.01..=0.15).text("step size (m)"));
             let mut limit_ms = planner.time_limit.as_secs_f64() * 1e3;
             if ui
-                .add(egui::Slider::new(&mut limit_ms, 10.0..=5000.0).logarithmic(true).text("time limit (ms)"))
+                .add(
+                    egui::Slider::new(&mut limit_ms, 10.0..=5000.0)
+                        .logarithmic(true)
+                        .text("time limit (ms)"),
+                )
                 .changed()
             {
                 planner.time_limit = Duration::from_secs_f64(limit_ms / 1e3);
@@ -82,8 +89,13 @@ fn reach_panel(
                     ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::Six, "6");
                     ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::TwentySix, "26");
                 });
-            ui.add(egui::Slider::new(&mut planner.heuristic_weight, 0.5..=3.0).text("heuristic weight"));
-            ui.add(egui::Slider::new(&mut planner.safety_margin, 0.0..=0.05).text("safety margin (m)"));
+            ui.add(
+                egui::Slider::new(&mut planner.heuristic_weight, 0.5..=3.0)
+                    .text("heuristic weight"),
+            );
+            ui.add(
+                egui::Slider::new(&mut planner.safety_margin, 0.0..=0.05).text("safety margin (m)"),
+            );
             ui.checkbox(&mut planner.motion_checks, "check motions between postures");
             ui.checkbox(&mut planner.smoothing, "smooth the path");
             ui.add(egui::Slider::new(&mut settings.speed, 0.2..=6.0).text("joint speed (rad/s)"));

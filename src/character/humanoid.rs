@@ -117,7 +117,11 @@ impl HumanoidSpec {
             ),
         ] {
             let x = sign * self.shoulder_half_width;
-            let clavicle = add(names[0], Some(chest), Vec3::new(sign * 0.04, shoulder_y, 0.0));
+            let clavicle = add(
+                names[0],
+                Some(chest),
+                Vec3::new(sign * 0.04, shoulder_y, 0.0),
+            );
             let upper = add(names[1], Some(clavicle), Vec3::new(x, shoulder_y, 0.0));
             let elbow_y = shoulder_y - self.upper_arm;
             let fore = add(names[2], Some(upper), Vec3::new(x, elbow_y, 0.0));
@@ -184,7 +188,8 @@ impl Part {
         // the cylinder part has its own height.
         let mut rows: Vec<(f32, f32, f32)> = Vec::new(); // (y offset, ring radius, normal y)
         for r in 0..=RINGS {
-            let phi = -std::f32::consts::FRAC_PI_2 + std::f32::consts::FRAC_PI_2 * r as f32 / RINGS as f32;
+            let phi = -std::f32::consts::FRAC_PI_2
+                + std::f32::consts::FRAC_PI_2 * r as f32 / RINGS as f32;
             rows.push((-half_length + phi.sin(), phi.cos(), phi.sin()));
         }
         for r in 0..=RINGS {
@@ -198,7 +203,8 @@ impl Part {
                 let local = Vec3::new(ring * cos, y, ring * sin);
                 let normal = Vec3::new(ring * cos, ny, ring * sin);
                 self.positions.push(shape.transform_point3(local));
-                self.normals.push((normal_matrix * normal).normalize_or_zero());
+                self.normals
+                    .push((normal_matrix * normal).normalize_or_zero());
                 self.joints.push(joint);
             }
         }
@@ -208,7 +214,8 @@ impl Part {
                 let a = base + row * stride + s;
                 let b = a + stride;
                 // Counter-clockwise seen from outside.
-                self.indices.extend_from_slice(&[a, a + 1, b, b, a + 1, b + 1]);
+                self.indices
+                    .extend_from_slice(&[a, a + 1, b, b, a + 1, b + 1]);
             }
         }
     }
@@ -255,7 +262,13 @@ pub fn humanoid_glb(spec: &HumanoidSpec) -> Vec<u8> {
         hd * 0.95,
         j("spine"),
     );
-    shirt.limb(pos("chest"), pos("neck") - Vec3::Y * 0.02, hw, hd, j("chest"));
+    shirt.limb(
+        pos("chest"),
+        pos("neck") - Vec3::Y * 0.02,
+        hw,
+        hd,
+        j("chest"),
+    );
     trousers.limb(
         pos("hips") - Vec3::Y * 0.06,
         pos("spine"),
@@ -274,12 +287,48 @@ pub fn humanoid_glb(spec: &HumanoidSpec) -> Vec<u8> {
     );
     for side in ["r", "l"] {
         let n = |base: &str| format!("{base}_{side}");
-        shirt.limb(pos(&n("shoulder")), pos(&n("upper_arm")), 0.05, 0.05, j(&n("shoulder")));
-        shirt.limb(pos(&n("upper_arm")), pos(&n("forearm")), 0.045, 0.045, j(&n("upper_arm")));
-        skin.limb(pos(&n("forearm")), pos(&n("hand")), 0.038, 0.038, j(&n("forearm")));
-        skin.limb(pos(&n("hand")), pos(&n("hand_end")), 0.042, 0.016, j(&n("hand")));
-        trousers.limb(pos(&n("thigh")), pos(&n("shin")), 0.075, 0.075, j(&n("thigh")));
-        trousers.limb(pos(&n("shin")), pos(&n("foot")), 0.055, 0.055, j(&n("shin")));
+        shirt.limb(
+            pos(&n("shoulder")),
+            pos(&n("upper_arm")),
+            0.05,
+            0.05,
+            j(&n("shoulder")),
+        );
+        shirt.limb(
+            pos(&n("upper_arm")),
+            pos(&n("forearm")),
+            0.045,
+            0.045,
+            j(&n("upper_arm")),
+        );
+        skin.limb(
+            pos(&n("forearm")),
+            pos(&n("hand")),
+            0.038,
+            0.038,
+            j(&n("forearm")),
+        );
+        skin.limb(
+            pos(&n("hand")),
+            pos(&n("hand_end")),
+            0.042,
+            0.016,
+            j(&n("hand")),
+        );
+        trousers.limb(
+            pos(&n("thigh")),
+            pos(&n("shin")),
+            0.075,
+            0.075,
+            j(&n("thigh")),
+        );
+        trousers.limb(
+            pos(&n("shin")),
+            pos(&n("foot")),
+            0.055,
+            0.055,
+            j(&n("shin")),
+        );
         shoes.limb(
             pos(&n("foot")) - Vec3::Z * 0.04,
             pos(&n("toe")),
@@ -354,13 +403,19 @@ pub fn humanoid_glb(spec: &HumanoidSpec) -> Vec<u8> {
         }));
         let position = accessors.len() - 1;
         let nv = push_view(&mut bin, &normal_bytes, Some(ARRAY_BUFFER));
-        accessors.push(json!({"bufferView": nv, "componentType": FLOAT, "count": count, "type": "VEC3"}));
+        accessors.push(
+            json!({"bufferView": nv, "componentType": FLOAT, "count": count, "type": "VEC3"}),
+        );
         let normal = accessors.len() - 1;
         let jv = push_view(&mut bin, &joint_bytes, Some(ARRAY_BUFFER));
-        accessors.push(json!({"bufferView": jv, "componentType": USHORT, "count": count, "type": "VEC4"}));
+        accessors.push(
+            json!({"bufferView": jv, "componentType": USHORT, "count": count, "type": "VEC4"}),
+        );
         let joints = accessors.len() - 1;
         let wv = push_view(&mut bin, &weight_bytes, Some(ARRAY_BUFFER));
-        accessors.push(json!({"bufferView": wv, "componentType": FLOAT, "count": count, "type": "VEC4"}));
+        accessors.push(
+            json!({"bufferView": wv, "componentType": FLOAT, "count": count, "type": "VEC4"}),
+        );
         let weights = accessors.len() - 1;
         let iv = push_view(&mut bin, &index_bytes, Some(ELEMENT_ARRAY_BUFFER));
         accessors.push(json!({
@@ -388,7 +443,9 @@ pub fn humanoid_glb(spec: &HumanoidSpec) -> Vec<u8> {
         .flat_map(f32::to_le_bytes)
         .collect();
     let ibv = push_view(&mut bin, &ibm_bytes, None);
-    accessors.push(json!({"bufferView": ibv, "componentType": FLOAT, "count": bones.len(), "type": "MAT4"}));
+    accessors.push(
+        json!({"bufferView": ibv, "componentType": FLOAT, "count": bones.len(), "type": "MAT4"}),
+    );
     let ibm = accessors.len() - 1;
 
     // ---- nodes: 0 = root, 1 = mesh, 2.. = bones ----
@@ -398,9 +455,10 @@ pub fn humanoid_glb(spec: &HumanoidSpec) -> Vec<u8> {
         json!({"name": "humanoid_mesh", "mesh": 0, "skin": 0}),
     ];
     for (i, bone) in bones.iter().enumerate() {
-        let (parent_position, parent_rotation) = bone
-            .parent
-            .map_or((Vec3::ZERO, Quat::IDENTITY), |p| (bones[p].position, rotations[p]));
+        let (parent_position, parent_rotation) =
+            bone.parent.map_or((Vec3::ZERO, Quat::IDENTITY), |p| {
+                (bones[p].position, rotations[p])
+            });
         let local_translation = parent_rotation.inverse() * (bone.position - parent_position);
         let local_rotation = (parent_rotation.inverse() * rotations[i]).normalize();
         let children: Vec<usize> = bones
@@ -506,7 +564,12 @@ mod tests {
 
     #[test]
     fn bone_rotation_points_local_y_along_the_bone() {
-        for d in [Vec3::NEG_Y, Vec3::X, Vec3::new(0.0, 0.2, 1.0), Vec3::new(0.3, -1.0, 0.2)] {
+        for d in [
+            Vec3::NEG_Y,
+            Vec3::X,
+            Vec3::new(0.0, 0.2, 1.0),
+            Vec3::new(0.3, -1.0, 0.2),
+        ] {
             let r = bone_rotation(d);
             assert!((r * Vec3::Y).abs_diff_eq(d.normalize(), 1e-5), "{d}");
         }

@@ -14,6 +14,4 @@ pub use humanoid::{HUMANOID_ASSET_PATH, HumanoidBone, HumanoidSpec, humanoid_glb
 pub use naming::{BoneNaming, bone_name_matches, find_bone, matches_any};
 #[cfg(feature = "gltf")]
 pub use rig::register_gltf_character_types;
-pub use rig::{
-    BodyPart, CharacterRigError, CharacterRigPlugin, RigFromSkeleton, find_arm_joints,
-};
+pub use rig::{BodyPart, CharacterRigError, CharacterRigPlugin, RigFromSkeleton, find_arm_joints};

@@ -191,17 +191,36 @@ mod tests {
 
     #[test]
     fn mixamo_names_match_with_or_without_namespace() {
-        assert!(bone_name_matches("mixamorig:RightArm", "mixamorig:RightArm"));
-        assert!(bone_name_matches("Armature|mixamorig:RightArm", "mixamorig:RightArm"));
+        assert!(bone_name_matches(
+            "mixamorig:RightArm",
+            "mixamorig:RightArm"
+        ));
+        assert!(bone_name_matches(
+            "Armature|mixamorig:RightArm",
+            "mixamorig:RightArm"
+        ));
         assert!(bone_name_matches("RightArm", "mixamorig:RightArm"));
-        assert!(!bone_name_matches("mixamorig:RightForeArm", "mixamorig:RightArm"));
+        assert!(!bone_name_matches(
+            "mixamorig:RightForeArm",
+            "mixamorig:RightArm"
+        ));
     }
 
     #[test]
     fn detect_picks_the_convention_of_the_skeleton() {
-        let vrm = ["hips", "spine", "rightUpperArm", "rightLowerArm", "rightHand"];
+        let vrm = [
+            "hips",
+            "spine",
+            "rightUpperArm",
+            "rightLowerArm",
+            "rightHand",
+        ];
         assert_eq!(BoneNaming::detect(vrm).unwrap().label, "vrm");
-        let mixamo = ["mixamorig:RightArm", "mixamorig:RightForeArm", "mixamorig:RightHand"];
+        let mixamo = [
+            "mixamorig:RightArm",
+            "mixamorig:RightForeArm",
+            "mixamorig:RightHand",
+        ];
         assert_eq!(BoneNaming::detect(mixamo).unwrap().label, "mixamo");
         let ours = ["upper_arm_r", "forearm_r", "hand_r"];
         assert_eq!(BoneNaming::detect(ours).unwrap().label, "reach");
@@ -210,9 +229,15 @@ mod tests {
 
     #[test]
     fn find_bone_prefers_earlier_candidates() {
-        let bones = [(1, "mixamorig:RightHandMiddle3"), (2, "mixamorig:RightHandMiddle4")];
+        let bones = [
+            (1, "mixamorig:RightHandMiddle3"),
+            (2, "mixamorig:RightHandMiddle4"),
+        ];
         let naming = BoneNaming::mixamo();
         assert_eq!(find_bone(bones, &naming.right_arm[3]), Some(2));
-        assert_eq!(find_bone(bones[..1].iter().copied(), &naming.right_arm[3]), Some(1));
+        assert_eq!(
+            find_bone(bones[..1].iter().copied(), &naming.right_arm[3]),
+            Some(1)
+        );
     }
 }

@@ -92,7 +92,10 @@ impl std::fmt::Display for CharacterRigError {
                 "no known bone naming matches this skeleton (bones include {sample:?})"
             ),
             Self::MissingBone { role, candidates } => {
-                write!(f, "no {role} bone: none of {candidates:?} is in the skeleton")
+                write!(
+                    f,
+                    "no {role} bone: none of {candidates:?} is in the skeleton"
+                )
             }
         }
     }
@@ -196,10 +199,7 @@ fn rig_from_skeleton(
             Ok(found) => found,
             Err(e) => {
                 warn!("character {root}: {e}");
-                commands
-                    .entity(root)
-                    .remove::<RigFromSkeleton>()
-                    .insert(e);
+                commands.entity(root).remove::<RigFromSkeleton>().insert(e);
                 continue;
             }
         };
@@ -209,14 +209,7 @@ fn rig_from_skeleton(
                 .with_link_radius(request.link_radius),
         );
         if request.body_obstacles {
-            spawn_body_obstacles(
-                &mut commands,
-                root,
-                request,
-                &naming,
-                &bones,
-                &transforms,
-            );
+            spawn_body_obstacles(&mut commands, root, request, &naming, &bones, &transforms);
         }
     }
 }
@@ -265,9 +258,7 @@ fn spawn_body_obstacles(
     // local transform that puts them at the wanted world pose in the rest pose.
     let mut spawn_child = |bone: Entity, world: Transform, obstacle: Obstacle, part: BodyPart| {
         let bone_world = compose(bone, transforms);
-        let local = GlobalTransform::from(bone_world)
-            .affine()
-            .inverse()
+        let local = GlobalTransform::from(bone_world).affine().inverse()
             * GlobalTransform::from(world).affine();
         commands.spawn((
             obstacle.body(),
