@@ -112,7 +112,8 @@ fn check_rig(names: [&str; 11], naming: Option<BoneNaming>) {
     assert_eq!(head.2, bones[2]);
     assert!(head.3.y > 1.55 + root_pos.y, "head above its joint");
 
-    // The rest pose with hanging arms is clear of the body: a reach can start.
+    // Both are in the planners' obstacle scene (`generated_humanoid_reaches_...` below shows
+    // they do not trap the arm).
     let collision = app.world().resource::<ReachCollisionWorld>();
     assert_eq!(collision.scene().len(), 2);
 }
@@ -281,4 +282,67 @@ fn left_arm_rig_uses_the_left_bones() {
     assert_eq!(rig.joints(), [bones[7], bones[8], bones[9], bones[10]]);
     let mut parts = app.world_mut().query::<&BodyPart>();
     assert_eq!(parts.iter(app.world()).count(), 0);
+}
+
+/// The generated humanoid's skeleton (bones from [`HumanoidSpec::bones`], as the glTF file
+/// has them) with its torso and head obstacles: its rest pose must be a posture a reach can
+/// start from, and the body must not trap the arm. Both goals are the shared `cube.json`
+/// task's wrist positions in the character's frame (right of the body, then across the front
+/// of the torso).
+#[test]
+fn generated_humanoid_reaches_in_front_of_its_own_body_from_its_rest_pose() {
+    use bevy_reach::character::HumanoidSpec;
+    let mut app = app();
+    let root = app.world_mut().spawn(Transform::IDENTITY).id();
+    let bones = HumanoidSpec::default().bones();
+    let mut entities: Vec<Entity> = Vec::new();
+    for bone in &bones {
+        let (parent, parent_pos) = match bone.parent {
+            Some(p) => (entities[p], bones[p].position),
+            None => (root, Vec3::ZERO),
+        };
+        let e = app
+            .world_mut()
+            .spawn((
+                Name::new(bone.name),
+                Transform::from_translation(bone.position - parent_pos),
+                ChildOf(parent),
+            ))
+            .id();
+        entities.push(e);
+    }
+    app.world_mut()
+        .entity_mut(root)
+        .insert(RigFromSkeleton::new(ArmSide::Right));
+    // Faces +z, right side −x: file (x forward, y left, z up) → (−y, z, x).
+    let goals = [Vec3::new(-0.48, 1.22, 0.38), Vec3::new(0.06, 1.22, 0.38)];
+    for goal in goals {
+        app.world_mut()
+            .entity_mut(root)
+            .insert(ReachGoal::point(goal).with_tolerance(0.02));
+        let mut reached = false;
+        for _ in 0..600 {
+            app.update();
+            let state = app.world().get::<ReachState>(root).expect("state");
+            assert!(state.failure().is_none(), "{goal}: {:?}", state.failure());
+            if state.is_reached() {
+                reached = true;
+                break;
+            }
+        }
+        assert!(reached, "goal {goal} not reached");
+        let planner = app.world().get::<ArmPlanner>(root).unwrap();
+        let wrist = planner.model().unwrap().forward(&planner.posture()).wrist;
+        assert!(
+            wrist.as_vec3().distance(goal) <= 0.021,
+            "wrist {wrist} vs {goal}"
+        );
+    }
+    let collision = app.world().resource::<ReachCollisionWorld>();
+    let bodies = collision
+        .scene()
+        .iter()
+        .filter(|(_, o)| o.kind == ObstacleKind::Body)
+        .count();
+    assert_eq!(bodies, 2, "torso and head stayed obstacles");
 }

@@ -165,6 +165,7 @@ pub fn example_app(spec: ExampleSpec) -> App {
         Update,
         (
             count_reaches,
+            diagnose_failures,
             advance_goal_sequences,
             seat_characters,
             show_goal_markers,
@@ -616,4 +617,52 @@ pub fn to_bevy(p: bevy::math::DVec3) -> Vec3 {
 /// Whether the example runs headless.
 pub fn is_headless(world: &World) -> bool {
     world.contains_resource::<Headless>()
+}
+
+/// On a failed reach, logs what the planner saw: the measured arm, its posture, the goal, and
+/// every obstacle's exact clearance to the posture's capsules (so a body obstacle that traps
+/// the arm is named, not guessed).
+fn diagnose_failures(
+    mut failed: MessageReader<ReachFailed>,
+    planners: Query<(&ArmPlanner, Option<&ReachGoal>)>,
+    world: Res<ReachCollisionWorld>,
+) {
+    use bevy_reach::collision::{ArmCapsules, CollisionScene, ExactBackend};
+    for f in failed.read() {
+        let Ok((planner, goal)) = planners.get(f.entity) else {
+            continue;
+        };
+        let Some(model) = planner.model() else {
+            continue;
+        };
+        let q = planner.posture();
+        let pose = model.forward(&q);
+        warn!(
+            "diagnose {}: shoulder {:?} frame {:?} lengths {:.3}/{:.3}/{:.3} r {:.3}; rest {:?}; posture {:?}; elbow {:?} wrist {:?} tip {:?}; goal {:?}",
+            f.entity,
+            model.shoulder,
+            model.frame,
+            model.upper_arm,
+            model.forearm,
+            model.hand,
+            model.link_radius,
+            planner.rest_posture(),
+            q,
+            pose.elbow,
+            pose.wrist,
+            pose.hand_tip,
+            goal.map(|g| &g.target),
+        );
+        let capsules = ArmCapsules::from_pose(&pose, model.link_radius);
+        for (_, obstacle) in world.scene().iter() {
+            let single = ExactBackend::new(CollisionScene::from_obstacles([obstacle.clone()]));
+            warn!(
+                "  {:<24} {:?} at {:?}: clearance {:.4} m",
+                obstacle.name,
+                obstacle.kind,
+                obstacle.translation,
+                single.clearance(&capsules)
+            );
+        }
+    }
 }

@@ -39,6 +39,13 @@ pub struct HumanoidSpec {
     pub torso_half_width: f32,
     /// Half depth of the torso's capsule (z).
     pub torso_half_depth: f32,
+    /// Elbow flexion of the rest pose (rad): the forearms tilt forward by this much.
+    ///
+    /// A relaxed arm is slightly bent, and a planner needs it so: with a straight arm the
+    /// wrist sits at full reach on the elbow's limit, where moving it inwards by one search
+    /// step (3 cm) takes an elbow change of about 0.65 rad, more than the planner allows
+    /// between neighbouring cells, so a reach could never leave its first cell.
+    pub elbow_flexion: f32,
 }
 
 impl Default for HumanoidSpec {
@@ -53,6 +60,7 @@ impl Default for HumanoidSpec {
             head_radius: 0.11,
             torso_half_width: 0.12,
             torso_half_depth: 0.10,
+            elbow_flexion: 0.35,
         }
     }
 }
@@ -69,8 +77,9 @@ pub struct HumanoidBone {
 }
 
 impl HumanoidSpec {
-    /// The skeleton in the bind pose, parents before children. Arms hang straight down, palms
-    /// forward: the arm model's zero pose.
+    /// The skeleton in the bind pose, parents before children. Upper arms hang straight down,
+    /// palms facing forward, and the elbows are bent forward by
+    /// [`elbow_flexion`](Self::elbow_flexion), hands in line with the forearms.
     pub fn bones(&self) -> Vec<HumanoidBone> {
         let hip = self.hip_height;
         let neck_y = hip + self.torso_length;
@@ -123,11 +132,12 @@ impl HumanoidSpec {
                 Vec3::new(sign * 0.04, shoulder_y, 0.0),
             );
             let upper = add(names[1], Some(clavicle), Vec3::new(x, shoulder_y, 0.0));
-            let elbow_y = shoulder_y - self.upper_arm;
-            let fore = add(names[2], Some(upper), Vec3::new(x, elbow_y, 0.0));
-            let wrist_y = elbow_y - self.forearm;
-            let hand = add(names[3], Some(fore), Vec3::new(x, wrist_y, 0.0));
-            add(names[4], Some(hand), Vec3::new(x, wrist_y - self.hand, 0.0));
+            let elbow = Vec3::new(x, shoulder_y - self.upper_arm, 0.0);
+            let fore = add(names[2], Some(upper), elbow);
+            let along = Vec3::new(0.0, -self.elbow_flexion.cos(), self.elbow_flexion.sin());
+            let wrist = elbow + along * self.forearm;
+            let hand = add(names[3], Some(fore), wrist);
+            add(names[4], Some(hand), wrist + along * self.hand);
         }
         for (sign, names) in [
             (-1.0, ["thigh_r", "shin_r", "foot_r", "toe_r"]),
