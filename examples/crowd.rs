@@ -76,12 +76,15 @@ fn setup(
             // Goals to the left and right of the box, at varying heights and depths.
             let goals: Vec<Vec3> = (0..4)
                 .map(|k| {
-                    let side = if k % 2 == 0 { -0.2 } else { 0.2 };
+                    // Alternately left of the box (across the body, nearer to it so the
+                    // forearm passes in front of the box's near face) and right of it, all
+                    // within 0.53 m of the shoulder (the wrist reaches 0.57 m).
+                    let (side, depth) = if k % 2 == 0 { (-0.2, -0.27) } else { (0.2, -0.38) };
                     shoulder
                         + Vec3::new(
-                            side + random.range(-0.04, 0.04) as f32,
-                            random.range(-0.3, 0.0) as f32,
-                            -0.4 + random.range(-0.08, 0.08) as f32,
+                            side + random.range(-0.03, 0.03) as f32,
+                            random.range(-0.25, -0.05) as f32,
+                            depth + random.range(-0.04, 0.04) as f32,
                         )
                 })
                 .collect();

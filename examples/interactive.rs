@@ -51,7 +51,7 @@ fn setup(
                 emissive: LinearRgba::rgb(0.6, 0.2, 0.0),
                 ..default()
             })),
-            Transform::from_xyz(-0.05, 1.15, -0.45),
+            Transform::from_xyz(-0.02, 1.15, -0.42),
             Name::new("goal"),
         ))
         .observe(drag_in_view_plane)

@@ -11,14 +11,15 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// (example, frame limit). The limits leave room: each run stops early once its reaches are
-/// done.
+/// (example, frame limit). Each run stops 10 frames after its reaches are done; the limits
+/// are about twice the frames that takes (cube 178, desk 311, sequence 497, interactive 129,
+/// crowd 85 in the dev profile), so a run that stops succeeding fails instead of running on.
 const EXAMPLES: [(&str, u32); 5] = [
     ("cube", 400),
     ("desk", 700),
-    ("sequence", 900),
-    ("interactive", 400),
-    ("crowd", 500),
+    ("sequence", 1000),
+    ("interactive", 300),
+    ("crowd", 300),
 ];
 
 fn examples_dir() -> PathBuf {

@@ -53,9 +53,10 @@ pub struct Headless {
     shot_requested: bool,
     shot_saved: bool,
     done_at: Option<u32>,
+    rendering_since: Option<u32>,
 }
 
-/// Reaches seen so far; a headless run succeeds when `completed >= expected`.
+/// Reaches seen so far; a headless run succeeds when `completed >= expected` and none failed.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct ReachTally {
     /// `ReachCompleted` messages seen.
@@ -71,15 +72,15 @@ pub struct ReachTally {
 }
 
 impl ReachTally {
-    /// Whether the run succeeded: enough completions, and every character with a rig among
-    /// `characters` completed at least one.
+    /// Whether the run succeeded: enough completions, no failure, and every character with a
+    /// rig among `characters` completed at least one.
     pub fn succeeded(&self, characters: impl IntoIterator<Item = Entity>) -> bool {
         let mut any = false;
         let all_done = characters.into_iter().all(|c| {
             any = true;
             self.characters_done.contains(&c)
         });
-        any && all_done && self.completed >= self.expected
+        any && all_done && self.failed == 0 && self.completed >= self.expected
     }
 }
 
@@ -133,6 +134,7 @@ pub fn example_app(spec: ExampleSpec) -> App {
             shot_requested: false,
             shot_saved: false,
             done_at: None,
+            rendering_since: None,
         })
         .add_systems(Last, headless_progress);
     } else {
@@ -217,7 +219,16 @@ fn spawn_camera_and_lights(
         bevy::core_pipeline::tonemapping::Tonemapping::Reinhard,
     ));
     if let Some(h) = headless {
-        camera.insert(RenderTarget::Image(h.target.clone().into()));
+        // Headless runs render only the final frame: on a software rasteriser (lavapipe in
+        // CI) drawing every frame costs most of the run, and nothing but the screenshot is
+        // looked at. `headless_progress` switches the camera on.
+        camera.insert((
+            RenderTarget::Image(h.target.clone().into()),
+            Camera {
+                is_active: false,
+                ..default()
+            },
+        ));
     }
     commands.spawn((
         DirectionalLight {
@@ -301,6 +312,7 @@ fn headless_progress(
     tally: Res<ReachTally>,
     rigs: Query<Entity, With<ArmRig>>,
     mut exit: MessageWriter<AppExit>,
+    mut cameras: Query<&mut Camera, With<OrbitCamera>>,
 ) {
     headless.frame += 1;
     let frame = headless.frame;
@@ -313,8 +325,14 @@ fn headless_progress(
     if !finished {
         return;
     }
+    for mut camera in &mut cameras {
+        camera.is_active = true;
+    }
+    let rendering_since = *headless.rendering_since.get_or_insert(frame);
     if let Some(path) = headless.screenshot.clone() {
-        if !headless.shot_requested {
+        // Two rendered frames first, so that anything prepared on the first (shadow maps,
+        // pipelines) is in the picture.
+        if !headless.shot_requested && frame >= rendering_since + 2 {
             headless.shot_requested = true;
             let target = headless.target.clone();
             commands.spawn(Screenshot::image(target)).observe(
