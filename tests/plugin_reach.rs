@@ -13,9 +13,7 @@ fn goal_behind_the_cube_is_reached_without_touching_it_in_any_frame() {
     let mut app = app(test_plugin());
     listen(&mut app);
     let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(c.character)
-        .insert(ReachGoal::point(c.goal).with_tolerance(scene.goal.tolerance as f32));
+    c.reach_scene_goal(&mut app, &scene);
 
     let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
         state(app, c.character).is_reached() || state(app, c.character).is_failed()
@@ -145,9 +143,7 @@ fn desk_scene_reach_is_collision_free_in_every_frame() {
     let scene = load_scene("desk");
     let mut app = app(test_plugin());
     let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(c.character)
-        .insert(ReachGoal::point(c.goal).with_tolerance(scene.goal.tolerance as f32));
+    c.reach_scene_goal(&mut app, &scene);
     let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
         state(app, c.character).is_reached() || state(app, c.character).is_failed()
     });
@@ -193,4 +189,106 @@ fn goal_with_a_hand_orientation_ends_with_the_hand_turned_so() {
         hand.angle_between(orientation)
     );
     assert!(wrist(&app, &c.rig).distance(c.goal) <= 0.0101);
+}
+
+/// A search spread over many frames (one expansion per frame) with the goal behind the cube.
+fn slow_search_reach(execute_while_planning: bool) -> (usize, usize, f32, ReachState) {
+    let scene = load_scene("cube");
+    let plugin = test_plugin()
+        .with_step_budget(bevy_reach::planner::StepBudget {
+            max_expansions: 1,
+            max_time: std::time::Duration::from_secs(1),
+        })
+        .with_execute_while_planning(execute_while_planning);
+    let mut app = app(plugin);
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    c.reach_scene_goal(&mut app, &scene);
+    let mut planning_frames = 0;
+    let mut moved_while_planning = 0;
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        if matches!(s.phase(), ReachPhase::Planning) {
+            planning_frames += 1;
+            if s.posture().max_abs_diff(&scene.start) > 1e-6 {
+                moved_while_planning += 1;
+            }
+        }
+        s.is_reached() || s.is_failed()
+    });
+    assert!(frames < 900, "no end after {frames} frames");
+    assert!(
+        planning_frames > 5,
+        "the search took {planning_frames} frames"
+    );
+    (
+        planning_frames,
+        moved_while_planning,
+        worst,
+        state(&app, c.character),
+    )
+}
+
+#[test]
+fn arm_moves_along_the_proven_partial_path_while_the_search_goes_on() {
+    let (planning, moved, worst, s) = slow_search_reach(true);
+    assert!(s.is_reached(), "{:?}", s.phase());
+    assert!(worst >= 0.0, "worst clearance {worst}");
+    assert!(
+        moved * 2 > planning,
+        "the arm moved in only {moved} of {planning} planning frames"
+    );
+}
+
+#[test]
+fn arm_waits_for_the_plan_when_execution_while_planning_is_off() {
+    let (planning, moved, worst, s) = slow_search_reach(false);
+    assert!(s.is_reached(), "{:?}", s.phase());
+    assert!(worst >= 0.0, "worst clearance {worst}");
+    assert_eq!(
+        moved, 0,
+        "the arm moved in {moved} of {planning} planning frames"
+    );
+}
+
+#[test]
+fn backend_swapped_mid_search_restarts_the_query_and_still_reaches() {
+    let scene = load_scene("cube");
+    let plugin = test_plugin().with_step_budget(bevy_reach::planner::StepBudget {
+        max_expansions: 1,
+        max_time: std::time::Duration::from_secs(1),
+    });
+    let mut app = app(plugin);
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    c.reach_scene_goal(&mut app, &scene);
+    for _ in 0..3 {
+        app.update();
+    }
+    assert!(matches!(
+        state(&app, c.character).phase(),
+        ReachPhase::Planning
+    ));
+    let name = |app: &App| {
+        app.world()
+            .get::<ArmPlanner>(c.character)
+            .and_then(|p| p.backend_name().map(str::to_owned))
+    };
+    let before = name(&app);
+    app.world_mut()
+        .resource_mut::<ReachCollisionWorld>()
+        .reconfigure(
+            ReachBackend::Depth,
+            bevy_reach::collision::DepthSettings::default(),
+        );
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0, "worst clearance {worst}");
+    let after = name(&app);
+    assert_ne!(before, after, "the character kept its old backend");
+    assert!(matches!(
+        app.world().resource::<ReachCollisionWorld>().backend(),
+        ReachBackend::Depth
+    ));
 }

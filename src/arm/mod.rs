@@ -22,6 +22,7 @@ pub use kinematics::ArmPose;
 pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JOINT_NAMES, JointLimit};
 
 use bevy::math::{DMat3, DQuat, DVec3};
+use bevy::reflect::Reflect;
 
 /// Rotation from the scene file's frame (x forward, y left, z up) to Bevy's (y up, −z
 /// forward): x_bevy = −y, y_bevy = z, z_bevy = −x.
@@ -42,7 +43,7 @@ pub fn file_to_bevy_matrix() -> DMat3 {
 
 /// Seven joint angles in radians, in the order and sign convention of the scene format:
 /// shoulder flexion, abduction, rotation, elbow flexion, wrist pronation, flexion, deviation.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub struct ArmPosture(pub [f64; 7]);
 
 impl ArmPosture {

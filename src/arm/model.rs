@@ -1,6 +1,7 @@
 //! The arm's description: side, shoulder, link lengths and radius, joint limits.
 
 use bevy::math::{DQuat, DVec3};
+use bevy::reflect::Reflect;
 
 use super::ArmPosture;
 
@@ -16,7 +17,7 @@ pub const JOINT_NAMES: [&str; 7] = [
 ];
 
 /// Which arm: the model is defined for a right arm and mirrored for a left one.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Reflect)]
 pub enum ArmSide {
     /// The right arm, as the scene format defines it.
     #[default]
@@ -26,7 +27,7 @@ pub enum ArmSide {
 }
 
 /// Inclusive joint range in radians.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 pub struct JointLimit {
     /// Smallest allowed angle.
     pub lower: f64,

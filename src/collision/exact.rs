@@ -253,6 +253,12 @@ impl CollisionBackend for ExactBackend {
         verdicts.append(&mut self.ready);
     }
 
+    /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
+    /// alone.
+    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
+        Some(self.check(capsules))
+    }
+
     fn in_flight(&self) -> usize {
         self.ready.len()
     }

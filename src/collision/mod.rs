@@ -26,6 +26,7 @@ pub use scene::{
 };
 
 use bevy::math::{DVec3, Vec3};
+use bevy::reflect::Reflect;
 
 use crate::arm::ArmPose;
 
@@ -93,7 +94,7 @@ impl ArmCapsules {
 }
 
 /// Which obstacles a check considers.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
 pub enum KindFilter {
     /// Environment and body obstacles.
     #[default]
@@ -190,6 +191,10 @@ pub trait CollisionBackend: Send + Sync {
     fn reset_stats(&mut self);
 
     /// Submits one check and returns its verdict if the backend answers at once.
+    ///
+    /// The default collects every verdict that has arrived and keeps only this one, so
+    /// verdicts a planner is still waiting for are lost: backends that answer at once
+    /// override it to check directly, and a backend shared by planners must not rely on it.
     fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
         let id = self.submit(capsules);
         let mut out = Vec::new();

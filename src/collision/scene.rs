@@ -9,12 +9,13 @@
 use std::sync::Arc;
 
 use bevy::math::{Mat3, Quat, Vec3};
+use bevy::reflect::Reflect;
 
 use super::KindFilter;
 use super::bvh::{Aabb, TriangleBvh};
 
 /// What an obstacle is to the character.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Reflect)]
 pub enum ObstacleKind {
     /// Part of the environment.
     #[default]

@@ -41,6 +41,7 @@ pub mod smoothing;
 use std::time::{Duration, Instant};
 
 use bevy::math::{DQuat, DVec3};
+use bevy::reflect::Reflect;
 
 use crate::arm::{ArmModel, ArmModelError, ArmPosture, IkError, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
@@ -51,7 +52,7 @@ use search::{AStarSearch, Advance, CoveredPosture, PaperSearch, SearchContext};
 use smoothing::{MIN_JERK_PEAK_RATE, Shortcutter, min_jerk, subdivide};
 
 /// Which search the planner runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Reflect)]
 pub enum PlannerMode {
     /// The paper's greedy best-first search over six face neighbours with backtracking and one
     /// IK posture per cell: the baseline.
@@ -62,7 +63,7 @@ pub enum PlannerMode {
 }
 
 /// Which cells neighbour a cell.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Reflect)]
 pub enum Neighbourhood {
     /// The six face neighbours (the paper's).
     Six,
@@ -72,7 +73,7 @@ pub enum Neighbourhood {
 }
 
 /// Planner settings; `Default` is the improved planner.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 pub struct PlannerConfig {
     /// Search algorithm.
     pub mode: PlannerMode,
@@ -293,7 +294,7 @@ pub enum PlanStatus {
 }
 
 /// The paper's Table 1 figures and more, for one planning query.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub struct PlanStats {
     /// Workspace nodes (cells) visited.
     pub visited_nodes: usize,
@@ -319,7 +320,7 @@ impl PlanStats {
 }
 
 /// Bounded work for one [`ReachPlanner::step`] call.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 pub struct StepBudget {
     /// Most node expansions.
     pub max_expansions: usize,

@@ -160,12 +160,9 @@ pub enum ReachPhase {
 #[reflect(Component, Default)]
 pub struct ReachState {
     pub(crate) phase: ReachPhase,
-    #[reflect(ignore)]
     pub(crate) posture: ArmPosture,
-    #[reflect(ignore)]
     pub(crate) path: Vec<ArmPosture>,
     pub(crate) waypoint: usize,
-    #[reflect(ignore)]
     pub(crate) stats: PlanStats,
     pub(crate) returning: bool,
     pub(crate) target: Option<Vec3>,

@@ -167,10 +167,8 @@ pub enum ExecutionTiming {
 #[reflect(Resource)]
 pub struct ReachSettings {
     /// Planner settings for every query (step size, mode, time limit, ...).
-    #[reflect(ignore)]
     pub planner: PlannerConfig,
     /// Work each character's planner may do per tick.
-    #[reflect(ignore)]
     pub budget: StepBudget,
     /// Largest joint speed during execution (rad/s).
     pub speed: f64,
@@ -188,6 +186,10 @@ pub struct ReachSettings {
     /// How often in a row a query may be replanned because execution found the path blocked
     /// before it fails with [`crate::plugin::ReachFailure::Blocked`].
     pub max_blocked_replans: u32,
+    /// Planning and execution: while a search goes on, move the arm along its best partial
+    /// path (every motion on it is already proven free), so a long search does not freeze the
+    /// character. Needs the planner's motion checks; without them the arm waits for the plan.
+    pub execute_while_planning: bool,
 }
 
 impl Default for ReachSettings {
@@ -201,6 +203,7 @@ impl Default for ReachSettings {
             retarget_fraction: 0.5,
             verify_motion: true,
             max_blocked_replans: 8,
+            execute_while_planning: true,
         }
     }
 }
@@ -369,16 +372,23 @@ impl ReachPlannerPlugin {
         self
     }
 
+    /// Builder: whether the arm starts along the search's proven partial path while the
+    /// search goes on (the paper's planning and execution), instead of waiting for the plan.
+    pub fn with_execute_while_planning(mut self, on: bool) -> Self {
+        self.settings.execute_while_planning = on;
+        self
+    }
+
     /// Builder: whether every executed posture is checked before it is written.
     pub fn with_motion_verification(mut self, on: bool) -> Self {
         self.settings.verify_motion = on;
         self
     }
 
-    /// Builder: joint writing runs after `set` in [`PostUpdate`] if the app has it. With
-    /// Bevy's animation, pass `bevy::animation::AnimationSystems` so IK lands on top of the
-    /// animated pose (this crate does not enable `bevy_animation` itself, so it cannot name
-    /// the set for you).
+    /// Builder: joint writing also runs after `set` in [`PostUpdate`] if the app has it (a
+    /// procedural-animation or retargeting set of the game's own). Bevy's
+    /// [`AnimationSystems`](bevy::app::AnimationSystems) is always followed, so IK lands on
+    /// top of the animated pose without this.
     pub fn with_joint_writes_after(mut self, set: impl SystemSet) -> Self {
         self.joint_writes_after.push(set.intern());
         self

@@ -10,8 +10,9 @@
 //! 3. [`ReachPlannerSystems::Execute`]: the arm moves along the found path at the configured
 //!    joint speed; every new posture is checked first and a blocked one stops the arm and
 //!    replans, so the arm is never written into a collision; then messages and entity events.
-//! 4. [`ReachPlannerSystems::WriteJoints`] in [`PostUpdate`], after the sets given to
-//!    [`ReachPlannerPlugin::with_joint_writes_after`] (animation) and before
+//! 4. [`ReachPlannerSystems::WriteJoints`] in [`PostUpdate`], after Bevy's
+//!    [`AnimationSystems`](bevy::app::AnimationSystems) and the sets given to
+//!    [`ReachPlannerPlugin::with_joint_writes_after`], and before
 //!    [`TransformSystems::Propagate`]: the posture onto the skeleton, blended by
 //!    [`ReachBlend`].
 //!
@@ -22,8 +23,12 @@
 //! ## Execution
 //! A found plan is executed by joint-space interpolation between its waypoints, timed by
 //! minimum jerk (or constant speed) so that the fastest joint peaks at
-//! [`ReachSettings::speed`]. The arm holds still while a query searches (usually a frame or
-//! two); a retargeted goal continues from the current posture. Plans are made in world space
+//! [`ReachSettings::speed`]. While a query still searches, the arm already moves along the
+//! search's best partial path at that speed (the paper's "planning and execution";
+//! [`ReachSettings::execute_while_planning`]): every motion on it is proven free, and when
+//! the search backtracks the arm goes back along the way it came, never across unproven
+//! space. When the plan arrives the arm joins it the same way. A retargeted goal continues
+//! from the current posture. Plans are made in world space
 //! for the character's current placement: if the character moves or turns by more than 1 cm
 //! or 0.02 rad the planner replans from the current posture, and every executed posture is
 //! checked against the true placement in the meantime.
@@ -90,9 +95,20 @@ impl Plugin for ReachPlannerPlugin {
             .register_type::<GoalRemoved>()
             .register_type::<ExecutionTiming>()
             .register_type::<BackendSharing>()
+            .register_type::<crate::arm::ArmSide>()
+            .register_type::<crate::arm::ArmPosture>()
+            .register_type::<crate::arm::JointLimit>()
+            .register_type::<crate::collision::ObstacleKind>()
+            .register_type::<crate::collision::KindFilter>()
+            .register_type::<crate::collision::DepthSettings>()
+            .register_type::<crate::planner::PlannerConfig>()
+            .register_type::<crate::planner::PlannerMode>()
+            .register_type::<crate::planner::Neighbourhood>()
+            .register_type::<crate::planner::PlanStats>()
+            .register_type::<crate::planner::StepBudget>()
             .insert_resource(self.settings.clone())
             .insert_resource(ReachCollisionWorld::new(
-                self.backend.factory(),
+                self.backend.clone(),
                 self.depth,
                 self.sharing(),
             ));
@@ -120,9 +136,12 @@ impl Plugin for ReachPlannerPlugin {
                     .chain(),
             );
         }
+        // After animation (an app without it has an empty set there), before propagation.
         app.configure_sets(
             PostUpdate,
-            ReachPlannerSystems::WriteJoints.before(TransformSystems::Propagate),
+            ReachPlannerSystems::WriteJoints
+                .after(bevy::app::AnimationSystems)
+                .before(TransformSystems::Propagate),
         );
         app.add_systems(
             schedule,

@@ -22,7 +22,7 @@ use crate::collision::{
     ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
 };
 
-use super::config::{BackendFactory, BackendSharing};
+use super::config::{BackendFactory, BackendSharing, ReachBackend};
 
 /// Where an obstacle's geometry comes from.
 #[derive(Clone, Debug)]
@@ -44,7 +44,6 @@ pub struct Obstacle {
     #[reflect(ignore, default = "default_source")]
     pub source: ObstacleSource,
     /// Environment, or part of a character's body.
-    #[reflect(ignore)]
     pub kind: ObstacleKind,
 }
 
@@ -228,6 +227,8 @@ pub(crate) struct MirroredBackend {
     pub(crate) backend: Box<dyn CollisionBackend>,
     ids: EntityHashMap<ObstacleId>,
     generation: u64,
+    /// The [`ReachCollisionWorld::backend_version`] it was built for.
+    version: u64,
 }
 
 impl MirroredBackend {
@@ -237,12 +238,18 @@ impl MirroredBackend {
             backend: world.new_backend(),
             ids: world.ids.clone(),
             generation: world.generation,
+            version: world.backend_version,
         }
     }
 
     /// Brings the backend's scene up to date: replays the last change log when only that is
     /// missing, copies the whole scene when more is.
     pub(crate) fn sync(&mut self, world: &ReachCollisionWorld) {
+        if self.version != world.backend_version {
+            // The backend itself was swapped: rebuild rather than replay.
+            *self = Self::new(world);
+            return;
+        }
         if self.generation == world.generation {
             return;
         }
@@ -266,6 +273,8 @@ pub struct ReachCollisionWorld {
     generation: u64,
     ops: Vec<ObstacleOp>,
     factory: BackendFactory,
+    backend: ReachBackend,
+    backend_version: u64,
     depth: collision::DepthSettings,
     sharing: BackendSharing,
     pub(crate) shared: Option<MirroredBackend>,
@@ -276,10 +285,11 @@ pub struct ReachCollisionWorld {
 
 impl ReachCollisionWorld {
     pub(crate) fn new(
-        factory: BackendFactory,
+        backend: ReachBackend,
         depth: collision::DepthSettings,
         sharing: BackendSharing,
     ) -> Self {
+        let factory = backend.factory();
         let mut world = Self {
             scene: CollisionScene::new(),
             ids: EntityHashMap::default(),
@@ -287,6 +297,8 @@ impl ReachCollisionWorld {
             generation: 0,
             ops: Vec::new(),
             factory,
+            backend,
+            backend_version: 0,
             depth,
             sharing,
             shared: None,
@@ -338,6 +350,33 @@ impl ReachCollisionWorld {
     /// The depth settings handed to backend factories.
     pub fn depth_settings(&self) -> collision::DepthSettings {
         self.depth
+    }
+
+    /// The backend the planners use.
+    pub fn backend(&self) -> &ReachBackend {
+        &self.backend
+    }
+
+    /// Changes whenever [`ReachCollisionWorld::reconfigure`] swaps the backend.
+    pub fn backend_version(&self) -> u64 {
+        self.backend_version
+    }
+
+    /// Swaps the collision backend, or its depth settings, while the app runs (a settings
+    /// panel, a quality level).
+    ///
+    /// Every character gets a new backend over the current scene before its next step, with
+    /// the backend's default [`BackendSharing`]. Queries still searching restart from the
+    /// arm's current posture, because verdicts in flight on the old backend never arrive; a
+    /// path being executed goes on, each posture checked by the new backend.
+    pub fn reconfigure(&mut self, backend: ReachBackend, depth: collision::DepthSettings) {
+        self.sharing = backend.default_sharing();
+        self.factory = backend.factory();
+        self.backend = backend;
+        self.depth = depth;
+        self.backend_version += 1;
+        self.router = VerdictRouter::default();
+        self.shared = (self.sharing == BackendSharing::Shared).then(|| MirroredBackend::new(self));
     }
 
     /// A new backend over a copy of the current scene.
@@ -529,6 +568,31 @@ impl CollisionBackend for RoutedBackend<'_> {
         let id = self.inner.submit(capsules);
         self.router.owners.insert(id, self.owner);
         id
+    }
+
+    /// Checks without losing this character's other verdicts (its planner may still be
+    /// waiting for them): they go back into its mailbox.
+    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
+        let id = self.submit(capsules);
+        let mut arrived = Vec::new();
+        self.collect(&mut arrived);
+        let mut found = None;
+        for (i, verdict) in arrived {
+            if i == id {
+                found = Some(verdict);
+            } else {
+                self.router
+                    .mailboxes
+                    .entry(self.owner)
+                    .or_default()
+                    .push((i, verdict));
+            }
+        }
+        if found.is_none() {
+            // Not answered at once: nobody will collect it.
+            self.router.owners.remove(&id);
+        }
+        found
     }
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {

@@ -36,7 +36,6 @@ use crate::arm::{ArmModel, ArmModelError, ArmPose, ArmPosture, ArmSide, JointLim
 #[require(super::ReachState, super::ReachBlend, super::systems::ArmPlanner)]
 pub struct ArmRig {
     /// Right or left arm.
-    #[reflect(ignore)]
     pub side: ArmSide,
     /// The upper-arm bone, whose origin is the shoulder joint centre.
     pub shoulder: Entity,
@@ -53,7 +52,6 @@ pub struct ArmRig {
     /// Radius of the arm's collision capsules (m).
     pub link_radius: f32,
     /// Joint limits; `None` uses [`ArmModel::HUMAN_LIMITS`].
-    #[reflect(ignore)]
     pub limits: Option<[JointLimit; 7]>,
 }
 

@@ -126,6 +126,14 @@ pub struct ArmPlanner {
     pub(crate) colliding: Option<ArmLink>,
     pub(crate) epoch_seen: u64,
     pub(crate) blocked_replans: u32,
+    /// While planning: the waypoints of proven motions the arm has passed since the query
+    /// started, the query's start first.
+    pub(crate) trail: Vec<ArmPosture>,
+    /// While planning: the waypoint the arm moves toward; the arm lies on the proven segment
+    /// from the trail's last waypoint to it.
+    pub(crate) heading: Option<ArmPosture>,
+    /// The [`ReachCollisionWorld::backend_version`] the current query runs against.
+    pub(crate) backend_version: u64,
 }
 
 impl ArmPlanner {
@@ -162,6 +170,11 @@ impl ArmPlanner {
     /// The scene of this character's own backend (with [`BackendSharing::PerCharacter`]).
     pub fn backend_scene(&self) -> Option<&CollisionScene> {
         self.backend.as_ref().map(|b| b.backend.scene())
+    }
+
+    /// The name of this character's own backend (with [`BackendSharing::PerCharacter`]).
+    pub fn backend_name(&self) -> Option<&str> {
+        self.backend.as_ref().map(|b| b.backend.name())
     }
 
     /// Whether joint writing currently drives the skeleton.
@@ -211,14 +224,45 @@ impl ArmPlanner {
             to_rest,
             finished: false,
         });
-        self.execution = None;
-        self.awaiting_plan = true;
         self.engaged = true;
         self.colliding = None;
+        state.returning = to_rest;
+        self.await_plan(state, target);
+    }
+
+    /// Waits for the plan of a query just begun or retargeted from the current posture.
+    fn await_plan(&mut self, state: &mut ReachState, target: ReachTarget) {
+        self.execution = None;
+        self.awaiting_plan = true;
+        self.trail = vec![self.posture];
+        self.heading = None;
         state.phase = ReachPhase::Planning;
         state.path.clear();
-        state.returning = to_rest;
         state.target = Some(target.position.as_vec3());
+    }
+
+    /// The next posture would collide (an obstacle moved onto the way): the arm holds and the
+    /// query starts over from here, or fails after too many tries in a row.
+    fn on_blocked(
+        &mut self,
+        state: &mut ReachState,
+        link: Option<ArmLink>,
+        settings: &ReachSettings,
+    ) {
+        self.colliding = link.or(Some(ArmLink::UpperArm));
+        self.blocked_replans += 1;
+        let Some(query) = self.query.clone() else {
+            return;
+        };
+        if self.blocked_replans > settings.max_blocked_replans {
+            self.fail(state, ReachFailure::Blocked);
+        } else {
+            let config = self
+                .planner
+                .as_ref()
+                .map_or(settings.planner, |p| *p.config());
+            self.begin(state, query.target, query.to_rest, config);
+        }
     }
 
     /// The goal moved mid-query: continue from the current posture.
@@ -236,21 +280,101 @@ impl ArmPlanner {
         if let Some(q) = &mut self.query {
             q.target = target;
         }
-        self.execution = None;
-        self.awaiting_plan = true;
-        state.phase = ReachPhase::Planning;
-        state.path.clear();
-        state.target = Some(target.position.as_vec3());
+        self.await_plan(state, target);
     }
 
     fn load_plan(&mut self, state: &mut ReachState, plan: &Plan, epoch: u64) {
-        let execution = Execution::new(self.posture, &plan.waypoints);
+        // The arm may have moved along the search's partial path: join the plan through
+        // proven motions only (back along the trail to a waypoint the plan shares).
+        let route = route_onto(&self.trail, self.heading, &plan.waypoints)
+            .map(|r| r.waypoints)
+            .unwrap_or_else(|| plan.waypoints.clone());
+        let execution = Execution::new(self.posture, &route);
         state.path = execution.path.clone();
         state.waypoint = 0;
         state.phase = ReachPhase::Moving;
         self.execution = Some(execution);
         self.awaiting_plan = false;
         self.epoch_seen = epoch;
+    }
+}
+
+/// How the arm gets from where it is onto a path that starts at the query's start.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Route {
+    /// The waypoints to pass, in order.
+    pub(crate) waypoints: Vec<ArmPosture>,
+    /// How many of the first waypoints go back along the trail.
+    pub(crate) back: usize,
+}
+
+/// Postures this close (rad, every joint) are the same waypoint.
+const SAME_WAYPOINT: f64 = 1e-9;
+
+/// The way from the arm's posture onto `path` through proven motions only: back along `trail`
+/// (the waypoints passed so far; the arm lies on the segment from its last one toward
+/// `heading`) to the latest waypoint `path` shares, then along `path`. `None` when they share
+/// none.
+pub(crate) fn route_onto(
+    trail: &[ArmPosture],
+    heading: Option<ArmPosture>,
+    path: &[ArmPosture],
+) -> Option<Route> {
+    let same = |a: &ArmPosture, b: &ArmPosture| a.max_abs_diff(b) < SAME_WAYPOINT;
+    let (i, m) = (0..trail.len()).rev().find_map(|i| {
+        path.iter()
+            .rposition(|p| same(p, &trail[i]))
+            .map(|m| (i, m))
+    })?;
+    let last = trail.len() - 1;
+    // Already on the segment the path goes along next: carry on forward.
+    if i == last
+        && let (Some(h), Some(next)) = (heading, path.get(m + 1))
+        && same(&h, next)
+    {
+        return Some(Route {
+            waypoints: path[m + 1..].to_vec(),
+            back: 0,
+        });
+    }
+    // Back to trail[i] (the first of these is the trail's last waypoint: a zero step when
+    // the arm stands on it), then on along the path.
+    let mut waypoints: Vec<ArmPosture> = trail[i..].iter().rev().copied().collect();
+    let back = waypoints.len();
+    waypoints.extend_from_slice(&path[m + 1..]);
+    Some(Route { waypoints, back })
+}
+
+/// Moves `planner`'s arm up to `distance` (the largest joint's travel, rad) along `route`,
+/// keeping the trail and heading up to date.
+fn advance_on_route(planner: &mut ArmPlanner, route: &Route, mut distance: f64) {
+    let trail_len = planner.trail.len();
+    for (j, w) in route.waypoints.iter().enumerate() {
+        let gap = planner.posture.max_abs_diff(w);
+        let backward = j < route.back;
+        // Going back, waypoint j is trail[trail_len - 1 - j].
+        if gap > distance {
+            let t = if gap > 0.0 { distance / gap } else { 1.0 };
+            planner.posture = planner.posture.lerp(w, t);
+            if backward && j > 0 {
+                // Part-way back from the waypoint just passed to `w`: the arm lies on the
+                // segment from `w` (now the trail's last) toward the one it came from.
+                planner.trail.truncate(trail_len - j);
+                planner.heading = Some(route.waypoints[j - 1]);
+            } else if !backward {
+                planner.heading = Some(*w);
+            }
+            // Going back to the trail's last waypoint keeps the segment (and heading) it is on.
+            return;
+        }
+        distance -= gap;
+        planner.posture = *w;
+        planner.heading = None;
+        if backward {
+            planner.trail.truncate(trail_len - j);
+        } else {
+            planner.trail.push(*w);
+        }
     }
 }
 
@@ -402,6 +526,20 @@ fn plan_character(
         return;
     }
     let settings = ctx.settings;
+    if planner.backend_version != ctx.collision.backend_version() {
+        // A new backend: checks in flight on the old one never come back.
+        planner.backend_version = ctx.collision.backend_version();
+        if planner.awaiting_plan
+            && let Some(q) = planner.query.clone()
+            && !q.finished
+        {
+            let config = planner
+                .planner
+                .as_ref()
+                .map_or(settings.planner, |p| *p.config());
+            planner.begin(state, q.target, q.to_rest, config);
+        }
+    }
     match goal {
         Some(goal) => {
             let target = match resolve_target(goal, ctx) {
@@ -594,6 +732,8 @@ pub(crate) fn plan_reaches(
                 entities,
             };
             for (entity, rig, goal, mut planner, mut state) in &mut characters {
+                // Left over from per-character sharing before a reconfigure.
+                planner.backend = None;
                 let mut view = router.view(&mut *shared.backend, entity);
                 plan_character(
                     entity,
@@ -620,6 +760,7 @@ fn execute_character(
     dt: f64,
 ) {
     let Some(mut execution) = planner.execution.take() else {
+        follow_partial_path(planner, state, backend, settings, dt);
         return;
     };
     let previous_elapsed = execution.elapsed;
@@ -634,25 +775,14 @@ fn execute_character(
             && verdict.colliding
         {
             // Never write a colliding posture: hold, and replan from here.
-            planner.colliding = verdict.link.or(Some(ArmLink::UpperArm));
             execution.elapsed = previous_elapsed;
-            planner.blocked_replans += 1;
-            let Some(query) = planner.query.clone() else {
-                return;
-            };
             if execution.final_rest_hop {
+                planner.colliding = verdict.link.or(Some(ArmLink::UpperArm));
                 planner.query = None;
                 state.phase = ReachPhase::Idle;
                 state.returning = false;
-            } else if planner.blocked_replans > settings.max_blocked_replans {
-                planner.fail(state, ReachFailure::Blocked);
             } else {
-                let config = planner
-                    .planner
-                    .as_ref()
-                    .map(|p| *p.config())
-                    .unwrap_or(settings.planner);
-                planner.begin(state, query.target, query.to_rest, config);
+                planner.on_blocked(state, verdict.link, settings);
             }
             return;
         }
@@ -694,6 +824,50 @@ fn execute_character(
             state.path.clear();
         }
     }
+}
+
+/// Planning and execution (the paper's): while the search goes on, the arm starts along its
+/// best partial path, whose every motion is already proven free. Only with motion checks; the
+/// paper's node-only checks prove nothing between nodes.
+fn follow_partial_path(
+    planner: &mut ArmPlanner,
+    state: &mut ReachState,
+    backend: &mut dyn CollisionBackend,
+    settings: &ReachSettings,
+    dt: f64,
+) {
+    if !settings.execute_while_planning || !planner.awaiting_plan {
+        return;
+    }
+    let Some(p) = planner.planner.as_ref() else {
+        return;
+    };
+    if !p.config().motion_checks || *p.status() != PlanStatus::Searching {
+        return;
+    }
+    let path = p.partial_path();
+    let Some(route) = route_onto(&planner.trail, planner.heading, &path) else {
+        return;
+    };
+    let before = (planner.posture, planner.trail.clone(), planner.heading);
+    advance_on_route(planner, &route, settings.speed.max(0.0) * dt);
+    if planner.posture.max_abs_diff(&before.0) < SAME_WAYPOINT {
+        return;
+    }
+    if settings.verify_motion
+        && let Some(model) = planner.rig.as_ref().map(|r| &r.model)
+    {
+        let capsules = ArmCapsules::from_pose(&model.forward(&planner.posture), model.link_radius);
+        if let Some(verdict) = backend.check_now(&capsules)
+            && verdict.colliding
+        {
+            (planner.posture, planner.trail, planner.heading) = before;
+            planner.on_blocked(state, verdict.link, settings);
+            return;
+        }
+    }
+    planner.colliding = None;
+    state.posture = planner.posture;
 }
 
 /// Moves every character along its path.
@@ -836,6 +1010,57 @@ mod tests {
             rng.range(-1.5, 1.5) as f32,
             rng.range(-3.0, 3.0) as f32,
         )
+    }
+
+    fn posture(x: f64) -> ArmPosture {
+        ArmPosture([x, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    }
+
+    #[test]
+    fn route_carries_on_forward_when_the_arm_is_on_the_paths_next_segment() {
+        let (a, b, c, d) = (posture(0.0), posture(0.1), posture(0.2), posture(0.3));
+        let route = route_onto(&[a, b], Some(c), &[a, b, c, d]).unwrap();
+        assert_eq!(route.waypoints, vec![c, d]);
+        assert_eq!(route.back, 0);
+    }
+
+    #[test]
+    fn route_goes_back_along_the_trail_to_where_the_new_path_branches() {
+        let (a, b, x) = (posture(0.0), posture(0.1), posture(0.15));
+        let (y, z) = (posture(-0.1), posture(-0.2));
+        let route = route_onto(&[a, b], Some(x), &[a, y, z]).unwrap();
+        assert_eq!(route.waypoints, vec![b, a, y, z]);
+        assert_eq!(route.back, 2);
+        assert!(route_onto(&[a, b], None, &[y, z]).is_none());
+    }
+
+    #[test]
+    fn advancing_on_a_route_keeps_the_arm_on_proven_segments() {
+        let (a, b, x) = (posture(0.0), posture(0.1), posture(0.2));
+        let (y, z) = (posture(-0.1), posture(-0.2));
+        let mut planner = ArmPlanner {
+            posture: posture(0.15),
+            trail: vec![a, b],
+            heading: Some(x),
+            ..default()
+        };
+        // Back to b, half-way to a.
+        let route = route_onto(&planner.trail, planner.heading, &[a, y, z]).unwrap();
+        advance_on_route(&mut planner, &route, 0.1);
+        assert!((planner.posture.0[0] - 0.05).abs() < 1e-12);
+        assert_eq!(planner.trail, vec![a]);
+        assert_eq!(planner.heading, Some(b));
+        // On through a (no detour back to b) to y and past it toward z.
+        let route = route_onto(&planner.trail, planner.heading, &[a, y, z]).unwrap();
+        assert_eq!(route.waypoints, vec![a, y, z]);
+        advance_on_route(&mut planner, &route, 0.05 + 0.1 + 0.05);
+        assert!(
+            (planner.posture.0[0] + 0.15).abs() < 1e-12,
+            "{:?}",
+            planner.posture
+        );
+        assert_eq!(planner.trail, vec![a, y]);
+        assert_eq!(planner.heading, Some(z));
     }
 
     fn world_of(app: &App, e: Entity) -> GlobalTransform {

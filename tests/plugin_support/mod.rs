@@ -88,6 +88,15 @@ pub fn spawn_scene_character(app: &mut App, scene: &SceneFile, offset: Vec3) -> 
     }
 }
 
+impl SceneCharacter {
+    /// Gives the character the scene's goal, with the scene's tolerance.
+    pub fn reach_scene_goal(&self, app: &mut App, scene: &SceneFile) {
+        app.world_mut()
+            .entity_mut(self.character)
+            .insert(ReachGoal::point(self.goal).with_tolerance(scene.goal.tolerance as f32));
+    }
+}
+
 /// The ground truth, independent of the plugin's own scene: every `Obstacle` entity with a
 /// shape, at its current `GlobalTransform` (scale baked as the plugin documents).
 pub fn oracle(app: &mut App) -> ExactBackend {

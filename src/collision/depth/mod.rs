@@ -41,6 +41,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use bevy::math::{Mat3, Vec3};
+use bevy::reflect::Reflect;
 
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
@@ -54,7 +55,7 @@ use crate::random::SplitMix64;
 use raster::{Projection, Scissor, draw_triangle};
 
 /// Settings shared by the CPU and GPU depth backends.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 pub struct DepthSettings {
     /// Depth map width and height in pixels (square).
     pub resolution: u32,
@@ -416,6 +417,12 @@ impl CollisionBackend for DepthBackend {
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
         verdicts.append(&mut self.ready);
+    }
+
+    /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
+    /// alone.
+    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
+        Some(self.check(capsules))
     }
 
     fn in_flight(&self) -> usize {
