@@ -10,7 +10,7 @@ use bevy::prelude::*;
 use bevy_reach::prelude::*;
 use plugin_support::*;
 
-/// Stands in for `bevy::animation::AnimationSystems`, which this crate's build does not have.
+/// A game's own animation set (procedural animation, retargeting) the plugin is told about.
 #[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]
 struct FakeAnimation;
 
@@ -24,17 +24,20 @@ fn fake_animation(joint: Res<AnimatedJoint>, mut transforms: Query<&mut Transfor
     }
 }
 
-#[test]
-fn joint_writing_runs_after_the_animation_set_and_overrides_it() {
+/// Reaches the cube scene's goal while `set` "animates" the shoulder every frame; every frame
+/// checks the skeleton against the posture's FK, so the planned pose must win over the
+/// animation each frame: joint writing ran after it.
+fn reach_over_animation(plugin: ReachPlannerPlugin, set: impl SystemSet + Clone) {
     let scene = load_scene("cube");
-    let mut app = app(test_plugin().with_joint_writes_after(FakeAnimation));
+    let mut app = app(plugin);
     let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
     app.insert_resource(AnimatedJoint(c.rig.shoulder))
         .configure_sets(
             PostUpdate,
-            FakeAnimation.before(bevy::transform::TransformSystems::Propagate),
+            set.clone()
+                .before(bevy::transform::TransformSystems::Propagate),
         )
-        .add_systems(PostUpdate, fake_animation.in_set(FakeAnimation));
+        .add_systems(PostUpdate, fake_animation.in_set(set));
     // As `App::run` does: plugins finish once every plugin and set is in place.
     app.finish();
     app.cleanup();
@@ -44,9 +47,20 @@ fn joint_writing_runs_after_the_animation_set_and_overrides_it() {
     let (_, _) = run_checked(&mut app, &[(c.character, c.rig.clone())], 600, |app| {
         state(app, c.character).is_reached()
     });
-    // Every frame above checked the skeleton against the posture's FK: the planned pose won
-    // over the "animation" each frame, so joint writing ran after it.
     assert!(state(&app, c.character).is_reached());
+}
+
+#[test]
+fn joint_writing_runs_after_a_set_given_to_the_plugin_and_overrides_it() {
+    reach_over_animation(
+        test_plugin().with_joint_writes_after(FakeAnimation),
+        FakeAnimation,
+    );
+}
+
+#[test]
+fn joint_writing_runs_after_bevys_animation_set_without_being_told() {
+    reach_over_animation(test_plugin(), bevy::app::AnimationSystems);
 }
 
 #[test]
