@@ -211,7 +211,7 @@ impl ExactBackend {
 /// A cheap lower bound on the signed distance from a segment to an obstacle: the larger of
 /// the bounding-sphere and world-box gaps (inside points lie no deeper than the bounding
 /// sphere's surface, so the sphere bound holds for penetration too).
-pub(super) fn lower_bound(e: &SceneEntry, seg: LinkSegment, seg_box: &Aabb) -> f32 {
+pub(crate) fn lower_bound(e: &SceneEntry, seg: LinkSegment, seg_box: &Aabb) -> f32 {
     let sphere = point_segment_distance_squared(e.world_center, seg.start, seg.end - seg.start)
         .sqrt()
         - e.geometry.sphere_radius;

@@ -4,13 +4,10 @@
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use bevy::math::Mat4;
-
 use super::Registry;
-use super::views::SceneMirror;
 use crate::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    DepthBackend, DepthSettings, ObstacleId, ObstacleShape,
+    DepthBackend, DepthSettings, KindFilter, ObstacleId, ObstacleShape,
 };
 
 /// What travels between a [`GpuDepthBackend`] and the render world, behind one lock that each
@@ -32,14 +29,25 @@ impl Channel {
 pub(crate) struct ChannelQueue {
     /// Postures to render, in submission order.
     pub(crate) requests: Vec<(CheckId, ArmCapsules)>,
-    /// New obstacle geometry (the set of obstacles or a shape changed).
-    pub(crate) geometry: Option<SceneMirror>,
-    /// New obstacle poses only (same geometry).
-    pub(crate) transforms: Option<Vec<Mat4>>,
+    /// The scene as it changed (a cheap clone: the geometry is shared), for the render
+    /// world's culling, and whether only poses changed since the last one sent.
+    pub(crate) scene: Option<(CollisionScene, SceneChange)>,
+    /// Which obstacle kinds the checks consider.
+    pub(crate) filter: KindFilter,
     /// Verdicts read back, not yet collected.
     pub(crate) verdicts: Vec<(CheckId, CollisionVerdict)>,
     /// Counters of the checks whose verdicts are in `verdicts`.
     pub(crate) stats: CheckStats,
+}
+
+/// What changed in a scene sent to the render world.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SceneChange {
+    /// The same obstacles and shapes as the last scene sent: only the poses are new, and the
+    /// GPU rewrites one transform per obstacle.
+    Poses,
+    /// Obstacles were added or removed or a shape changed: the geometry is uploaded again.
+    Geometry,
 }
 
 /// Identity of an obstacle's geometry: a pose change keeps it, anything else changes it.
@@ -75,6 +83,7 @@ pub struct GpuDepthBackend {
     cpu: Option<DepthBackend>,
     scene: CollisionScene,
     settings: DepthSettings,
+    filter: KindFilter,
     channel: Arc<Channel>,
     next_id: u64,
     outstanding: usize,
@@ -104,6 +113,7 @@ impl GpuDepthBackend {
             cpu: None,
             scene,
             settings,
+            filter: KindFilter::All,
             channel,
             next_id: 0,
             outstanding: 0,
@@ -122,8 +132,24 @@ impl GpuDepthBackend {
     fn fall_back_if_unavailable(&mut self) {
         if self.cpu.is_none() && self.registry.known_unavailable() {
             let scene = std::mem::take(&mut self.scene);
-            self.cpu = Some(DepthBackend::new(scene, self.settings));
+            self.cpu = Some(DepthBackend::new(scene, self.settings).with_filter(self.filter));
         }
+    }
+
+    /// Builder: which obstacle kinds to check against, as [`DepthBackend::with_filter`]
+    /// (the GPU draws only the admitted obstacles into each view).
+    pub fn with_filter(mut self, filter: KindFilter) -> Self {
+        self.filter = filter;
+        self.channel.lock().filter = filter;
+        if let Some(cpu) = self.cpu.take() {
+            self.cpu = Some(cpu.with_filter(filter));
+        }
+        self
+    }
+
+    /// Which obstacle kinds the checks consider.
+    pub fn filter(&self) -> KindFilter {
+        self.filter
     }
 
     /// The settings in use (the same meaning as the CPU depth backend's).
@@ -143,13 +169,16 @@ impl GpuDepthBackend {
             .iter()
             .map(|(id, o)| (id, ShapeKey::of(&o.shape)))
             .collect();
-        if self.sent_epoch.is_some() && shapes == self.sent_shapes {
-            queue.transforms = Some(SceneMirror::transforms_of(&self.scene));
+        // A pose-only change after a geometry change not yet taken still needs the geometry.
+        let pending_geometry = matches!(queue.scene, Some((_, SceneChange::Geometry)));
+        let change = if self.sent_epoch.is_some() && shapes == self.sent_shapes && !pending_geometry
+        {
+            SceneChange::Poses
         } else {
-            queue.geometry = Some(SceneMirror::from_scene(&self.scene));
-            queue.transforms = None;
             self.sent_shapes = shapes;
-        }
+            SceneChange::Geometry
+        };
+        queue.scene = Some((self.scene.clone(), change));
         self.sent_epoch = Some(epoch);
     }
 }

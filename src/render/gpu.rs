@@ -1,5 +1,5 @@
-//! The render-world half: the batched depth pass, the compare dispatch and the verdict
-//! readback, as systems of the render app.
+//! The render-world half: per-view culling, the batched depth pass, the compare dispatch and
+//! the verdict readback, as systems of the render app.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -12,21 +12,22 @@ use bevy::render::render_resource::{
     BufferBinding, BufferBindingType, BufferDescriptor, BufferInitDescriptor, BufferUsages,
     CommandEncoderDescriptor, CompareFunction, ComputePassDescriptor, ComputePipeline,
     DepthStencilState, DownlevelFlags, Extent3d, LoadOp, MapMode, MultisampleState, Operations,
-    PipelineCompilationOptions, PipelineLayoutDescriptor, PollType, PrimitiveState,
-    RawComputePipelineDescriptor, RawFragmentState, RawRenderPipelineDescriptor,
+    PipelineCompilationOptions, PipelineLayout, PipelineLayoutDescriptor, PollType,
+    PrimitiveState, RawComputePipelineDescriptor, RawFragmentState, RawRenderPipelineDescriptor,
     RawVertexBufferLayout, RawVertexState, RenderPassDepthStencilAttachment, RenderPassDescriptor,
-    RenderPipeline, ShaderModuleDescriptor, ShaderSource, ShaderStages, StoreOp, Texture,
-    TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType, TextureUsages,
-    TextureView, TextureViewDescriptor, TextureViewDimension, VertexAttribute, VertexFormat,
-    VertexStepMode, WgpuFeatures,
+    RenderPipeline, ShaderModule, ShaderModuleDescriptor, ShaderSource, ShaderStages, StoreOp,
+    Texture, TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType,
+    TextureUsages, TextureView, TextureViewDescriptor, TextureViewDimension, VertexAttribute,
+    VertexFormat, VertexStepMode, WgpuFeatures,
 };
 use bevy::render::renderer::{RenderAdapter, RenderDevice, RenderQueue};
 
-use super::backend::Channel;
-use super::views::{SceneMirror, posture_views};
+use super::backend::{Channel, SceneChange};
+use super::views::{CulledPosture, SceneMirror};
 use super::{CompareStage, Registry};
 use crate::collision::{
-    ArmCapsules, ArmLink, CheckId, CollisionVerdict, DepthSettings, LinkDepthMap,
+    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionScene, CollisionVerdict, DepthSettings,
+    KindFilter, LinkDepthMap,
 };
 
 /// Most link views rendered per backend per frame; the rest wait for the next frame.
@@ -48,6 +49,9 @@ pub(crate) struct DepthViewRenderer {
     /// All views in one instanced draw (clip distances cut at the tiles); `None` without
     /// clip distances, where each view is its own draw with viewport and scissor.
     instanced_pipeline: Option<RenderPipeline>,
+    /// Whether a batch's draws (each a `(view, cluster range)`) go into one indirect
+    /// multi-draw, which needs indirect draws with a first instance.
+    multi_draw: bool,
     stage: CompareStage,
     max_dimension: u32,
     atlases: HashMap<(u32, u32, u32), Atlas>,
@@ -59,10 +63,14 @@ struct Atlas {
     view: TextureView,
 }
 
-/// One backend's obstacles, link maps, queued postures and batches awaiting readback.
+/// One backend's scene, obstacles on the GPU, link maps, queued postures and batches awaiting
+/// readback.
 struct BackendGpu {
     channel: Weak<Channel>,
     settings: DepthSettings,
+    filter: KindFilter,
+    /// The scene the culling reads (bounds, BVHs, kinds), as last sent.
+    scene: CollisionScene,
     geometry: Option<Geometry>,
     link_maps: LinkMaps,
     pending: Vec<(CheckId, ArmCapsules)>,
@@ -71,10 +79,9 @@ struct BackendGpu {
 
 struct Geometry {
     vertices: Buffer,
-    indices: Buffer,
-    index_count: u32,
     transforms: Buffer,
-    slot_count: usize,
+    /// [`SceneMirror::first_vertex`].
+    first_vertex: Vec<u32>,
 }
 
 /// Link interior maps keyed as the CPU backend keys them (length in 0.1 mm steps, the
@@ -124,15 +131,22 @@ impl LinkMaps {
     }
 }
 
+/// The postures of one backend rendered in one frame, awaiting their readback.
 struct Batch {
     checks: Vec<CheckId>,
-    /// `(posture index in checks, link index)` of each view, in view order.
+    /// Per check, the clearance lower bound of each link (0 where its views had to be drawn),
+    /// reported with a free verdict as the CPU backend does.
+    link_clearance: Vec<[f32; 3]>,
+    /// `(posture index in checks, link index)` of each drawn view, in view order.
     views: Vec<(u32, u8)>,
     staging: Buffer,
+    /// Where the fragment count of the occlusion query lies in `staging`, if there is one.
+    samples_at: Option<usize>,
     /// 0: waiting, 1: mapped, 2: failed.
     state: Arc<AtomicU8>,
-    triangles: u64,
-    pixels: u64,
+    /// Counters of the checks, except the pixels compared of a fragment-stage batch (which
+    /// the readback delivers).
+    stats: CheckStats,
 }
 
 const DRAW_SHADER: &str = include_str!("draw_views.wgsl");
@@ -163,6 +177,67 @@ fn whole(buffer: &Buffer) -> BindingResource<'_> {
     })
 }
 
+/// How one depth-view pipeline differs from the others; [`depth_view_pipeline`] builds it.
+struct DepthViewPipeline<'a> {
+    label: &'static str,
+    layout: &'a PipelineLayout,
+    module: &'a ShaderModule,
+    vertex_entry: &'static str,
+    /// The depth test (`None`: every fragment passes and nothing is written).
+    depth_test: Option<CompareFunction>,
+    /// The fragment entry point of `module` that compares, if the pass compares while drawing.
+    fragment_entry: Option<&'static str>,
+}
+
+/// Every depth-view pipeline: the obstacle vertices (local position, obstacle slot), no
+/// culling by winding (a camera inside an obstacle must still see its far faces), a
+/// `Depth32Float` attachment and no colour targets; they differ only in shaders and depth test.
+fn depth_view_pipeline(device: &RenderDevice, p: DepthViewPipeline) -> RenderPipeline {
+    let attributes = [
+        VertexAttribute {
+            format: VertexFormat::Float32x3,
+            offset: 0,
+            shader_location: 0,
+        },
+        VertexAttribute {
+            format: VertexFormat::Uint32,
+            offset: 12,
+            shader_location: 1,
+        },
+    ];
+    device.create_render_pipeline(&RawRenderPipelineDescriptor {
+        label: Some(p.label),
+        layout: Some(p.layout),
+        vertex: RawVertexState {
+            module: p.module,
+            entry_point: Some(p.vertex_entry),
+            compilation_options: PipelineCompilationOptions::default(),
+            buffers: &[RawVertexBufferLayout {
+                array_stride: 16,
+                step_mode: VertexStepMode::Vertex,
+                attributes: &attributes,
+            }],
+        },
+        primitive: PrimitiveState::default(),
+        depth_stencil: Some(DepthStencilState {
+            format: TextureFormat::Depth32Float,
+            depth_write_enabled: Some(p.depth_test.is_some()),
+            depth_compare: Some(p.depth_test.unwrap_or(CompareFunction::Always)),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: MultisampleState::default(),
+        fragment: p.fragment_entry.map(|entry| RawFragmentState {
+            module: p.module,
+            entry_point: Some(entry),
+            compilation_options: PipelineCompilationOptions::default(),
+            targets: &[],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
 impl DepthViewRenderer {
     /// Pipelines for `device`, or `None` when the device cannot run them (no storage buffers
     /// in vertex shaders, e.g. WebGL2).
@@ -172,11 +247,8 @@ impl DepthViewRenderer {
         stage: CompareStage,
     ) -> Option<Self> {
         let limits = device.limits();
-        let fragment_storage = adapter
-            .get_downlevel_capabilities()
-            .flags
-            .contains(DownlevelFlags::FRAGMENT_WRITABLE_STORAGE);
-        let stage = if fragment_storage {
+        let downlevel = adapter.get_downlevel_capabilities().flags;
+        let stage = if downlevel.contains(DownlevelFlags::FRAGMENT_WRITABLE_STORAGE) {
             stage
         } else {
             CompareStage::Compute
@@ -219,72 +291,6 @@ impl DepthViewRenderer {
                 },
             ],
         );
-        let wgpu = device.wgpu_device();
-        let draw_module = wgpu.create_shader_module(ShaderModuleDescriptor {
-            label: Some("bevy_reach draw_views.wgsl"),
-            source: ShaderSource::Wgsl(DRAW_SHADER.into()),
-        });
-        let compare_module = wgpu.create_shader_module(ShaderModuleDescriptor {
-            label: Some("bevy_reach compare_views.wgsl"),
-            source: ShaderSource::Wgsl(COMPARE_SHADER.into()),
-        });
-        let draw_pipeline_layout = device.create_pipeline_layout(&PipelineLayoutDescriptor {
-            label: Some("bevy_reach depth views: draw"),
-            bind_group_layouts: &[Some(&draw_layout)],
-            immediate_size: 0,
-        });
-        let compare_pipeline_layout = device.create_pipeline_layout(&PipelineLayoutDescriptor {
-            label: Some("bevy_reach depth views: compare"),
-            bind_group_layouts: &[Some(&compare_layout)],
-            immediate_size: 0,
-        });
-        let attributes = [
-            VertexAttribute {
-                format: VertexFormat::Float32x3,
-                offset: 0,
-                shader_location: 0,
-            },
-            VertexAttribute {
-                format: VertexFormat::Uint32,
-                offset: 12,
-                shader_location: 1,
-            },
-        ];
-        let draw_pipeline = device.create_render_pipeline(&RawRenderPipelineDescriptor {
-            label: Some("bevy_reach depth views: draw"),
-            layout: Some(&draw_pipeline_layout),
-            vertex: RawVertexState {
-                module: &draw_module,
-                entry_point: Some("draw"),
-                compilation_options: PipelineCompilationOptions::default(),
-                buffers: &[RawVertexBufferLayout {
-                    array_stride: 16,
-                    step_mode: VertexStepMode::Vertex,
-                    attributes: &attributes,
-                }],
-            },
-            // No culling: a camera inside an obstacle must still see its far faces.
-            primitive: PrimitiveState::default(),
-            depth_stencil: Some(DepthStencilState {
-                format: TextureFormat::Depth32Float,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: MultisampleState::default(),
-            fragment: None,
-            multiview_mask: None,
-            cache: None,
-        });
-        let compare_pipeline = device.create_compute_pipeline(&RawComputePipelineDescriptor {
-            label: Some("bevy_reach depth views: compare"),
-            layout: Some(&compare_pipeline_layout),
-            module: &compare_module,
-            entry_point: Some("compare"),
-            compilation_options: PipelineCompilationOptions::default(),
-            cache: None,
-        });
         let fragment_layout = device.create_bind_group_layout(
             "bevy_reach depth views: draw and compare",
             &[
@@ -294,106 +300,96 @@ impl DepthViewRenderer {
                 storage_entry(3, ShaderStages::FRAGMENT, false),
             ],
         );
-        let fragment_module = wgpu.create_shader_module(ShaderModuleDescriptor {
-            label: Some("bevy_reach draw_compare_views.wgsl"),
-            source: ShaderSource::Wgsl(FRAGMENT_SHADER.into()),
-        });
-        let fragment_pipeline_layout = device.create_pipeline_layout(&PipelineLayoutDescriptor {
-            label: Some("bevy_reach depth views: draw and compare"),
-            bind_group_layouts: &[Some(&fragment_layout)],
-            immediate_size: 0,
-        });
-        let fragment_pipeline = device.create_render_pipeline(&RawRenderPipelineDescriptor {
-            label: Some("bevy_reach depth views: draw and compare"),
-            layout: Some(&fragment_pipeline_layout),
-            vertex: RawVertexState {
-                module: &fragment_module,
-                entry_point: Some("draw"),
-                compilation_options: PipelineCompilationOptions::default(),
-                buffers: &[RawVertexBufferLayout {
-                    array_stride: 16,
-                    step_mode: VertexStepMode::Vertex,
-                    attributes: &attributes,
-                }],
+        let wgpu = device.wgpu_device();
+        let module = |label: &str, source: String| {
+            wgpu.create_shader_module(ShaderModuleDescriptor {
+                label: Some(label),
+                source: ShaderSource::Wgsl(source.into()),
+            })
+        };
+        let pipeline_layout = |label: &str, layout: &BindGroupLayout| {
+            device.create_pipeline_layout(&PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(layout)],
+                immediate_size: 0,
+            })
+        };
+        let draw_module = module("bevy_reach draw_views.wgsl", DRAW_SHADER.into());
+        let compare_module = module("bevy_reach compare_views.wgsl", COMPARE_SHADER.into());
+        let fragment_module = module(
+            "bevy_reach draw_compare_views.wgsl",
+            FRAGMENT_SHADER.into(),
+        );
+        let draw_pipeline_layout = pipeline_layout("bevy_reach depth views: draw", &draw_layout);
+        let compare_pipeline_layout =
+            pipeline_layout("bevy_reach depth views: compare", &compare_layout);
+        let fragment_pipeline_layout = pipeline_layout(
+            "bevy_reach depth views: draw and compare",
+            &fragment_layout,
+        );
+        // The depth map the compute pass reads: the nearest obstacle per pixel.
+        let draw_pipeline = depth_view_pipeline(
+            device,
+            DepthViewPipeline {
+                label: "bevy_reach depth views: draw",
+                layout: &draw_pipeline_layout,
+                module: &draw_module,
+                vertex_entry: "draw",
+                depth_test: Some(CompareFunction::Less),
+                fragment_entry: None,
             },
-            primitive: PrimitiveState::default(),
-            // Every fragment is compared; the attachment only sizes the framebuffer.
-            depth_stencil: Some(DepthStencilState {
-                format: TextureFormat::Depth32Float,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: MultisampleState::default(),
-            fragment: Some(RawFragmentState {
+        );
+        // Every fragment is compared; the attachment only sizes the framebuffer.
+        let fragment_pipeline = depth_view_pipeline(
+            device,
+            DepthViewPipeline {
+                label: "bevy_reach depth views: draw and compare",
+                layout: &fragment_pipeline_layout,
                 module: &fragment_module,
-                entry_point: Some("compare"),
-                compilation_options: PipelineCompilationOptions::default(),
-                targets: &[],
-            }),
-            multiview_mask: None,
+                vertex_entry: "draw",
+                depth_test: None,
+                fragment_entry: Some("compare"),
+            },
+        );
+        let compare_pipeline = device.create_compute_pipeline(&RawComputePipelineDescriptor {
+            label: Some("bevy_reach depth views: compare"),
+            layout: Some(&compare_pipeline_layout),
+            module: &compare_module,
+            entry_point: Some("compare"),
+            compilation_options: PipelineCompilationOptions::default(),
             cache: None,
         });
         // With early depth tests forced, a fragment hidden behind an obstacle fragment already
         // drawn at its pixel is never shaded (the nearest one always is, and "the nearest
         // obstacle is nearer than the link's interior" is the whole test), cutting overdraw.
-        let early_depth = device
-            .features()
-            .contains(WgpuFeatures::SHADER_EARLY_DEPTH_TEST);
-        let instanced_pipeline = device
-            .features()
-            .contains(WgpuFeatures::CLIP_DISTANCES)
-            .then(|| {
-                let mut fragment_source = FRAGMENT_SHADER.to_string();
-                if early_depth {
-                    fragment_source = fragment_source.replace(
-                        "@fragment\nfn compare",
-                        "@fragment @early_depth_test(force)\nfn compare",
-                    );
-                }
-                let source =
-                    format!("enable clip_distances;\n{fragment_source}\n{INSTANCED_SHADER}");
-                let module = wgpu.create_shader_module(ShaderModuleDescriptor {
-                    label: Some("bevy_reach draw_instanced.wgsl"),
-                    source: ShaderSource::Wgsl(source.into()),
-                });
-                device.create_render_pipeline(&RawRenderPipelineDescriptor {
-                    label: Some("bevy_reach depth views: one instanced draw"),
-                    layout: Some(&fragment_pipeline_layout),
-                    vertex: RawVertexState {
-                        module: &module,
-                        entry_point: Some("draw_instanced"),
-                        compilation_options: PipelineCompilationOptions::default(),
-                        buffers: &[RawVertexBufferLayout {
-                            array_stride: 16,
-                            step_mode: VertexStepMode::Vertex,
-                            attributes: &attributes,
-                        }],
-                    },
-                    primitive: PrimitiveState::default(),
-                    depth_stencil: Some(DepthStencilState {
-                        format: TextureFormat::Depth32Float,
-                        depth_write_enabled: Some(early_depth),
-                        depth_compare: Some(if early_depth {
-                            CompareFunction::Less
-                        } else {
-                            CompareFunction::Always
-                        }),
-                        stencil: Default::default(),
-                        bias: Default::default(),
-                    }),
-                    multisample: MultisampleState::default(),
-                    fragment: Some(RawFragmentState {
-                        module: &module,
-                        entry_point: Some("compare"),
-                        compilation_options: PipelineCompilationOptions::default(),
-                        targets: &[],
-                    }),
-                    multiview_mask: None,
-                    cache: None,
-                })
-            });
+        let features = device.features();
+        let early_depth = features.contains(WgpuFeatures::SHADER_EARLY_DEPTH_TEST);
+        let instanced_pipeline = features.contains(WgpuFeatures::CLIP_DISTANCES).then(|| {
+            let mut fragment_source = FRAGMENT_SHADER.to_string();
+            if early_depth {
+                fragment_source = fragment_source.replace(
+                    "@fragment\nfn compare",
+                    "@fragment @early_depth_test(force)\nfn compare",
+                );
+            }
+            let instanced_module = module(
+                "bevy_reach draw_instanced.wgsl",
+                format!("enable clip_distances;\n{fragment_source}\n{INSTANCED_SHADER}"),
+            );
+            depth_view_pipeline(
+                device,
+                DepthViewPipeline {
+                    label: "bevy_reach depth views: one instanced draw",
+                    layout: &fragment_pipeline_layout,
+                    module: &instanced_module,
+                    vertex_entry: "draw_instanced",
+                    depth_test: early_depth.then_some(CompareFunction::Less),
+                    fragment_entry: Some("compare"),
+                },
+            )
+        });
+        let multi_draw = downlevel.contains(DownlevelFlags::INDIRECT_EXECUTION)
+            && features.contains(WgpuFeatures::INDIRECT_FIRST_INSTANCE);
         Some(Self {
             draw_layout,
             compare_layout,
@@ -402,6 +398,7 @@ impl DepthViewRenderer {
             fragment_layout,
             fragment_pipeline,
             instanced_pipeline,
+            multi_draw,
             stage,
             max_dimension: limits.max_texture_dimension_2d,
             atlases: HashMap::new(),
@@ -469,18 +466,34 @@ pub(crate) fn extract_depth_requests(
             .or_insert_with(|| BackendGpu {
                 channel: Arc::downgrade(&channel),
                 settings: channel.settings,
+                filter: KindFilter::All,
+                scene: CollisionScene::new(),
                 geometry: None,
                 link_maps: LinkMaps::default(),
                 pending: Vec::new(),
                 in_flight: Vec::new(),
             });
         let mut queue = channel.lock();
-        if let Some(mirror) = queue.geometry.take() {
-            backend.geometry = upload_geometry(&device, &mirror);
+        if let Some((scene, change)) = queue.scene.take() {
+            match (change, &backend.geometry) {
+                (SceneChange::Poses, Some(geometry)) => {
+                    let transforms = SceneMirror::transforms_of(&scene);
+                    // Poses alone come only for the same obstacles (checked for safety).
+                    if geometry.first_vertex.len() == transforms.len() {
+                        render_queue.write_buffer(
+                            &geometry.transforms,
+                            0,
+                            &transforms_bytes(&transforms),
+                        );
+                    } else {
+                        backend.geometry = upload_geometry(&device, &SceneMirror::from_scene(&scene));
+                    }
+                }
+                _ => backend.geometry = upload_geometry(&device, &SceneMirror::from_scene(&scene)),
+            }
+            backend.scene = scene;
         }
-        if let Some(transforms) = queue.transforms.take() {
-            update_transforms(&render_queue, backend, &transforms);
-        }
+        backend.filter = queue.filter;
         backend.pending.append(&mut queue.requests);
     }
 }
@@ -503,7 +516,7 @@ fn transforms_bytes(transforms: &[Mat4]) -> Vec<u8> {
 }
 
 fn upload_geometry(device: &RenderDevice, mirror: &SceneMirror) -> Option<Geometry> {
-    if mirror.indices.is_empty() {
+    if mirror.positions.is_empty() {
         return None;
     }
     let mut vertices = Vec::with_capacity(16 * mirror.positions.len());
@@ -513,46 +526,184 @@ fn upload_geometry(device: &RenderDevice, mirror: &SceneMirror) -> Option<Geomet
         }
         vertices.extend_from_slice(&slot.to_le_bytes());
     }
-    let indices: Vec<u8> = mirror
-        .indices
-        .iter()
-        .flat_map(|i| i.to_le_bytes())
-        .collect();
     Some(Geometry {
         vertices: device.create_buffer_with_data(&BufferInitDescriptor {
             label: Some("bevy_reach obstacle vertices"),
             contents: &vertices,
             usage: BufferUsages::VERTEX,
         }),
-        indices: device.create_buffer_with_data(&BufferInitDescriptor {
-            label: Some("bevy_reach obstacle indices"),
-            contents: &indices,
-            usage: BufferUsages::INDEX,
-        }),
-        index_count: mirror.indices.len() as u32,
         transforms: device.create_buffer_with_data(&BufferInitDescriptor {
             label: Some("bevy_reach obstacle transforms"),
             contents: &transforms_bytes(&mirror.transforms),
             usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
         }),
-        slot_count: mirror.transforms.len(),
+        first_vertex: mirror.first_vertex.clone(),
     })
 }
 
-/// A move: rewrites the transforms in place (the geometry stays).
-fn update_transforms(queue: &RenderQueue, backend: &mut BackendGpu, transforms: &[Mat4]) {
-    let Some(geometry) = backend.geometry.as_mut() else {
-        return;
-    };
-    // The main world sends poses alone only when the obstacles are the same ones.
-    if geometry.slot_count == transforms.len() {
-        queue.write_buffer(&geometry.transforms, 0, &transforms_bytes(transforms));
+fn add_stats(to: &mut CheckStats, s: &CheckStats) {
+    to.checks += s.checks;
+    to.links += s.links;
+    to.triangles_culled += s.triangles_culled;
+    to.triangles_drawn += s.triangles_drawn;
+    to.pixels_compared += s.pixels_compared;
+    to.exact_pair_tests += s.exact_pair_tests;
+}
+
+/// A free verdict with the CPU backend's clearance (the smallest link lower bound).
+fn free_verdict(link_clearance: [f32; 3]) -> CollisionVerdict {
+    CollisionVerdict {
+        colliding: false,
+        link: None,
+        clearance: Some(link_clearance[0].min(link_clearance[1]).min(link_clearance[2])),
+        link_clearance: Some(link_clearance),
     }
 }
 
-/// Renders every pending posture of every backend: per backend one atlas pass (one instanced
-/// draw, or one draw per view), the comparison (in that pass's fragment shader, or one compute
-/// dispatch after it) and one verdict copy, all in one command buffer.
+/// Reports checks nobody could look at (device lost) as colliding, so that a planner never
+/// accepts such a posture.
+fn fail_checks(channel: &Weak<Channel>, checks: &[CheckId]) {
+    let Some(channel) = channel.upgrade() else {
+        return;
+    };
+    let mut queue = channel.lock();
+    queue.stats.checks += checks.len() as u64;
+    for id in checks {
+        queue.verdicts.push((
+            *id,
+            CollisionVerdict {
+                colliding: true,
+                link: None,
+                clearance: None,
+                link_clearance: None,
+            },
+        ));
+    }
+}
+
+/// One backend's postures of this frame, culled and laid out: the view records, the draws
+/// and the atlas grid.
+struct Frame {
+    checks: Vec<CheckId>,
+    link_clearance: Vec<[f32; 3]>,
+    views: Vec<(u32, u8)>,
+    view_bytes: Vec<u8>,
+    /// `(view, first vertex, vertex count)` per draw, views ascending.
+    draws: Vec<[u32; 3]>,
+    cols: u32,
+    rows: u32,
+    stats: CheckStats,
+}
+
+/// Takes `backend`'s pending postures while their drawn views fit `max_views` tiles, culls
+/// them, answers those with nothing to draw at once, and lays out the rest.
+fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: usize) -> Frame {
+    backend.link_maps.trim();
+    let settings = backend.settings;
+    let first_vertex = backend
+        .geometry
+        .as_ref()
+        .map_or(&[][..], |g| &g.first_vertex[..]);
+    let mut frame = Frame {
+        checks: Vec::new(),
+        link_clearance: Vec::new(),
+        views: Vec::new(),
+        view_bytes: Vec::new(),
+        draws: Vec::new(),
+        cols: 1,
+        rows: 1,
+        stats: CheckStats::default(),
+    };
+    let mut culled = Vec::new();
+    let mut free = Vec::new();
+    let mut free_stats = CheckStats::default();
+    let mut views = 0;
+    let mut take = 0;
+    for (id, capsules) in &backend.pending {
+        let c = CulledPosture::new(
+            &backend.scene,
+            first_vertex,
+            backend.filter,
+            capsules,
+            &settings,
+        );
+        if views + c.views.len() > max_views && take > 0 {
+            break;
+        }
+        take += 1;
+        let stats = CheckStats {
+            checks: 1,
+            links: c.views_checked,
+            triangles_culled: c.triangles_culled,
+            triangles_drawn: c.triangles_drawn,
+            ..CheckStats::default()
+        };
+        if c.views.is_empty() {
+            // Every link cleared by its bound or by culling: free without rendering.
+            free.push((*id, free_verdict(c.link_clearance)));
+            add_stats(&mut free_stats, &stats);
+        } else {
+            views += c.views.len();
+            add_stats(&mut frame.stats, &stats);
+            culled.push((*id, capsules.radius, c));
+        }
+    }
+    backend.pending.drain(..take);
+    if !free.is_empty()
+        && let Some(channel) = backend.channel.upgrade()
+    {
+        let mut queue = channel.lock();
+        queue.verdicts.append(&mut free);
+        add_stats(&mut queue.stats, &free_stats);
+    }
+    let cols = (views as f64).sqrt().ceil().max(1.0) as u32;
+    let cols = cols.next_power_of_two().min(tile_limit);
+    let rows = (views as u32).div_ceil(cols).max(1).next_power_of_two();
+    frame.cols = cols;
+    frame.rows = rows;
+    frame.view_bytes.reserve(views * VIEW_BYTES);
+    let (w, h) = ((cols * res) as f32, (rows * res) as f32);
+    let n = res as f32;
+    let prism_scale = 1.0 / (settings.fov * 0.5).tan();
+    for (k, (id, radius, posture)) in culled.into_iter().enumerate() {
+        frame.checks.push(id);
+        frame.link_clearance.push(posture.link_clearance);
+        for cv in &posture.views {
+            let v = frame.views.len() as u32;
+            frame.views.push((k as u32, cv.view.link));
+            let cam = &cv.view.camera;
+            let offset = backend.link_maps.offset(cv.view.length, radius, &settings);
+            let (tx, ty) = ((v % cols) * res, (v / cols) * res);
+            mat4_bytes(&mut frame.view_bytes, &cam.clip_from_world());
+            for u in [tx, ty, offset, 0] {
+                frame.view_bytes.extend_from_slice(&u.to_le_bytes());
+            }
+            let atlas = [
+                n / w,
+                n / h,
+                (n + 2.0 * tx as f32) / w - 1.0,
+                1.0 - (n + 2.0 * ty as f32) / h,
+            ];
+            for f in [cam.near, cam.far, n, radius * prism_scale]
+                .into_iter()
+                .chain(atlas)
+            {
+                frame.view_bytes.extend_from_slice(&f.to_le_bytes());
+            }
+            frame.draws.extend(
+                posture.draws[cv.draws.clone()]
+                    .iter()
+                    .map(|[first, count]| [v, *first, *count]),
+            );
+        }
+    }
+    frame
+}
+
+/// Renders every pending posture of every backend: per backend the culling, one atlas pass
+/// (one indirect multi-draw of every view's kept clusters, or a draw per cluster), the
+/// comparison (in that pass's fragment shader, or one compute dispatch after it) and one
+/// verdict copy, all in one command buffer.
 pub(crate) fn render_depth_views(
     mut renderer: ResMut<DepthViewRenderer>,
     device: Res<RenderDevice>,
@@ -573,96 +724,45 @@ pub(crate) fn render_depth_views(
     });
     let mut batches = Vec::new();
     for id in ids {
-        let res;
-        let tile_limit;
-        {
-            let backend = &renderer.backends[&id];
-            res = backend.settings.resolution.max(1);
-            tile_limit = (renderer.max_dimension / res).max(1) as usize;
-        }
-        let max_views = (tile_limit * tile_limit).min(MAX_VIEWS_PER_FRAME);
-        let (postures, view_links, views_bytes, cols, rows, maps, triangles) = {
-            let backend = renderer.backends.get_mut(&id).expect("listed above");
-            backend.link_maps.trim();
-            let settings = backend.settings;
-            // Take postures until their views fill the frame's budget.
-            let mut cameras = Vec::new();
-            let mut take = 0;
-            for (_, capsules) in &backend.pending {
-                let views = posture_views(capsules, &settings);
-                if cameras.len() + views.len() > max_views {
-                    break;
-                }
-                cameras.extend(views.into_iter().map(|v| (take as u32, v)));
-                take += 1;
-            }
-            let postures: Vec<(CheckId, ArmCapsules)> = backend.pending.drain(..take).collect();
-            let views = cameras.len();
-            let cols = (views as f64).sqrt().ceil().max(1.0) as u32;
-            let cols = cols.next_power_of_two().min(tile_limit as u32);
-            let rows = (views as u32).div_ceil(cols).max(1).next_power_of_two();
-            let mut bytes = Vec::with_capacity(views * VIEW_BYTES);
-            for (v, (k, view)) in cameras.iter().enumerate() {
-                let v = v as u32;
-                let cam = &view.camera;
-                let radius = postures[*k as usize].1.radius;
-                let offset = backend.link_maps.offset(view.length, radius, &settings);
-                mat4_bytes(&mut bytes, &cam.clip_from_world());
-                for u in [(v % cols) * res, (v / cols) * res, offset, 0] {
-                    bytes.extend_from_slice(&u.to_le_bytes());
-                }
-                let (tx, ty) = ((v % cols) * res, (v / cols) * res);
-                let (w, h) = ((cols * res) as f32, (rows * res) as f32);
-                let n = res as f32;
-                let atlas = [
-                    n / w,
-                    n / h,
-                    (n + 2.0 * tx as f32) / w - 1.0,
-                    1.0 - (n + 2.0 * ty as f32) / h,
-                ];
-                let prism = radius / (settings.fov * 0.5).tan();
-                for f in [cam.near, cam.far, n, prism].into_iter().chain(atlas) {
-                    bytes.extend_from_slice(&f.to_le_bytes());
-                }
-            }
-            if backend.link_maps.buffer.is_none() && !backend.link_maps.data.is_empty() {
-                let data: Vec<u8> = backend
-                    .link_maps
-                    .data
-                    .iter()
-                    .flat_map(|f| f.to_le_bytes())
-                    .collect();
-                backend.link_maps.buffer =
-                    Some(device.create_buffer_with_data(&BufferInitDescriptor {
-                        label: Some("bevy_reach link depth maps"),
-                        contents: &data,
-                        usage: BufferUsages::STORAGE,
-                    }));
-            }
-            let maps = backend.link_maps.buffer.clone();
-            let triangles = backend
-                .geometry
-                .as_ref()
-                .map_or(0, |g| g.index_count as u64 / 3);
-            let view_links: Vec<(u32, u8)> = cameras.iter().map(|(k, v)| (*k, v.link)).collect();
-            (postures, view_links, bytes, cols, rows, maps, triangles)
-        };
-        let views = view_links.len() as u32;
-        let Some(maps) = maps.filter(|_| views > 0) else {
-            // Nothing to look at (degenerate capsules): free, as the CPU backend says.
-            if let Some(channel) = renderer.backends[&id].channel.upgrade() {
-                let mut queue = channel.lock();
-                queue.stats.checks += postures.len() as u64;
-                for (c, _) in postures {
-                    queue.verdicts.push((c, CollisionVerdict::FREE));
-                }
-            }
+        let Some(backend) = renderer.backends.get_mut(&id) else {
             continue;
         };
+        let res = backend.settings.resolution.max(1);
+        let tile_limit = (renderer.max_dimension / res).max(1);
+        let max_views = ((tile_limit * tile_limit) as usize).min(MAX_VIEWS_PER_FRAME);
+        let frame = plan_frame(backend, res, tile_limit, max_views);
+        let views = frame.views.len() as u32;
+        if views == 0 {
+            continue;
+        }
+        if backend.link_maps.buffer.is_none() {
+            let data: Vec<u8> = backend
+                .link_maps
+                .data
+                .iter()
+                .flat_map(|f| f.to_le_bytes())
+                .collect();
+            backend.link_maps.buffer = Some(device.create_buffer_with_data(&BufferInitDescriptor {
+                label: Some("bevy_reach link depth maps"),
+                contents: &data,
+                usage: BufferUsages::STORAGE,
+            }));
+        }
+        let (Some(maps), Some(geometry)) = (&backend.link_maps.buffer, &backend.geometry) else {
+            // Views to draw imply geometry and maps; answer rather than lose the checks.
+            fail_checks(&backend.channel, &frame.checks);
+            continue;
+        };
+        let (maps, vertices, transforms) = (
+            maps.clone(),
+            geometry.vertices.clone(),
+            geometry.transforms.clone(),
+        );
+        let (cols, rows) = (frame.cols, frame.rows);
         let atlas = renderer.atlas(&device, cols, rows, res);
         let view_buffer = device.create_buffer_with_data(&BufferInitDescriptor {
             label: Some("bevy_reach link views"),
-            contents: &views_bytes,
+            contents: &frame.view_bytes,
             usage: BufferUsages::STORAGE,
         });
         let hits_size = 4 * views as u64;
@@ -672,23 +772,39 @@ pub(crate) fn render_depth_views(
             usage: BufferUsages::STORAGE | BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
+        let fragment = renderer.stage == CompareStage::Fragment;
+        // The fragment stage counts the fragments it compares with an occlusion query (with
+        // early depth tests, the ones not hidden behind a nearer obstacle fragment).
+        let samples_at = fragment.then_some(hits_size.next_multiple_of(8));
         let staging = device.create_buffer(&BufferDescriptor {
             label: Some("bevy_reach view hits readback"),
-            size: hits_size,
+            size: samples_at.map_or(hits_size, |at| at + 8),
             usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut params = Vec::with_capacity(16);
-        for u in [res, views, 0, 0] {
-            params.extend_from_slice(&u.to_le_bytes());
-        }
-        let params = device.create_buffer_with_data(&BufferInitDescriptor {
-            label: Some("bevy_reach compare params"),
-            contents: &params,
-            usage: BufferUsages::UNIFORM,
+        let query = fragment.then(|| {
+            device
+                .wgpu_device()
+                .create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("bevy_reach fragments compared"),
+                    ty: wgpu::QueryType::Occlusion,
+                    count: 1,
+                })
         });
-        let backend = &renderer.backends[&id];
-        let fragment = renderer.stage == CompareStage::Fragment;
+        let multi = renderer.multi_draw && fragment && renderer.instanced_pipeline.is_some();
+        let indirect = multi.then(|| {
+            let mut args = Vec::with_capacity(16 * frame.draws.len());
+            for [v, first, count] in &frame.draws {
+                for u in [*count, 1, *first, *v] {
+                    args.extend_from_slice(&u.to_le_bytes());
+                }
+            }
+            device.create_buffer_with_data(&BufferInitDescriptor {
+                label: Some("bevy_reach depth view draws"),
+                contents: &args,
+                usage: BufferUsages::INDIRECT,
+            })
+        });
         {
             let mut pass = encoder.begin_render_pass(&RenderPassDescriptor {
                 label: Some("bevy_reach depth atlas"),
@@ -706,77 +822,88 @@ pub(crate) fn render_depth_views(
                     stencil_ops: None,
                 }),
                 timestamp_writes: None,
-                occlusion_query_set: None,
+                occlusion_query_set: query.as_ref(),
                 multiview_mask: None,
             });
-            if let Some(geometry) = &backend.geometry {
-                let bind_group = if fragment {
-                    device.create_bind_group(
-                        "bevy_reach depth views: draw and compare",
-                        &renderer.fragment_layout,
-                        &[
-                            BindGroupEntry {
-                                binding: 0,
-                                resource: whole(&view_buffer),
-                            },
-                            BindGroupEntry {
-                                binding: 1,
-                                resource: whole(&geometry.transforms),
-                            },
-                            BindGroupEntry {
-                                binding: 2,
-                                resource: whole(&maps),
-                            },
-                            BindGroupEntry {
-                                binding: 3,
-                                resource: whole(&hits),
-                            },
-                        ],
-                    )
-                } else {
-                    device.create_bind_group(
-                        "bevy_reach depth views: draw",
-                        &renderer.draw_layout,
-                        &[
-                            BindGroupEntry {
-                                binding: 0,
-                                resource: whole(&view_buffer),
-                            },
-                            BindGroupEntry {
-                                binding: 1,
-                                resource: whole(&geometry.transforms),
-                            },
-                        ],
-                    )
-                };
-                pass.set_pipeline(if fragment {
-                    &renderer.fragment_pipeline
-                } else {
-                    &renderer.draw_pipeline
-                });
-                pass.set_bind_group(0, &*bind_group, &[]);
-                pass.set_vertex_buffer(0, *geometry.vertices.slice(..));
-                pass.set_index_buffer(
-                    *geometry.indices.slice(..),
-                    bevy::render::render_resource::IndexFormat::Uint32,
-                );
-                match (&renderer.instanced_pipeline, fragment) {
-                    (Some(instanced), true) => {
-                        pass.set_pipeline(instanced);
-                        pass.draw_indexed(0..geometry.index_count, 0, 0..views);
+            let bind_group = if fragment {
+                device.create_bind_group(
+                    "bevy_reach depth views: draw and compare",
+                    &renderer.fragment_layout,
+                    &[
+                        BindGroupEntry {
+                            binding: 0,
+                            resource: whole(&view_buffer),
+                        },
+                        BindGroupEntry {
+                            binding: 1,
+                            resource: whole(&transforms),
+                        },
+                        BindGroupEntry {
+                            binding: 2,
+                            resource: whole(&maps),
+                        },
+                        BindGroupEntry {
+                            binding: 3,
+                            resource: whole(&hits),
+                        },
+                    ],
+                )
+            } else {
+                device.create_bind_group(
+                    "bevy_reach depth views: draw",
+                    &renderer.draw_layout,
+                    &[
+                        BindGroupEntry {
+                            binding: 0,
+                            resource: whole(&view_buffer),
+                        },
+                        BindGroupEntry {
+                            binding: 1,
+                            resource: whole(&transforms),
+                        },
+                    ],
+                )
+            };
+            let instanced = renderer.instanced_pipeline.as_ref().filter(|_| fragment);
+            pass.set_pipeline(match instanced {
+                Some(p) => p,
+                None if fragment => &renderer.fragment_pipeline,
+                None => &renderer.draw_pipeline,
+            });
+            pass.set_bind_group(0, &*bind_group, &[]);
+            pass.set_vertex_buffer(0, *vertices.slice(..));
+            if query.is_some() {
+                pass.begin_occlusion_query(0);
+            }
+            if let Some(indirect) = &indirect {
+                pass.multi_draw_indirect(indirect, 0, frame.draws.len() as u32);
+            } else {
+                let mut tile = u32::MAX;
+                for [v, first, count] in &frame.draws {
+                    if instanced.is_none() && *v != tile {
+                        // Without clip distances, viewport and scissor confine each view.
+                        tile = *v;
+                        let (x, y) = ((v % cols) * res, (v / cols) * res);
+                        pass.set_viewport(x as f32, y as f32, res as f32, res as f32, 0.0, 1.0);
+                        pass.set_scissor_rect(x, y, res, res);
                     }
-                    _ => {
-                        for v in 0..views {
-                            let (x, y) = ((v % cols) * res, (v / cols) * res);
-                            pass.set_viewport(x as f32, y as f32, res as f32, res as f32, 0.0, 1.0);
-                            pass.set_scissor_rect(x, y, res, res);
-                            pass.draw_indexed(0..geometry.index_count, 0, v..v + 1);
-                        }
-                    }
+                    pass.draw(*first..first + count, *v..v + 1);
                 }
+            }
+            if query.is_some() {
+                pass.end_occlusion_query();
             }
         }
         if !fragment {
+            let mut params = Vec::with_capacity(16);
+            for u in [res, views, 0, 0] {
+                params.extend_from_slice(&u.to_le_bytes());
+            }
+            let params = device.create_buffer_with_data(&BufferInitDescriptor {
+                label: Some("bevy_reach compare params"),
+                contents: &params,
+                usage: BufferUsages::UNIFORM,
+            });
             let bind_group = device.create_bind_group(
                 "bevy_reach depth views: compare",
                 &renderer.compare_layout,
@@ -812,21 +939,31 @@ pub(crate) fn render_depth_views(
             pass.dispatch_workgroups(views, 1, 1);
         }
         encoder.copy_buffer_to_buffer(&hits, 0, &staging, 0, hits_size);
-        // The compute pass reads every pixel; the fragment stage's work is not counted.
-        let pixels = if fragment {
-            0
-        } else {
-            (res * res) as u64 * views as u64
-        };
+        if let (Some(query), Some(at)) = (&query, samples_at) {
+            let resolve = device.create_buffer(&BufferDescriptor {
+                label: Some("bevy_reach fragments compared"),
+                size: 8,
+                usage: BufferUsages::QUERY_RESOLVE | BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            encoder.resolve_query_set(query, 0..1, &resolve, 0);
+            encoder.copy_buffer_to_buffer(&resolve, 0, &staging, at, 8);
+        }
+        let mut stats = frame.stats;
+        if !fragment {
+            // The compute pass reads every pixel of every drawn view.
+            stats.pixels_compared = (res * res) as u64 * views as u64;
+        }
         batches.push((
             id,
             Batch {
-                checks: postures.into_iter().map(|(c, _)| c).collect(),
-                views: view_links,
+                checks: frame.checks,
+                link_clearance: frame.link_clearance,
+                views: frame.views,
                 staging,
+                samples_at: samples_at.map(|at| at as usize),
                 state: Arc::new(AtomicU8::new(0)),
-                triangles: triangles * views as u64,
-                pixels,
+                stats,
             },
         ));
     }
@@ -865,11 +1002,19 @@ pub(crate) fn read_back_depth_verdicts(
             let batch = backend.in_flight.remove(i);
             let mut queue = channel.lock();
             if state == 1 {
-                let counts: Vec<u32> = {
+                let (counts, samples) = {
                     let data = batch.staging.slice(..).get_mapped_range();
-                    data.chunks_exact(4)
-                        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                        .collect()
+                    let word = |at: usize| u32::from_le_bytes([
+                        data[at],
+                        data[at + 1],
+                        data[at + 2],
+                        data[at + 3],
+                    ]);
+                    let counts: Vec<u32> = (0..batch.views.len()).map(|v| word(4 * v)).collect();
+                    let samples = batch
+                        .samples_at
+                        .map(|at| word(at) as u64 | (word(at + 4) as u64) << 32);
+                    (counts, samples)
                 };
                 batch.staging.unmap();
                 // The first colliding link of each posture, in link order.
@@ -880,37 +1025,27 @@ pub(crate) fn read_back_depth_verdicts(
                         *slot = Some(*l);
                     }
                 }
-                for (id, link) in batch.checks.iter().zip(first) {
-                    let link = link.map(|l| ArmLink::ALL[l as usize]);
-                    queue.verdicts.push((
-                        *id,
-                        CollisionVerdict {
-                            colliding: link.is_some(),
-                            link,
-                            clearance: None,
-                            link_clearance: None,
-                        },
-                    ));
-                }
-                queue.stats.checks += batch.checks.len() as u64;
-                queue.stats.links += batch.views.len() as u64;
-                queue.stats.triangles_drawn += batch.triangles;
-                queue.stats.pixels_compared += batch.pixels;
-            } else {
-                // The readback failed (device lost): report the checks as colliding so a
-                // planner never accepts a posture nobody looked at.
-                warn!("bevy_reach: GPU depth readback failed; reporting checks as colliding");
-                for id in &batch.checks {
-                    queue.verdicts.push((
-                        *id,
-                        CollisionVerdict {
+                for ((id, link), clearance) in
+                    batch.checks.iter().zip(first).zip(&batch.link_clearance)
+                {
+                    let verdict = match link {
+                        Some(l) => CollisionVerdict {
                             colliding: true,
-                            link: None,
+                            link: Some(ArmLink::ALL[l as usize]),
                             clearance: None,
                             link_clearance: None,
                         },
-                    ));
+                        None => free_verdict(*clearance),
+                    };
+                    queue.verdicts.push((*id, verdict));
                 }
+                let mut stats = batch.stats;
+                stats.pixels_compared += samples.unwrap_or(0);
+                add_stats(&mut queue.stats, &stats);
+            } else {
+                drop(queue);
+                warn!("bevy_reach: GPU depth readback failed; reporting checks as colliding");
+                fail_checks(&backend.channel, &batch.checks);
             }
         }
     }

@@ -1,5 +1,5 @@
 //! A windowless rendering app for tests, benchmarks and servers: Bevy's default plugins with no
-//! window, no log plugin (several apps may live in one process), no pipelined rendering (so a
+//! window (and no winit event loop), no log plugin (several apps may live in one process), no pipelined rendering (so a
 //! frame's render runs inside its `update`, which keeps frame counts deterministic) and
 //! synchronous pipeline compilation (so the first frames already render).
 
@@ -12,8 +12,12 @@ use bevy::window::ExitCondition;
 
 /// Bevy's default plugins set up for headless rendering (see the module docs).
 pub fn headless_render_plugins() -> PluginGroupBuilder {
-    DefaultPlugins
-        .build()
+    let plugins = DefaultPlugins.build();
+    // With the crate's `window` feature bevy has winit, whose event loop must not start off the
+    // main thread (tests run on threads) and is not wanted without windows anyway.
+    #[cfg(feature = "window")]
+    let plugins = plugins.disable::<bevy::winit::WinitPlugin>();
+    plugins
         .disable::<LogPlugin>()
         .disable::<PipelinedRenderingPlugin>()
         .set(WindowPlugin {

@@ -13,7 +13,10 @@
 
 use bevy::math::{Mat4, Vec3, Vec4};
 
-use crate::collision::{ArmCapsules, CollisionScene, DepthSettings, LinkView};
+use crate::collision::exact::lower_bound;
+use crate::collision::{
+    Aabb, ArmCapsules, CollisionScene, DepthSettings, KindFilter, LinkView, TriangleBvh,
+};
 
 /// One link view as GPU matrices.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -98,67 +101,200 @@ pub fn posture_views(capsules: &ArmCapsules, settings: &DepthSettings) -> Vec<Po
 }
 
 /// The obstacle scene flattened for the GPU: every obstacle's render triangles (the ones the
-/// CPU depth backend draws, [`CollisionScene::render_mesh`]) in one vertex and index list, each
-/// vertex tagged with its obstacle's slot, plus one world transform per slot. A move only
-/// rewrites [`SceneMirror::transforms`]; the geometry is rebuilt only when the set of
-/// obstacles or their shapes change.
+/// CPU depth backend draws, [`CollisionScene::render_mesh`]) as unindexed triangle corners in
+/// the order of the obstacle's BVH, so that every BVH node is one contiguous vertex range and
+/// a view can draw just the nodes its culling keeps. Each vertex is tagged with its obstacle's
+/// slot (the scene's obstacle order), with one world transform per slot: a move only rewrites
+/// [`SceneMirror::transforms`]; the geometry is rebuilt only when the set of obstacles or
+/// their shapes change.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SceneMirror {
-    /// Local positions.
+    /// Local positions, three per triangle.
     pub positions: Vec<Vec3>,
     /// The obstacle slot of each vertex (index into `transforms`).
     pub slots: Vec<u32>,
-    /// Triangle list indices.
-    pub indices: Vec<u32>,
+    /// The first vertex of each slot's triangles.
+    pub first_vertex: Vec<u32>,
     /// World-from-local per obstacle slot.
     pub transforms: Vec<Mat4>,
 }
 
 impl SceneMirror {
-    /// Flattens `scene` (every obstacle kind, as the CPU backend's default filter).
+    /// Flattens every obstacle of `scene` (filters apply per view, when drawing).
     pub fn from_scene(scene: &CollisionScene) -> Self {
         let mut mirror = Self::default();
-        for (id, obstacle) in scene.iter() {
-            let Some(mesh) = scene.render_mesh(id) else {
-                continue;
-            };
-            mirror.push(
-                mesh.vertices(),
-                mesh.triangles(),
-                obstacle_transform(obstacle),
-            );
+        for e in scene.entries() {
+            let slot = mirror.transforms.len() as u32;
+            mirror.first_vertex.push(mirror.positions.len() as u32);
+            let corners = e.geometry.bvh.triangles().iter().flatten();
+            mirror.positions.extend(corners);
+            mirror
+                .slots
+                .resize(mirror.positions.len(), slot);
+            mirror.transforms.push(obstacle_transform(&e.obstacle));
         }
         mirror
     }
 
-    /// Adds one obstacle's local triangles with its world transform.
-    pub fn push(&mut self, vertices: &[Vec3], triangles: &[[u32; 3]], transform: Mat4) {
-        let slot = self.transforms.len() as u32;
-        let base = self.positions.len() as u32;
-        self.positions.extend_from_slice(vertices);
-        self.slots.extend(std::iter::repeat_n(slot, vertices.len()));
-        self.indices
-            .extend(triangles.iter().flatten().map(|i| i + base));
-        self.transforms.push(transform);
-    }
-
     /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
-        self.indices.len() / 3
+        self.positions.len() / 3
     }
 
     /// The world-from-local transforms of `scene`'s obstacles in mirror slot order.
     pub fn transforms_of(scene: &CollisionScene) -> Vec<Mat4> {
-        scene
-            .iter()
-            .filter(|(id, _)| scene.render_mesh(*id).is_some())
-            .map(|(_, o)| obstacle_transform(o))
-            .collect()
+        scene.iter().map(|(_, o)| obstacle_transform(o)).collect()
     }
 }
 
 fn obstacle_transform(o: &crate::collision::Obstacle) -> Mat4 {
     Mat4::from_rotation_translation(o.rotation, o.translation)
+}
+
+/// BVH nodes of at most this many triangles are drawn whole, not split further: finer culling
+/// saves vertex work but costs a draw per kept node.
+pub const CLUSTER_TRIANGLES: u32 = 64;
+
+/// One view that has something to draw, with its draws: `(first vertex, vertex count)` ranges
+/// of the [`SceneMirror`], in [`CulledPosture::draws`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CulledView {
+    /// The view.
+    pub view: PostureView,
+    /// Its ranges in [`CulledPosture::draws`].
+    pub draws: std::ops::Range<usize>,
+}
+
+/// What one posture's check needs drawn, after the CPU depth backend's culling: links whose
+/// bounding-volume lower bound proves them clear have no views at all; every other view keeps
+/// only the BVH clusters of the obstacles (those the filter admits and whose bounds may touch
+/// the link) that are not outside its culling planes ([`LinkView::culling_planes`]). A view
+/// left with nothing to draw is clear without rendering.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CulledPosture {
+    /// Views with at least one draw, in the CPU backend's order.
+    pub views: Vec<CulledView>,
+    /// `(first vertex, vertex count)` of every draw.
+    pub draws: Vec<[u32; 2]>,
+    /// Views the CPU backend would draw (links not culled by their bound), drawn or not.
+    pub views_checked: u64,
+    /// Triangles in the kept clusters, summed over views.
+    pub triangles_drawn: u64,
+    /// Triangles of the admitted obstacles culled, summed over checked views.
+    pub triangles_culled: u64,
+    /// Per link the CPU backend's clearance of a free verdict: its bounding-volume lower bound
+    /// when positive, else 0 (its views had to be looked at).
+    pub link_clearance: [f32; 3],
+}
+
+impl CulledPosture {
+    /// Culls `capsules`' views against `scene` (whose [`SceneMirror`] has `first_vertex`).
+    pub fn new(
+        scene: &CollisionScene,
+        first_vertex: &[u32],
+        filter: KindFilter,
+        capsules: &ArmCapsules,
+        settings: &DepthSettings,
+    ) -> Self {
+        let mut out = Self::default();
+        let r = capsules.radius;
+        let entries = scene.entries();
+        let mut touching = Vec::with_capacity(entries.len());
+        for (i, seg) in capsules.links.iter().enumerate() {
+            // The CPU backend's link culling, with the same bound: obstacles that may touch it.
+            let seg_box = Aabb::from_points([seg.start, seg.end]);
+            let mut bound = f32::INFINITY;
+            touching.clear();
+            for (slot, e) in entries.iter().enumerate() {
+                if !e.passes(filter) {
+                    continue;
+                }
+                let lb = lower_bound(e, *seg, &seg_box) - r;
+                bound = bound.min(lb);
+                if lb <= 0.0 {
+                    touching.push(slot);
+                }
+            }
+            out.link_clearance[i] = bound.max(0.0);
+            let length = (seg.end - seg.start).length();
+            if !(length > 1e-6 && r > 0.0) || touching.is_empty() {
+                continue;
+            }
+            for view in LinkView::for_link(*seg, r, settings).into_iter().flatten() {
+                out.views_checked += 1;
+                let planes = view.culling_planes(r);
+                let first = out.draws.len();
+                for &slot in &touching {
+                    let e = &entries[slot];
+                    let bvh = &e.geometry.bvh;
+                    if planes
+                        .iter()
+                        .any(|(n, d)| e.world_aabb.outside_plane(*n, *d))
+                    {
+                        out.triangles_culled += bvh.len() as u64;
+                        continue;
+                    }
+                    let t = e.obstacle.translation;
+                    let local = planes.map(|(n, d)| (e.rotation.transpose() * n, d + n.dot(t)));
+                    let Some(&base) = first_vertex.get(slot) else {
+                        continue;
+                    };
+                    let drawn = cluster_ranges(bvh, &local, base, first, &mut out.draws);
+                    out.triangles_drawn += drawn;
+                    out.triangles_culled += bvh.len() as u64 - drawn;
+                }
+                if out.draws.len() > first {
+                    out.views.push(CulledView {
+                        view: PostureView {
+                            link: i as u8,
+                            length,
+                            camera: LinkCamera::from_view(&view),
+                        },
+                        draws: first..out.draws.len(),
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Appends the vertex ranges of the BVH clusters not outside any of `planes` (local frame),
+/// merging neighbours (from `out[first..]`, the same view's); returns their triangle count.
+fn cluster_ranges(
+    bvh: &TriangleBvh,
+    planes: &[(Vec3, f32); 10],
+    base: u32,
+    first: usize,
+    out: &mut Vec<[u32; 2]>,
+) -> u64 {
+    if bvh.is_empty() {
+        return 0;
+    }
+    let mut drawn = 0;
+    let mut stack = [0u32; 64];
+    let mut top = 1;
+    while top > 0 {
+        top -= 1;
+        let node = &bvh.nodes[stack[top] as usize];
+        if planes.iter().any(|(n, d)| node.bounds.outside_plane(*n, *d)) {
+            continue;
+        }
+        if node.is_leaf() || node.count <= CLUSTER_TRIANGLES {
+            drawn += node.count as u64;
+            let (start, count) = (base + 3 * node.start, 3 * node.count);
+            match out[first..].last_mut() {
+                Some(last) if last[0] + last[1] == start => last[1] += count,
+                _ => out.push([start, count]),
+            }
+        } else {
+            // Left last, so it is visited first and ranges come out in ascending order.
+            stack[top] = node.left + 1;
+            stack[top + 1] = node.left;
+            top += 2;
+        }
+    }
+    drawn
 }
 
 #[cfg(test)]
