@@ -4,20 +4,25 @@
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::*;
 use bevy::render::RenderPlugin;
+use bevy::render::pipelined_rendering::PipelinedRenderingPlugin;
 use bevy::render::settings::{RenderCreation, WgpuSettings};
 use bevy_reach::collision::accuracy::{AccuracyReport, exact_samples};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CollisionBackend, CollisionScene, CollisionVerdict, DepthBackend,
-    DepthSettings, LinkSegment, Obstacle, ObstacleKind, ObstacleShape,
+    DepthSettings, KindFilter, LinkSegment, Obstacle, ObstacleKind, ObstacleShape,
 };
 use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
 use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
 fn gpu_app(compare: CompareStage) -> App {
+    gpu_app_with(compare, headless_render_plugins())
+}
+
+fn gpu_app_with(compare: CompareStage, plugins: bevy::app::PluginGroupBuilder) -> App {
     let mut app = App::new();
     app.add_plugins((
-        headless_render_plugins(),
+        plugins,
         GpuCollisionPlugin {
             compare,
             ..default()
@@ -61,34 +66,18 @@ fn scene_path(name: &str) -> String {
 
 #[test]
 fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_shared_scene() {
+    use CompareStage::{Compute, Fragment};
     let mut fragment_app = gpu_app(CompareStage::Fragment);
     let mut compute_app = gpu_app(CompareStage::Compute);
-    for (name, settings, stage, samples) in [
-        (
-            "cube",
-            DepthSettings::default(),
-            CompareStage::Fragment,
-            1000,
-        ),
-        (
-            "desk",
-            DepthSettings::default(),
-            CompareStage::Fragment,
-            1000,
-        ),
-        ("desk", DepthSettings::paper(), CompareStage::Fragment, 1000),
-        (
-            "desk",
-            DepthSettings::default(),
-            CompareStage::Compute,
-            1000,
-        ),
-        (
-            "desk30k",
-            DepthSettings::default(),
-            CompareStage::Fragment,
-            250,
-        ),
+    let all = KindFilter::All;
+    for (name, settings, stage, samples, filter) in [
+        ("cube", DepthSettings::default(), Fragment, 1000, all),
+        ("desk", DepthSettings::default(), Fragment, 1000, all),
+        ("desk", DepthSettings::paper(), Fragment, 1000, all),
+        ("desk", DepthSettings::default(), Compute, 1000, all),
+        // The desk's torso is a body obstacle: the filter leaves it out on both.
+        ("desk", DepthSettings::default(), Fragment, 1000, KindFilter::EnvironmentOnly),
+        ("desk30k", DepthSettings::default(), Fragment, 250, all),
     ] {
         let app = match stage {
             CompareStage::Fragment => &mut fragment_app,
@@ -106,9 +95,12 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         let truth = exact_samples(&arm, &scene, samples, 0x6B0_u64 + name.len() as u64);
         let postures: Vec<ArmCapsules> = truth.iter().map(|(c, _)| *c).collect();
 
-        let mut cpu = DepthBackend::new(scene.clone(), settings);
+        let mut cpu = DepthBackend::new(scene.clone(), settings).with_filter(filter);
         let cpu_verdicts: Vec<CollisionVerdict> = postures.iter().map(|c| cpu.check(c)).collect();
-        let mut backend = gpu.gpu_backend(scene.clone(), settings).expect("GPU");
+        let mut backend = gpu
+            .gpu_backend(scene.clone(), settings)
+            .expect("GPU")
+            .with_filter(filter);
         assert!(!backend.is_synchronous());
         let (gpu_verdicts, frames) = run_batch(app, &mut backend, &postures);
 
@@ -128,10 +120,10 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         }
         let stats = backend.stats();
         println!(
-            "{name} {settings:?} {stage:?}: agreement {agree}/{samples} (GPU only {only_gpu}, CPU only \
+            "{name} {settings:?} {stage:?} {filter:?}: agreement {agree}/{samples} (GPU only {only_gpu}, CPU only \
              {only_cpu}) in {frames} frames; colliding exact {} cpu {} gpu {}; false negatives \
-             cpu {} gpu {} (worst {:.4} / {:.4} m); false positives cpu {} gpu {}; views {} \
-             triangles drawn {}",
+             cpu {} gpu {} (worst {:.4} / {:.4} m); false positives cpu {} gpu {}; views cpu {} \
+             gpu {}, triangles drawn cpu {} gpu {}, pixels compared cpu {} gpu {}",
             cpu_report.exact_colliding,
             cpu_report.depth_colliding,
             gpu_report.depth_colliding,
@@ -141,8 +133,12 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
             gpu_report.worst_false_negative_depth,
             cpu_report.false_positives,
             gpu_report.false_positives,
+            cpu.stats().links,
             stats.links,
+            cpu.stats().triangles_drawn,
             stats.triangles_drawn,
+            cpu.stats().pixels_compared,
+            stats.pixels_compared,
         );
         assert!(
             agree * 1000 >= samples * 995,
@@ -153,6 +149,13 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
             "{name}: GPU misses more penetrations than the CPU depth backend"
         );
         assert_eq!(stats.checks, samples as u64);
+        // Fragments compared: counted by an occlusion query, or every pixel of every view
+        // with something to draw.
+        let pixels = (settings.resolution * settings.resolution) as u64;
+        assert!(stats.pixels_compared > 0, "{name}: {stats:?}");
+        if stage == Compute {
+            assert_eq!(stats.pixels_compared % pixels, 0);
+        }
         assert!(
             cpu_report.exact_colliding * 20 > samples as u64,
             "{name}: the sample must hit obstacles"
@@ -167,6 +170,86 @@ fn ball(at: Vec3) -> Obstacle {
         shape: ObstacleShape::Sphere { radius: 0.06 },
         translation: at,
         rotation: Quat::IDENTITY,
+    }
+}
+
+/// An arm along -z from the origin: upper arm to z = -0.3, forearm to -0.55, hand to -0.7.
+fn straight_arm() -> ArmCapsules {
+    let seg = |a: f32, b: f32| LinkSegment {
+        start: Vec3::new(0.0, 0.0, a),
+        end: Vec3::new(0.0, 0.0, b),
+    };
+    ArmCapsules {
+        links: [seg(0.0, -0.3), seg(-0.3, -0.55), seg(-0.55, -0.7)],
+        radius: 0.04,
+    }
+}
+
+#[test]
+fn a_kind_filter_leaves_body_obstacles_out_of_the_gpu_views_as_on_the_cpu() {
+    let mut app = gpu_app(CompareStage::default());
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    let mut scene = CollisionScene::new();
+    // A body obstacle on the upper arm, an environment one on the hand.
+    scene.insert(Obstacle {
+        kind: ObstacleKind::Body,
+        ..ball(Vec3::new(0.0, 0.03, -0.15))
+    });
+    let env = scene.insert(ball(Vec3::new(0.0, 0.07, -0.68)));
+    let arm = straight_arm();
+    let mut verdicts = Vec::new();
+    for filter in [KindFilter::All, KindFilter::EnvironmentOnly] {
+        let mut backend = gpu
+            .gpu_backend(scene.clone(), DepthSettings::default())
+            .expect("GPU")
+            .with_filter(filter);
+        assert_eq!(backend.filter(), filter);
+        let gpu_link = run_batch(&mut app, &mut backend, &[arm]).0[0].link;
+        let mut cpu = DepthBackend::new(scene.clone(), DepthSettings::default()).with_filter(filter);
+        assert_eq!(gpu_link, cpu.check(&arm).link, "{filter:?}");
+        // Without the environment ball only the body is left: free when filtered.
+        backend.scene_mut().remove(env);
+        let free = run_batch(&mut app, &mut backend, &[arm]).0[0];
+        verdicts.push((gpu_link, free.colliding));
+    }
+    use bevy_reach::collision::ArmLink::{Hand, UpperArm};
+    assert_eq!(verdicts, [(Some(UpperArm), true), (Some(Hand), false)]);
+}
+
+#[test]
+fn verdicts_arrive_with_pipelined_rendering_and_match_the_cpu() {
+    // Bevy's default with `multi_threaded`: the render app runs on its own thread, a frame
+    // behind the main world.
+    let mut app = gpu_app_with(
+        CompareStage::default(),
+        headless_render_plugins().enable::<PipelinedRenderingPlugin>(),
+    );
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    let file = SceneFile::load(scene_path("desk")).expect("shared scene");
+    let arm = file.arm_model(SceneFrame::File);
+    let scene = file.collision_scene(SceneFrame::File);
+    let truth = exact_samples(&arm, &scene, 300, 0x917E);
+    let postures: Vec<ArmCapsules> = truth.iter().map(|(c, _)| *c).collect();
+    let mut cpu = DepthBackend::new(scene.clone(), DepthSettings::default());
+    let mut backend = gpu
+        .gpu_backend(scene, DepthSettings::default())
+        .expect("GPU");
+    // Three rounds, the scene moving in between, so that requests, scene updates and
+    // verdicts cross the threads while the render thread is busy.
+    for round in 0..3 {
+        let (verdicts, frames) = run_batch(&mut app, &mut backend, &postures);
+        let agree = postures
+            .iter()
+            .zip(&verdicts)
+            .filter(|(c, v)| cpu.check(c).colliding == v.colliding)
+            .count();
+        println!("pipelined round {round}: {agree}/300 agree in {frames} frames");
+        assert!(agree * 1000 >= 300 * 995, "round {round}: {agree}/300");
+        assert!(verdicts.iter().any(|v| v.colliding));
+        let (id, o) = backend.scene().iter().nth(1).map(|(i, o)| (i, o.clone())).unwrap();
+        let to = o.translation + Vec3::new(0.0, 0.01, 0.02);
+        backend.scene_mut().set_pose(id, to, o.rotation);
+        cpu.scene_mut().set_pose(id, to, o.rotation);
     }
 }
 
