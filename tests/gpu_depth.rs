@@ -76,7 +76,13 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
         ("desk", DepthSettings::paper(), Fragment, 1000, all),
         ("desk", DepthSettings::default(), Compute, 1000, all),
         // The desk's torso is a body obstacle: the filter leaves it out on both.
-        ("desk", DepthSettings::default(), Fragment, 1000, KindFilter::EnvironmentOnly),
+        (
+            "desk",
+            DepthSettings::default(),
+            Fragment,
+            1000,
+            KindFilter::EnvironmentOnly,
+        ),
         ("desk30k", DepthSettings::default(), Fragment, 250, all),
     ] {
         let app = match stage {
@@ -205,7 +211,8 @@ fn a_kind_filter_leaves_body_obstacles_out_of_the_gpu_views_as_on_the_cpu() {
             .with_filter(filter);
         assert_eq!(backend.filter(), filter);
         let gpu_link = run_batch(&mut app, &mut backend, &[arm]).0[0].link;
-        let mut cpu = DepthBackend::new(scene.clone(), DepthSettings::default()).with_filter(filter);
+        let mut cpu =
+            DepthBackend::new(scene.clone(), DepthSettings::default()).with_filter(filter);
         assert_eq!(gpu_link, cpu.check(&arm).link, "{filter:?}");
         // Without the environment ball only the body is left: free when filtered.
         backend.scene_mut().remove(env);
@@ -246,7 +253,12 @@ fn verdicts_arrive_with_pipelined_rendering_and_match_the_cpu() {
         println!("pipelined round {round}: {agree}/300 agree in {frames} frames");
         assert!(agree * 1000 >= 300 * 995, "round {round}: {agree}/300");
         assert!(verdicts.iter().any(|v| v.colliding));
-        let (id, o) = backend.scene().iter().nth(1).map(|(i, o)| (i, o.clone())).unwrap();
+        let (id, o) = backend
+            .scene()
+            .iter()
+            .nth(1)
+            .map(|(i, o)| (i, o.clone()))
+            .unwrap();
         let to = o.translation + Vec3::new(0.0, 0.01, 0.02);
         backend.scene_mut().set_pose(id, to, o.rotation);
         cpu.scene_mut().set_pose(id, to, o.rotation);

@@ -1,14 +1,22 @@
 //! Link views per frame and time per batch of the GPU depth backend, against one Bevy camera
 //! per view, in one run on the same adapter (lavapipe where there is no GPU).
 //!
-//! `cargo run --release --bin gpu-views-bench [-- --frames 40] [--scene desk|desk30k|empty]`
+//! `cargo run --release --no-default-features --bin gpu-views-bench [-- --frames 30]
+//! [--rounds 8] [--scene desk|desk30k|empty]`
 //!
-//! Both set-ups draw the shared desk scene's obstacles from the link cameras of random arm
-//! postures at 100×100 (paper settings: one view per link). Each frame is `app.update()` plus a
-//! blocking wait for the GPU to finish, so the GPU's work is inside the frame time.
-//! * batched: [`GpuDepthBackend`] with `V` single-view checks submitted every frame (each
-//!   check is one link; the other two links are zero-length and have no view), rendered into
-//!   one atlas pass, compared in one dispatch, verdicts read back.
+//! Both set-ups draw the scene's obstacles from the link cameras of random arm postures at
+//! 100×100 (paper settings: one view per link). Each frame is `app.update()` plus a blocking
+//! wait for the GPU to finish, so the GPU's work is inside the frame time; figures are medians
+//! over frames.
+//! * batched: [`GpuDepthBackend`] with `V` single-link checks submitted every frame (the
+//!   other two links are zero-length and have no view), culled per view, rendered into one
+//!   atlas pass, compared, verdicts read back. Two sets of checks: `random` links of random
+//!   postures (the planner's mix: many are far from every obstacle and culled by their bounds
+//!   without drawing) and `near` links, whose bounds touch an obstacle so that every view is
+//!   rendered (the worst case).
+//! * The 1-view and 64-view figures (and the app frame with no checks) are measured
+//!   interleaved, `--rounds` blocks of `--frames` frames each, so that load on the machine
+//!   falls on both alike; the ratio is of their medians.
 //! * cameras: `V` depth-prepass cameras (`RenderTarget::None`, `Msaa::Off`, `DepthPrepass`) over
 //!   the same obstacles as Bevy meshes, moved to new link views every frame, no readback: a
 //!   lower bound on the per-camera route's cost.
@@ -26,39 +34,69 @@ use bevy::render::renderer::RenderDevice;
 use bevy::render::view::Msaa;
 use bevy_reach::collision::accuracy::random_posture;
 use bevy_reach::collision::{
-    ArmCapsules, CollisionBackend, CollisionScene, DepthSettings, LinkSegment, LinkView,
+    ArmCapsules, CheckStats, CollisionBackend, CollisionScene, DepthBackend, DepthSettings,
+    LinkSegment, LinkView,
 };
 use bevy_reach::random::SplitMix64;
 use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
-use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
+use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin, GpuDepthBackend};
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
-fn wait_for_gpu(app: &App) {
+/// One frame: the app's update, then the wait for the GPU to finish what it was given.
+#[derive(Clone, Copy, Default)]
+struct FrameTime {
+    total: Duration,
+    wait: Duration,
+}
+
+fn frame(app: &mut App) -> FrameTime {
+    let t = Instant::now();
+    app.update();
+    let updated = t.elapsed();
     if let Some(render) = app.get_sub_app(RenderApp) {
         let _ = render
             .world()
             .resource::<RenderDevice>()
             .poll(PollType::wait_indefinitely());
     }
-}
-
-fn frame(app: &mut App) -> Duration {
-    let t = Instant::now();
-    app.update();
-    wait_for_gpu(app);
-    t.elapsed()
+    let total = t.elapsed();
+    FrameTime {
+        total,
+        wait: total - updated,
+    }
 }
 
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
-/// One link of a random posture as a single-view check.
-fn single_links(file: &SceneFile, count: usize, seed: u64) -> Vec<ArmCapsules> {
+/// Median, 10th and 90th percentile.
+fn quantiles(mut v: Vec<Duration>) -> [Duration; 3] {
+    if v.is_empty() {
+        return [Duration::ZERO; 3];
+    }
+    v.sort();
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    [at(0.5), at(0.1), at(0.9)]
+}
+
+/// One link of a random posture as a single-view check; with `near`, only links whose
+/// bounding volumes touch an obstacle (the CPU depth backend draws their views).
+fn single_links(
+    file: &SceneFile,
+    scene: &CollisionScene,
+    count: usize,
+    near: bool,
+    seed: u64,
+) -> Vec<ArmCapsules> {
     let arm = file.arm_model(SceneFrame::File);
+    let mut cpu = DepthBackend::new(scene.clone(), DepthSettings::paper());
     let mut rng = SplitMix64::new(seed);
     let mut out = Vec::with_capacity(count);
-    while out.len() < count {
+    for _ in 0..100_000 {
+        if out.len() >= count {
+            break;
+        }
         let caps = ArmCapsules::from_pose(
             &arm.forward(&random_posture(&arm, &mut rng)),
             arm.link_radius,
@@ -68,70 +106,122 @@ fn single_links(file: &SceneFile, count: usize, seed: u64) -> Vec<ArmCapsules> {
                 start: link.end,
                 end: link.end,
             };
-            out.push(ArmCapsules {
+            let check = ArmCapsules {
                 links: [link, end, end],
                 radius: caps.radius,
-            });
+            };
+            let before = cpu.stats().links;
+            cpu.check(&check);
+            if !near || cpu.stats().links > before {
+                out.push(check);
+            }
         }
     }
     out.truncate(count);
     out
 }
 
-struct Batched {
-    frame: Duration,
-    latency_frames: f64,
+/// Frames of one batch size, their times and the backend's counters over them.
+#[derive(Default)]
+struct Series {
+    frames: Vec<FrameTime>,
+    stats: CheckStats,
+    latency: Vec<f64>,
 }
 
-fn batched(
-    app: &mut App,
-    gpu: &GpuCollision,
-    scene: &CollisionScene,
-    checks: &[ArmCapsules],
-    views: usize,
-    frames: usize,
-) -> Batched {
-    let mut backend = gpu
-        .gpu_backend(scene.clone(), DepthSettings::paper())
-        .expect("a GPU adapter (lavapipe: apt-get install mesa-vulkan-drivers)");
-    let mut got = Vec::new();
-    let mut submitted_at = std::collections::HashMap::new();
-    let mut latency = Vec::new();
-    let mut total = Duration::ZERO;
-    let warmup = 5;
-    for f in 0..frames + warmup {
-        for k in 0..views {
-            let id = backend.submit(&checks[(f * views + k) % checks.len()]);
-            submitted_at.insert(id, f);
+impl Series {
+    fn median(&self) -> Duration {
+        quantiles(self.frames.iter().map(|f| f.total).collect())[0]
+    }
+
+    fn row(&self, label: &str, views: usize) {
+        let [med, p10, p90] = quantiles(self.frames.iter().map(|f| f.total).collect());
+        let [wait, _, _] = quantiles(self.frames.iter().map(|f| f.wait).collect());
+        let n = self.frames.len().max(1) as f64;
+        let latency = if self.latency.is_empty() {
+            0.0
+        } else {
+            self.latency.iter().sum::<f64>() / self.latency.len() as f64
+        };
+        println!(
+            "{label:<34} {:>8.2} ms [{:>6.2}, {:>6.2}]  wait {:>5.2} ms  {:>8.0} views/s  \
+             drawn {:>6.1} views, {:>7.0} tris, {:>8.0} px /frame  verdicts after {latency:.1} frames",
+            ms(med),
+            ms(p10),
+            ms(p90),
+            ms(wait),
+            views as f64 / med.as_secs_f64(),
+            self.stats.links as f64 / n,
+            self.stats.triangles_drawn as f64 / n,
+            self.stats.pixels_compared as f64 / n,
+        );
+    }
+}
+
+/// A GPU backend fed `views` checks per frame from `checks`, cycling.
+struct Feeder<'a> {
+    backend: GpuDepthBackend,
+    checks: &'a [ArmCapsules],
+    next: usize,
+    frame: usize,
+    submitted_at: std::collections::HashMap<bevy_reach::collision::CheckId, usize>,
+}
+
+impl<'a> Feeder<'a> {
+    fn new(gpu: &GpuCollision, scene: &CollisionScene, checks: &'a [ArmCapsules]) -> Self {
+        Self {
+            backend: gpu
+                .gpu_backend(scene.clone(), DepthSettings::paper())
+                .expect("a GPU adapter (lavapipe: apt-get install mesa-vulkan-drivers)"),
+            checks,
+            next: 0,
+            frame: 0,
+            submitted_at: Default::default(),
         }
-        let dt = frame(app);
-        backend.collect(&mut got);
-        for (id, _) in got.drain(..) {
-            if let Some(at) = submitted_at.remove(&id) {
-                latency.push((f + 1 - at) as f64);
+    }
+
+    /// Runs `frames` frames of `views` checks each (after `warmup` unrecorded ones).
+    fn run(&mut self, app: &mut App, views: usize, warmup: usize, frames: usize, out: &mut Series) {
+        let mut got = Vec::new();
+        for f in 0..warmup + frames {
+            for _ in 0..views {
+                let id = self
+                    .backend
+                    .submit(&self.checks[self.next % self.checks.len()]);
+                self.next += 1;
+                self.submitted_at.insert(id, self.frame);
+            }
+            self.backend.reset_stats();
+            let t = frame(app);
+            self.frame += 1;
+            self.backend.collect(&mut got);
+            let arrived: Vec<f64> = got
+                .drain(..)
+                .filter_map(|(id, _)| self.submitted_at.remove(&id))
+                .map(|at| (self.frame - at) as f64)
+                .collect();
+            if f >= warmup {
+                out.frames.push(t);
+                out.latency.extend(arrived);
+                let s = self.backend.stats();
+                out.stats.links += s.links;
+                out.stats.triangles_drawn += s.triangles_drawn;
+                out.stats.pixels_compared += s.pixels_compared;
             }
         }
-        if f >= warmup {
-            total += dt;
-        }
     }
-    // Drain what is still in flight.
-    for _ in 0..20 {
-        if backend.in_flight() == 0 {
-            break;
-        }
-        frame(app);
-        backend.collect(&mut got);
-    }
-    let latency_frames = if latency.is_empty() {
-        0.0
-    } else {
-        latency.iter().sum::<f64>() / latency.len() as f64
+}
+
+fn gpu_app(stage: CompareStage) -> (App, GpuCollision) {
+    let gpu_plugin = GpuCollisionPlugin {
+        compare: stage,
+        ..default()
     };
-    Batched {
-        frame: total / frames as u32,
-        latency_frames,
-    }
+    let gpu = gpu_plugin.collision.clone();
+    let mut app = App::new();
+    app.add_plugins((headless_render_plugins(), gpu_plugin));
+    finish_plugins(&mut app);
+    (app, gpu)
 }
 
 #[derive(Component)]
@@ -182,12 +272,7 @@ fn place(transform: &mut Transform, link: &LinkSegment, radius: f32, settings: &
     }
 }
 
-fn cameras(
-    scene: &CollisionScene,
-    checks: &[ArmCapsules],
-    views: usize,
-    frames: usize,
-) -> Duration {
+fn cameras(scene: &CollisionScene, checks: &[ArmCapsules], views: usize, frames: usize) -> Series {
     let settings = DepthSettings::paper();
     let mut app = camera_app(scene);
     for (k, check) in checks.iter().enumerate().take(views) {
@@ -214,7 +299,7 @@ fn cameras(
             LinkCam(k),
         ));
     }
-    let mut total = Duration::ZERO;
+    let mut series = Series::default();
     let warmup = 5;
     for f in 0..frames + warmup {
         let world = app.world_mut();
@@ -223,28 +308,44 @@ fn cameras(
             let c = &checks[(f * views + cam.0) % checks.len()];
             place(&mut t, &c.links[0], c.radius, &settings);
         }
-        let dt = frame(&mut app);
+        let t = frame(&mut app);
         if f >= warmup {
-            total += dt;
+            series.frames.push(t);
         }
     }
-    total / frames as u32
+    series
 }
 
 fn main() {
-    let mut frames = 40;
+    let mut frames = 30;
+    let mut rounds = 8;
     let mut scene_name = String::from("desk");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
-        if a == "--scene" {
-            scene_name = args.next().unwrap_or(scene_name);
-        }
-        if a == "--frames" {
-            frames = args.next().and_then(|v| v.parse().ok()).unwrap_or(frames);
+        let value = args.next();
+        let number = |default: usize| {
+            value
+                .as_deref()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(default)
+        };
+        match a.as_str() {
+            "--scene" => scene_name = value.unwrap_or(scene_name),
+            "--frames" => frames = number(frames),
+            "--rounds" => rounds = number(rounds),
+            _ => {
+                eprintln!(
+                    "usage: gpu-views-bench [--frames N] [--rounds R] [--scene desk|desk30k|empty]"
+                );
+                std::process::exit(2);
+            }
         }
     }
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/desk.json");
-    let desk = SceneFile::load(path).expect("shared desk scene");
+    let Ok(desk) = SceneFile::load(path) else {
+        eprintln!("gpu-views-bench: cannot read {path}");
+        std::process::exit(1);
+    };
     let (file, scene) = match scene_name.as_str() {
         // The fixed cost of views: nothing to draw.
         "empty" => (desk.clone(), CollisionScene::new()),
@@ -258,85 +359,88 @@ fn main() {
             (desk, s)
         }
     };
-    let checks = single_links(&file, 4096, 0xBE7C);
+    let random = single_links(&file, &scene, 4096, false, 0xBE7C);
+    let near = single_links(&file, &scene, 4096, true, 0xBE7C);
+    let near = if near.is_empty() {
+        random.clone()
+    } else {
+        near
+    };
 
-    let mut batched_one = Duration::ZERO;
-    let mut batched_64 = Duration::ZERO;
-    for stage in [CompareStage::Fragment, CompareStage::Compute] {
-        let gpu_plugin = GpuCollisionPlugin {
-            compare: stage,
-            ..default()
-        };
-        let gpu = gpu_plugin.collision.clone();
-        let mut app = App::new();
-        app.add_plugins((headless_render_plugins(), gpu_plugin));
-        finish_plugins(&mut app);
-        if stage == CompareStage::Fragment {
-            let adapter = app
-                .get_sub_app(RenderApp)
-                .and_then(|r| {
-                    r.world()
-                        .get_resource::<bevy::render::renderer::RenderAdapterInfo>()
-                        .map(|i| format!("{} ({:?})", i.name, i.backend))
-                })
-                .unwrap_or_else(|| "none".into());
-            println!(
-                "adapter: {adapter}; {scene_name} scene ({} triangles), 100x100, 45 deg, \
-                 {frames} frames per figure; one instanced draw: {}",
-                scene.triangle_count(),
-                gpu.is_single_draw()
-            );
-            let empty = batched(&mut app, &gpu, &scene, &checks, 0, frames).frame;
-            println!(
-                "{:<40} {:>9.2} ms",
-                "batched, no views (app frame)",
-                ms(empty)
-            );
+    let (mut app, gpu) = gpu_app(CompareStage::Fragment);
+    let adapter = app
+        .get_sub_app(RenderApp)
+        .and_then(|r| {
+            r.world()
+                .get_resource::<bevy::render::renderer::RenderAdapterInfo>()
+                .map(|i| format!("{} ({:?})", i.name, i.backend))
+        })
+        .unwrap_or_else(|| "none".into());
+    println!(
+        "adapter: {adapter}; {scene_name} scene ({} triangles), 100x100, 45 deg, one view per \
+         link; one instanced draw: {}; medians [p10, p90] of {rounds} x {frames} frames",
+        scene.triangle_count(),
+        gpu.is_single_draw()
+    );
+
+    // The target's comparison, interleaved: app frame, 1 view, 64 views, per check set.
+    let mut ratios = Vec::new();
+    for (set, checks) in [("random", &random), ("near", &near)] {
+        let sizes = [0usize, 1, 64];
+        let mut series: Vec<Series> = sizes.iter().map(|_| Series::default()).collect();
+        let mut feeder = Feeder::new(&gpu, &scene, checks);
+        for _ in 0..rounds {
+            for (s, &views) in series.iter_mut().zip(&sizes) {
+                feeder.run(&mut app, views, 3, frames, s);
+            }
         }
+        for (s, &views) in series.iter().zip(&sizes) {
+            let label = if views == 0 {
+                format!("{set}: no checks (app frame)")
+            } else {
+                format!("{set}: batched, {views} views/frame")
+            };
+            s.row(&label, views);
+        }
+        ratios.push((
+            set,
+            series[2].median(),
+            series[1].median(),
+            series[0].median(),
+        ));
+    }
+
+    // Scaling, both compare stages (not interleaved).
+    for stage in [CompareStage::Fragment, CompareStage::Compute] {
+        let (mut app, gpu) = gpu_app(stage);
         for views in [1usize, 3, 64, 256, 1024] {
-            let b = batched(&mut app, &gpu, &scene, &checks, views, frames);
-            if stage == CompareStage::Fragment && views == 1 {
-                batched_one = b.frame;
-            }
-            if stage == CompareStage::Fragment && views == 64 {
-                batched_64 = b.frame;
-            }
-            println!(
-                "{:<40} {:>9.2} ms   {:>8.0} views/s   verdicts after {:.1} frames ({:.2} ms per batch)",
-                format!("batched {stage:?}, {views} views/frame"),
-                ms(b.frame),
-                views as f64 / b.frame.as_secs_f64(),
-                b.latency_frames,
-                b.latency_frames * ms(b.frame),
-            );
+            let mut s = Series::default();
+            Feeder::new(&gpu, &scene, &near).run(&mut app, views, 5, frames, &mut s);
+            s.row(&format!("near, {stage:?}: {views} views/frame"), views);
         }
     }
-    let mut cams_one = Duration::ZERO;
-    let mut cams_64 = Duration::ZERO;
-    for views in [1usize, 64] {
-        let t = cameras(&scene, &checks, views, frames);
-        if views == 1 {
-            cams_one = t;
-        } else {
-            cams_64 = t;
-        }
+
+    let cams_one = cameras(&scene, &near, 1, frames);
+    cams_one.row("one camera per view, 1 view", 1);
+    let cams_64 = cameras(&scene, &near, 64, frames);
+    cams_64.row("one camera per view, 64 views", 64);
+
+    println!("\nratios of medians (target: 64 views < 2x one view)");
+    for (set, v64, v1, v0) in &ratios {
         println!(
-            "{:<40} {:>9.2} ms   {:>8.0} views/s",
-            format!("one camera per view, {views} views"),
-            ms(t),
-            views as f64 / t.as_secs_f64(),
+            "{set:<6}: 64 views / 1 view {:.2}   (64 views {:.2} ms, 1 view {:.2} ms, app frame {:.2} ms)",
+            v64.as_secs_f64() / v1.as_secs_f64(),
+            ms(*v64),
+            ms(*v1),
+            ms(*v0),
         );
     }
-    println!(
-        "ratio batched (fragment) 64 views / 1 view: {:.2} (target < 2)",
-        batched_64.as_secs_f64() / batched_one.as_secs_f64()
-    );
-    println!(
-        "ratio batched (fragment) 64 views / one camera, 1 view: {:.2} (target < 2)",
-        batched_64.as_secs_f64() / cams_one.as_secs_f64()
-    );
-    println!(
-        "one camera per view / batched (fragment), 64 views: {:.1}x",
-        cams_64.as_secs_f64() / batched_64.as_secs_f64()
-    );
+    if let Some((_, v64, _, _)) = ratios.last() {
+        println!(
+            "near  : 64 views batched / one camera, 1 view {:.2}; one camera per view / batched, \
+             64 views {:.1}x",
+            v64.as_secs_f64() / cams_one.median().as_secs_f64(),
+            cams_64.median().as_secs_f64() / v64.as_secs_f64(),
+        );
+    }
 }

@@ -12,13 +12,13 @@ use bevy::render::render_resource::{
     BufferBinding, BufferBindingType, BufferDescriptor, BufferInitDescriptor, BufferUsages,
     CommandEncoderDescriptor, CompareFunction, ComputePassDescriptor, ComputePipeline,
     DepthStencilState, DownlevelFlags, Extent3d, LoadOp, MapMode, MultisampleState, Operations,
-    PipelineCompilationOptions, PipelineLayout, PipelineLayoutDescriptor, PollType,
-    PrimitiveState, RawComputePipelineDescriptor, RawFragmentState, RawRenderPipelineDescriptor,
+    PipelineCompilationOptions, PipelineLayout, PipelineLayoutDescriptor, PollType, PrimitiveState,
+    RawComputePipelineDescriptor, RawFragmentState, RawRenderPipelineDescriptor,
     RawVertexBufferLayout, RawVertexState, RenderPassDepthStencilAttachment, RenderPassDescriptor,
     RenderPipeline, ShaderModule, ShaderModuleDescriptor, ShaderSource, ShaderStages, StoreOp,
-    Texture, TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType,
-    TextureUsages, TextureView, TextureViewDescriptor, TextureViewDimension, VertexAttribute,
-    VertexFormat, VertexStepMode, WgpuFeatures,
+    Texture, TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType, TextureUsages,
+    TextureView, TextureViewDescriptor, TextureViewDimension, VertexAttribute, VertexFormat,
+    VertexStepMode, WgpuFeatures,
 };
 use bevy::render::renderer::{RenderAdapter, RenderDevice, RenderQueue};
 
@@ -316,17 +316,12 @@ impl DepthViewRenderer {
         };
         let draw_module = module("bevy_reach draw_views.wgsl", DRAW_SHADER.into());
         let compare_module = module("bevy_reach compare_views.wgsl", COMPARE_SHADER.into());
-        let fragment_module = module(
-            "bevy_reach draw_compare_views.wgsl",
-            FRAGMENT_SHADER.into(),
-        );
+        let fragment_module = module("bevy_reach draw_compare_views.wgsl", FRAGMENT_SHADER.into());
         let draw_pipeline_layout = pipeline_layout("bevy_reach depth views: draw", &draw_layout);
         let compare_pipeline_layout =
             pipeline_layout("bevy_reach depth views: compare", &compare_layout);
-        let fragment_pipeline_layout = pipeline_layout(
-            "bevy_reach depth views: draw and compare",
-            &fragment_layout,
-        );
+        let fragment_pipeline_layout =
+            pipeline_layout("bevy_reach depth views: draw and compare", &fragment_layout);
         // The depth map the compute pass reads: the nearest obstacle per pixel.
         let draw_pipeline = depth_view_pipeline(
             device,
@@ -486,7 +481,8 @@ pub(crate) fn extract_depth_requests(
                             &transforms_bytes(&transforms),
                         );
                     } else {
-                        backend.geometry = upload_geometry(&device, &SceneMirror::from_scene(&scene));
+                        backend.geometry =
+                            upload_geometry(&device, &SceneMirror::from_scene(&scene));
                     }
                 }
                 _ => backend.geometry = upload_geometry(&device, &SceneMirror::from_scene(&scene)),
@@ -555,7 +551,11 @@ fn free_verdict(link_clearance: [f32; 3]) -> CollisionVerdict {
     CollisionVerdict {
         colliding: false,
         link: None,
-        clearance: Some(link_clearance[0].min(link_clearance[1]).min(link_clearance[2])),
+        clearance: Some(
+            link_clearance[0]
+                .min(link_clearance[1])
+                .min(link_clearance[2]),
+        ),
         link_clearance: Some(link_clearance),
     }
 }
@@ -742,11 +742,12 @@ pub(crate) fn render_depth_views(
                 .iter()
                 .flat_map(|f| f.to_le_bytes())
                 .collect();
-            backend.link_maps.buffer = Some(device.create_buffer_with_data(&BufferInitDescriptor {
-                label: Some("bevy_reach link depth maps"),
-                contents: &data,
-                usage: BufferUsages::STORAGE,
-            }));
+            backend.link_maps.buffer =
+                Some(device.create_buffer_with_data(&BufferInitDescriptor {
+                    label: Some("bevy_reach link depth maps"),
+                    contents: &data,
+                    usage: BufferUsages::STORAGE,
+                }));
         }
         let (Some(maps), Some(geometry)) = (&backend.link_maps.buffer, &backend.geometry) else {
             // Views to draw imply geometry and maps; answer rather than lose the checks.
@@ -1004,12 +1005,9 @@ pub(crate) fn read_back_depth_verdicts(
             if state == 1 {
                 let (counts, samples) = {
                     let data = batch.staging.slice(..).get_mapped_range();
-                    let word = |at: usize| u32::from_le_bytes([
-                        data[at],
-                        data[at + 1],
-                        data[at + 2],
-                        data[at + 3],
-                    ]);
+                    let word = |at: usize| {
+                        u32::from_le_bytes([data[at], data[at + 1], data[at + 2], data[at + 3]])
+                    };
                     let counts: Vec<u32> = (0..batch.views.len()).map(|v| word(4 * v)).collect();
                     let samples = batch
                         .samples_at

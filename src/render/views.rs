@@ -128,9 +128,7 @@ impl SceneMirror {
             mirror.first_vertex.push(mirror.positions.len() as u32);
             let corners = e.geometry.bvh.triangles().iter().flatten();
             mirror.positions.extend(corners);
-            mirror
-                .slots
-                .resize(mirror.positions.len(), slot);
+            mirror.slots.resize(mirror.positions.len(), slot);
             mirror.transforms.push(obstacle_transform(&e.obstacle));
         }
         mirror
@@ -277,7 +275,10 @@ fn cluster_ranges(
     while top > 0 {
         top -= 1;
         let node = &bvh.nodes[stack[top] as usize];
-        if planes.iter().any(|(n, d)| node.bounds.outside_plane(*n, *d)) {
+        if planes
+            .iter()
+            .any(|(n, d)| node.bounds.outside_plane(*n, *d))
+        {
             continue;
         }
         if node.is_leaf() || node.count <= CLUSTER_TRIANGLES {
