@@ -75,6 +75,72 @@ struct BackendGpu {
     link_maps: LinkMaps,
     pending: Vec<(CheckId, ArmCapsules)>,
     in_flight: Vec<Batch>,
+    /// The per-frame buffers, kept between frames: a batch's fixed cost is most of a small
+    /// batch's time on a software rasteriser.
+    buffers: FrameBuffers,
+}
+
+/// Buffers every batch needs, reused from frame to frame (rewritten with queue writes).
+#[derive(Default)]
+struct FrameBuffers {
+    views: Reused,
+    hits: Reused,
+    indirect: Reused,
+    params: Reused,
+    resolve: Reused,
+    query: Option<wgpu::QuerySet>,
+    /// Readback buffers back from their batches, free to map again.
+    staging: Vec<Buffer>,
+}
+
+/// One buffer reused across frames, replaced by one twice as large when too small.
+#[derive(Default)]
+struct Reused(Option<Buffer>);
+
+impl Reused {
+    fn fit(
+        &mut self,
+        device: &RenderDevice,
+        label: &'static str,
+        usage: BufferUsages,
+        size: u64,
+    ) -> Buffer {
+        match &self.0 {
+            Some(buffer) if buffer.size() >= size => buffer.clone(),
+            _ => {
+                let buffer = device.create_buffer(&BufferDescriptor {
+                    label: Some(label),
+                    size: size.next_power_of_two().max(256),
+                    usage: usage | BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                self.0 = Some(buffer.clone());
+                buffer
+            }
+        }
+    }
+}
+
+impl FrameBuffers {
+    /// A free readback buffer of at least `size` bytes.
+    fn staging(&mut self, device: &RenderDevice, size: u64) -> Buffer {
+        match self.staging.iter().position(|b| b.size() >= size) {
+            Some(i) => self.staging.swap_remove(i),
+            None => device.create_buffer(&BufferDescriptor {
+                label: Some("bevy_reach view hits readback"),
+                size: size.next_power_of_two().max(256),
+                usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+        }
+    }
+
+    /// Takes a readback buffer back (keeping a few).
+    fn give_back(&mut self, staging: Buffer) {
+        if self.staging.len() < 4 {
+            self.staging.push(staging);
+        }
+    }
 }
 
 struct Geometry {
@@ -467,6 +533,7 @@ pub(crate) fn extract_depth_requests(
                 link_maps: LinkMaps::default(),
                 pending: Vec::new(),
                 in_flight: Vec::new(),
+                buffers: FrameBuffers::default(),
             });
         let mut queue = channel.lock();
         if let Some((scene, change)) = queue.scene.take() {
@@ -759,40 +826,48 @@ pub(crate) fn render_depth_views(
             geometry.vertices.clone(),
             geometry.transforms.clone(),
         );
-        let (cols, rows) = (frame.cols, frame.rows);
-        let atlas = renderer.atlas(&device, cols, rows, res);
-        let view_buffer = device.create_buffer_with_data(&BufferInitDescriptor {
-            label: Some("bevy_reach link views"),
-            contents: &frame.view_bytes,
-            usage: BufferUsages::STORAGE,
-        });
-        let hits_size = 4 * views as u64;
-        let hits = device.create_buffer(&BufferDescriptor {
-            label: Some("bevy_reach view hits"),
-            size: hits_size,
-            usage: BufferUsages::STORAGE | BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
         let fragment = renderer.stage == CompareStage::Fragment;
+        let multi = renderer.multi_draw && fragment && renderer.instanced_pipeline.is_some();
+        let bufs = &mut backend.buffers;
+        let view_buffer = bufs.views.fit(
+            &device,
+            "bevy_reach link views",
+            BufferUsages::STORAGE,
+            frame.view_bytes.len() as u64,
+        );
+        queue.write_buffer(&view_buffer, 0, &frame.view_bytes);
+        let hits_size = 4 * views as u64;
+        let hits = bufs.hits.fit(
+            &device,
+            "bevy_reach view hits",
+            BufferUsages::STORAGE | BufferUsages::COPY_SRC,
+            hits_size,
+        );
         // The fragment stage counts the fragments it compares with an occlusion query (with
         // early depth tests, the ones not hidden behind a nearer obstacle fragment).
         let samples_at = fragment.then_some(hits_size.next_multiple_of(8));
-        let staging = device.create_buffer(&BufferDescriptor {
-            label: Some("bevy_reach view hits readback"),
-            size: samples_at.map_or(hits_size, |at| at + 8),
-            usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let staging = bufs.staging(&device, samples_at.map_or(hits_size, |at| at + 8));
         let query = fragment.then(|| {
-            device
-                .wgpu_device()
-                .create_query_set(&wgpu::QuerySetDescriptor {
-                    label: Some("bevy_reach fragments compared"),
-                    ty: wgpu::QueryType::Occlusion,
-                    count: 1,
+            bufs.query
+                .get_or_insert_with(|| {
+                    device
+                        .wgpu_device()
+                        .create_query_set(&wgpu::QuerySetDescriptor {
+                            label: Some("bevy_reach fragments compared"),
+                            ty: wgpu::QueryType::Occlusion,
+                            count: 1,
+                        })
                 })
+                .clone()
         });
-        let multi = renderer.multi_draw && fragment && renderer.instanced_pipeline.is_some();
+        let resolve = fragment.then(|| {
+            bufs.resolve.fit(
+                &device,
+                "bevy_reach fragments compared",
+                BufferUsages::QUERY_RESOLVE | BufferUsages::COPY_SRC,
+                8,
+            )
+        });
         let indirect = multi.then(|| {
             let mut args = Vec::with_capacity(16 * frame.draws.len());
             for [v, first, count] in &frame.draws {
@@ -800,12 +875,32 @@ pub(crate) fn render_depth_views(
                     args.extend_from_slice(&u.to_le_bytes());
                 }
             }
-            device.create_buffer_with_data(&BufferInitDescriptor {
-                label: Some("bevy_reach depth view draws"),
-                contents: &args,
-                usage: BufferUsages::INDIRECT,
-            })
+            let buffer = bufs.indirect.fit(
+                &device,
+                "bevy_reach depth view draws",
+                BufferUsages::INDIRECT,
+                args.len() as u64,
+            );
+            queue.write_buffer(&buffer, 0, &args);
+            buffer
         });
+        let params = (!fragment).then(|| {
+            let mut params = Vec::with_capacity(16);
+            for u in [res, views, 0, 0] {
+                params.extend_from_slice(&u.to_le_bytes());
+            }
+            let buffer = bufs.params.fit(
+                &device,
+                "bevy_reach compare params",
+                BufferUsages::UNIFORM,
+                16,
+            );
+            queue.write_buffer(&buffer, 0, &params);
+            buffer
+        });
+        encoder.clear_buffer(&hits, 0, Some(hits_size));
+        let (cols, rows) = (frame.cols, frame.rows);
+        let atlas = renderer.atlas(&device, cols, rows, res);
         {
             let mut pass = encoder.begin_render_pass(&RenderPassDescriptor {
                 label: Some("bevy_reach depth atlas"),
@@ -895,16 +990,7 @@ pub(crate) fn render_depth_views(
                 pass.end_occlusion_query();
             }
         }
-        if !fragment {
-            let mut params = Vec::with_capacity(16);
-            for u in [res, views, 0, 0] {
-                params.extend_from_slice(&u.to_le_bytes());
-            }
-            let params = device.create_buffer_with_data(&BufferInitDescriptor {
-                label: Some("bevy_reach compare params"),
-                contents: &params,
-                usage: BufferUsages::UNIFORM,
-            });
+        if let Some(params) = &params {
             let bind_group = device.create_bind_group(
                 "bevy_reach depth views: compare",
                 &renderer.compare_layout,
@@ -927,7 +1013,7 @@ pub(crate) fn render_depth_views(
                     },
                     BindGroupEntry {
                         binding: 4,
-                        resource: whole(&params),
+                        resource: whole(params),
                     },
                 ],
             );
@@ -940,15 +1026,9 @@ pub(crate) fn render_depth_views(
             pass.dispatch_workgroups(views, 1, 1);
         }
         encoder.copy_buffer_to_buffer(&hits, 0, &staging, 0, hits_size);
-        if let (Some(query), Some(at)) = (&query, samples_at) {
-            let resolve = device.create_buffer(&BufferDescriptor {
-                label: Some("bevy_reach fragments compared"),
-                size: 8,
-                usage: BufferUsages::QUERY_RESOLVE | BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            });
-            encoder.resolve_query_set(query, 0..1, &resolve, 0);
-            encoder.copy_buffer_to_buffer(&resolve, 0, &staging, at, 8);
+        if let (Some(query), Some(resolve), Some(at)) = (&query, &resolve, samples_at) {
+            encoder.resolve_query_set(query, 0..1, resolve, 0);
+            encoder.copy_buffer_to_buffer(resolve, 0, &staging, at, 8);
         }
         let mut stats = frame.stats;
         if !fragment {
@@ -1015,6 +1095,7 @@ pub(crate) fn read_back_depth_verdicts(
                     (counts, samples)
                 };
                 batch.staging.unmap();
+                backend.buffers.give_back(batch.staging.clone());
                 // The first colliding link of each posture, in link order.
                 let mut first: Vec<Option<u8>> = vec![None; batch.checks.len()];
                 for ((k, l), hits) in batch.views.iter().zip(&counts) {
