@@ -134,6 +134,10 @@ impl Series {
         quantiles(self.frames.iter().map(|f| f.total).collect())[0]
     }
 
+    fn p10(&self) -> Duration {
+        quantiles(self.frames.iter().map(|f| f.total).collect())[1]
+    }
+
     fn row(&self, label: &str, views: usize) {
         let [med, p10, p90] = quantiles(self.frames.iter().map(|f| f.total).collect());
         let [wait, _, _] = quantiles(self.frames.iter().map(|f| f.wait).collect());
@@ -407,6 +411,7 @@ fn main() {
             series[2].median(),
             series[1].median(),
             series[0].median(),
+            series[2].p10().as_secs_f64() / series[1].p10().as_secs_f64(),
         ));
     }
 
@@ -426,16 +431,17 @@ fn main() {
     cams_64.row("one camera per view, 64 views", 64);
 
     println!("\nratios of medians (target: 64 views < 2x one view)");
-    for (set, v64, v1, v0) in &ratios {
+    for (set, v64, v1, v0, p10) in &ratios {
         println!(
-            "{set:<6}: 64 views / 1 view {:.2}   (64 views {:.2} ms, 1 view {:.2} ms, app frame {:.2} ms)",
+            "{set:<6}: 64 views / 1 view {:.2}   (64 views {:.2} ms, 1 view {:.2} ms, app frame \
+             {:.2} ms; ratio of the 10th percentiles, the least disturbed frames: {p10:.2})",
             v64.as_secs_f64() / v1.as_secs_f64(),
             ms(*v64),
             ms(*v1),
             ms(*v0),
         );
     }
-    if let Some((_, v64, _, _)) = ratios.last() {
+    if let Some((_, v64, _, _, _)) = ratios.last() {
         println!(
             "near  : 64 views batched / one camera, 1 view {:.2}; one camera per view / batched, \
              64 views {:.1}x",

@@ -1,5 +1,6 @@
-// One instanced draw for every view (prepended with `enable clip_distances;` and appended to
-// draw_compare_views.wgsl where the device has clip distances): the instance is the view; its
+// Every view's draws in one atlas pass, as one indirect multi-draw of `(view, cluster range)`
+// draws (prepended with `enable clip_distances;` and appended to draw_compare_views.wgsl where
+// the device has clip distances): the instance is the view (each draw's first instance); its
 // clip position is squeezed into the view's atlas tile, four clip distances cut every
 // primitive at the tile's edges exactly where the view's own frustum would, and four more cut
 // it to the capsule's square prism around the view axis (|x|, |y| ≤ radius in view space,

@@ -46,8 +46,9 @@ pub(crate) struct DepthViewRenderer {
     compare_pipeline: ComputePipeline,
     fragment_layout: BindGroupLayout,
     fragment_pipeline: RenderPipeline,
-    /// All views in one instanced draw (clip distances cut at the tiles); `None` without
-    /// clip distances, where each view is its own draw with viewport and scissor.
+    /// Views as instances clipped to their tiles by clip distances (so a whole batch can be
+    /// one multi-draw); `None` without clip distances, where each view's draws get its
+    /// viewport and scissor.
     instanced_pipeline: Option<RenderPipeline>,
     /// Whether a batch's draws (each a `(view, cluster range)`) go into one indirect
     /// multi-draw, which needs indirect draws with a first instance.
@@ -440,7 +441,7 @@ impl DepthViewRenderer {
             depth_view_pipeline(
                 device,
                 DepthViewPipeline {
-                    label: "bevy_reach depth views: one instanced draw",
+                    label: "bevy_reach depth views: instanced, clipped to tiles",
                     layout: &fragment_pipeline_layout,
                     module: &instanced_module,
                     vertex_entry: "draw_instanced",

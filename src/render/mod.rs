@@ -6,15 +6,26 @@
 //! measured cost on software Vulkan grows with the number of cameras, not pixels. So the backend
 //! does not spawn cameras. Each frame it takes every posture submitted since the last frame and
 //! renders all their link views (the CPU depth backend's views: one or two per link) into the
-//! tiles of one atlas in a single render pass: one instanced draw of the obstacle geometry in
-//! which the instance is the view (its clip position squeezed into its tile, clip distances
-//! cutting at the tile's edges), or, without clip distances, one draw per view confined by
-//! viewport and scissor. The comparison with the link's interior depth map (uploaded once per
-//! link shape) runs on the GPU, by default in the fragment shader of that same pass
-//! ([`CompareStage::Fragment`]: a fragment nearer than the link's interior marks its view), or
-//! as a compute pass over the depth atlas ([`CompareStage::Compute`]). Only one word per view
-//! is read back; the verdicts arrive one or two frames later through
-//! [`CollisionBackend::collect`].
+//! tiles of one atlas in a single render pass.
+//!
+//! Why culled first: a view costs what its draws and fragments cost, so each posture is first
+//! culled on the CPU exactly as the CPU depth backend culls it (the same link lower bounds from
+//! the obstacles' bounding spheres and boxes, the same [`KindFilter`](crate::collision::KindFilter),
+//! the same ten culling planes per view applied to each obstacle's box and BVH nodes). A link
+//! proved clear gets no view, a posture with nothing left to draw is answered at once, and every
+//! other view draws only the BVH clusters it kept: all of a batch's `(view, cluster range)`
+//! draws go into one indirect multi-draw of the obstacle vertices (stored in BVH order), the
+//! instance being the view (its clip position squeezed into its tile, clip distances cutting at
+//! the tile's edges and the capsule's prism), or, without clip distances or indirect first
+//! instances, one draw per range confined by viewport and scissor.
+//!
+//! The comparison with the link's interior depth map (uploaded once per link shape) runs on the
+//! GPU, by default in the fragment shader of that same pass ([`CompareStage::Fragment`]: a
+//! fragment nearer than the link's interior marks its view; an occlusion query counts the
+//! fragments compared), or as a compute pass over the depth atlas ([`CompareStage::Compute`]).
+//! Only one word per view is read back; the verdicts arrive one or two frames later through
+//! [`CollisionBackend::collect`], with the CPU backend's clearance bounds on free verdicts.
+//! Works with Bevy's pipelined rendering (the render app on its own thread; tested).
 //!
 //! The render world sees only the obstacles (the collision scene mirrored into GPU buffers,
 //! the equivalent of a render layer of its own), updated when the scene's epoch changes: a move
@@ -168,8 +179,9 @@ impl GpuCollision {
         self.shared.state.load(Ordering::Acquire) == AVAILABLE
     }
 
-    /// Whether all views of a batch go into a single instanced draw (the device has clip
-    /// distances and the comparison runs in the fragment stage) rather than one draw per view.
+    /// Whether all views of a batch are drawn as instances of the atlas pass, clipped to their
+    /// tiles (the device has clip distances and the comparison runs in the fragment stage),
+    /// rather than each view confined by its own viewport and scissor.
     pub fn is_single_draw(&self) -> bool {
         self.shared.single_draw.load(Ordering::Acquire)
     }
