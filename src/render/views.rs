@@ -350,4 +350,68 @@ mod tests {
         );
         assert_eq!(posture_views(&capsules, &DepthSettings::paper()).len(), 2);
     }
+
+    #[test]
+    fn culling_draws_only_what_may_touch_the_link_and_skips_links_proved_clear() {
+        use crate::collision::{Obstacle, ObstacleKind, ObstacleShape};
+        let ball = |name: &str, kind, at: Vec3| Obstacle {
+            name: name.into(),
+            kind,
+            shape: ObstacleShape::Sphere { radius: 0.05 },
+            translation: at,
+            rotation: bevy::math::Quat::IDENTITY,
+        };
+        // A body ball beside the upper arm, an environment ball far from everything.
+        let scene = CollisionScene::from_obstacles([
+            ball("near", ObstacleKind::Body, Vec3::new(0.0, 0.07, -0.15)),
+            ball("far", ObstacleKind::Environment, Vec3::new(2.0, 0.0, 0.0)),
+        ]);
+        let mirror = SceneMirror::from_scene(&scene);
+        assert_eq!(mirror.triangle_count(), scene.triangle_count());
+        let seg = |a: f32, b: f32| LinkSegment {
+            start: Vec3::new(0.0, 0.0, a),
+            end: Vec3::new(0.0, 0.0, b),
+        };
+        let capsules = ArmCapsules {
+            links: [seg(0.0, -0.3), seg(-0.3, -0.55), seg(-0.55, -0.7)],
+            radius: 0.04,
+        };
+        let settings = DepthSettings::default();
+        let all = CulledPosture::new(
+            &scene,
+            &mirror.first_vertex,
+            KindFilter::All,
+            &capsules,
+            &settings,
+        );
+        // Only the upper arm's two views remain; they draw part of the near ball only.
+        assert_eq!(
+            all.views.iter().map(|v| v.view.link).collect::<Vec<_>>(),
+            [0, 0]
+        );
+        assert_eq!(all.views_checked, 2);
+        let near_end = mirror.first_vertex[1];
+        for v in &all.views {
+            let draws = &all.draws[v.draws.clone()];
+            assert!(
+                draws.windows(2).all(|w| w[0][0] + w[0][1] < w[1][0]),
+                "{draws:?}"
+            );
+            assert!(draws.iter().all(|[first, count]| first + count <= near_end));
+        }
+        let drawn: u64 = all.triangles_drawn;
+        assert!(drawn > 0 && drawn < 2 * 1280, "{drawn}");
+        assert_eq!(all.link_clearance[0], 0.0);
+        assert!(all.link_clearance[1] > 0.0 && all.link_clearance[2] > 0.0);
+        // Without body obstacles nothing is left to draw.
+        let env = CulledPosture::new(
+            &scene,
+            &mirror.first_vertex,
+            KindFilter::EnvironmentOnly,
+            &capsules,
+            &settings,
+        );
+        assert!(env.views.is_empty() && env.views_checked == 0);
+        assert!(env.link_clearance.iter().all(|c| *c > 1.0));
+    }
 }
