@@ -27,7 +27,7 @@ fn main() -> AppExit {
     example_app(ExampleSpec {
         title: "sequence (Figure 5)",
         expected_reaches: GOALS.len(),
-        camera: (Vec3::new(1.5, 2.0, -1.9), Vec3::new(0.2, 1.15, -0.3)),
+        camera: (Vec3::new(-1.0, 2.0, -1.9), Vec3::new(0.2, 1.15, -0.3)),
         plugin: ReachPlannerPlugin::default()
             .with_backend(ReachBackend::Depth)
             .with_step_size(0.03),

@@ -7,7 +7,9 @@ use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use bevy_reach::planner::{Neighbourhood, PlannerMode};
+use bevy_reach::collision::DepthSettings;
 use bevy_reach::prelude::*;
+use bevy_reach::render::{GpuCollision, GpuCollisionPlugin};
 
 use super::ReachTally;
 
@@ -15,8 +17,83 @@ pub struct PanelPlugin;
 
 impl Plugin for PanelPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins(EguiPlugin::default())
+        // The GPU depth backend is offered in the panel; until it is chosen it costs nothing.
+        app.add_plugins((EguiPlugin::default(), GpuCollisionPlugin::default()))
             .add_systems(EguiPrimaryContextPass, reach_panel);
+    }
+}
+
+/// The collision backend and its depth-map settings, applied at once through
+/// [`ReachCollisionWorld::reconfigure`] (searches in progress restart from the current
+/// posture).
+fn backend_controls(
+    ui: &mut egui::Ui,
+    collision: &mut ReachCollisionWorld,
+    gpu: Option<&GpuCollision>,
+    pending: &mut Option<DepthSettings>,
+) {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Choice {
+        Exact,
+        Depth,
+        Gpu,
+        Other,
+    }
+    let current = match collision.backend() {
+        ReachBackend::Exact => Choice::Exact,
+        ReachBackend::Depth => Choice::Depth,
+        ReachBackend::Custom { name, .. } if name == "gpu" => Choice::Gpu,
+        ReachBackend::Custom { .. } => Choice::Other,
+    };
+    let mut choice = current;
+    egui::ComboBox::from_label("backend")
+        .selected_text(match current {
+            Choice::Exact => "exact",
+            Choice::Depth => "depth maps (CPU)",
+            Choice::Gpu => "depth maps (GPU)",
+            Choice::Other => "custom",
+        })
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut choice, Choice::Exact, "exact");
+            ui.selectable_value(&mut choice, Choice::Depth, "depth maps (CPU)");
+            if gpu.is_some() {
+                ui.selectable_value(&mut choice, Choice::Gpu, "depth maps (GPU)");
+            }
+        });
+    ui.label(format!(
+        "{:?}, {} obstacles, {} triangles",
+        collision.sharing(),
+        collision.scene().len(),
+        collision.scene().triangle_count()
+    ));
+    // Sliders change a pending copy; it is applied once the pointer is released, so a drag
+    // does not restart the searches on every frame.
+    let applied: DepthSettings = collision.depth_settings();
+    let depth = pending.get_or_insert(applied);
+    ui.add(egui::Slider::new(&mut depth.resolution, 16..=600).text("depth resolution (px)"));
+    let mut fov_deg = depth.fov.to_degrees();
+    ui.add(egui::Slider::new(&mut fov_deg, 20.0..=120.0).text("field of view (°)"));
+    depth.fov = fov_deg.to_radians();
+    let depth = *depth;
+    let depth_changed =
+        depth.resolution != applied.resolution || (depth.fov - applied.fov).abs() > 1e-6;
+    let settled = !ui.ctx().input(|i| i.pointer.any_down());
+    if choice != current || (depth_changed && settled) {
+        let backend = match choice {
+            Choice::Exact => ReachBackend::Exact,
+            Choice::Depth => ReachBackend::Depth,
+            Choice::Gpu => match gpu {
+                Some(gpu) => gpu.reach_backend(),
+                None => return,
+            },
+            Choice::Other => collision.backend().clone(),
+        };
+        collision.reconfigure(backend, depth);
+        *pending = None;
+    } else if depth_changed {
+        ui.label("(applied on release)");
+    } else {
+        *pending = None;
     }
 }
 
@@ -29,7 +106,9 @@ fn reach_panel(
     mut commands: Commands,
     mut contexts: EguiContexts,
     mut settings: ResMut<ReachSettings>,
-    collision: Res<ReachCollisionWorld>,
+    mut collision: ResMut<ReachCollisionWorld>,
+    gpu: Option<Res<GpuCollision>>,
+    mut pending_depth: Local<Option<DepthSettings>>,
     mut debug: ResMut<ReachDebugSettings>,
     diagnostics: Res<DiagnosticsStore>,
     tally: Res<ReachTally>,
@@ -50,18 +129,7 @@ fn reach_panel(
             ));
             ui.separator();
 
-            ui.label(format!(
-                "Backend: {:?} ({} obstacles, {} triangles)",
-                collision.sharing(),
-                collision.scene().len(),
-                collision.scene().triangle_count()
-            ));
-            let depth = collision.depth_settings();
-            ui.label(format!(
-                "Depth maps: {} px, fov {:.0}°",
-                depth.resolution,
-                depth.fov.to_degrees()
-            ));
+            backend_controls(ui, &mut collision, gpu.as_deref(), &mut pending_depth);
             ui.separator();
 
             let planner = &mut settings.planner;
