@@ -79,7 +79,11 @@ fn setup(
                     // Alternately left of the box (across the body, nearer to it so the
                     // forearm passes in front of the box's near face) and right of it, all
                     // within 0.53 m of the shoulder (the wrist reaches 0.57 m).
-                    let (side, depth) = if k % 2 == 0 { (-0.2, -0.27) } else { (0.2, -0.38) };
+                    let (side, depth) = if k % 2 == 0 {
+                        (-0.2, -0.27)
+                    } else {
+                        (0.2, -0.38)
+                    };
                     shoulder
                         + Vec3::new(
                             side + random.range(-0.03, 0.03) as f32,
@@ -107,7 +111,7 @@ fn report_frame_rate(
     diagnostics: Res<bevy::diagnostic::DiagnosticsStore>,
     frames: Res<bevy::diagnostic::FrameCount>,
 ) {
-    if frames.0 % 120 == 0
+    if frames.0.is_multiple_of(120)
         && let Some(fps) = diagnostics
             .get(&bevy::diagnostic::FrameTimeDiagnosticsPlugin::FPS)
             .and_then(|d| d.smoothed())

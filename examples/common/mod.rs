@@ -5,8 +5,10 @@
 //! Headless runs: `REACH_HEADLESS_FRAMES=N` runs without a window for at most N frames (each
 //! advancing the clock by 1/30 s, so motion does not depend on how fast the machine renders),
 //! rendering into an image; `REACH_SCREENSHOT=path.png` saves that image when every expected
-//! reach has completed (or at frame N). The process exits 0 only if the example's reaches
-//! succeeded. `REACH_SIZE=WxH` sets the image size (default 640x400).
+//! reach has completed (or at frame N). Only the last frames are rendered (software
+//! rasterisers spend most of a run drawing otherwise). The process exits 0 only if the
+//! example's reaches succeeded and none failed; a failure logs the arm, its posture, the goal
+//! and every obstacle's clearance. `REACH_SIZE=WxH` sets the image size (default 640x400).
 #![allow(dead_code)] // each example uses part of this module
 
 use std::path::PathBuf;
@@ -316,7 +318,7 @@ fn headless_progress(
 ) {
     headless.frame += 1;
     let frame = headless.frame;
-    let ok = tally.succeeded(&rigs);
+    let ok = tally.succeeded(rigs.iter());
     if headless.done_at.is_none() && ok {
         headless.done_at = Some(frame);
     }

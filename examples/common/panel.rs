@@ -6,8 +6,8 @@ use std::time::Duration;
 use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
-use bevy_reach::planner::{Neighbourhood, PlannerMode};
 use bevy_reach::collision::DepthSettings;
+use bevy_reach::planner::{Neighbourhood, PlannerMode};
 use bevy_reach::prelude::*;
 use bevy_reach::render::{GpuCollision, GpuCollisionPlugin};
 

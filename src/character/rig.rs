@@ -292,9 +292,16 @@ fn spawn_body_obstacles(
 /// Registers for reflection the components a spawned glTF character is made of.
 ///
 /// Bevy copies a glTF scene into the world by reflection, so every component type in it must
-/// be registered. Bevy's `reflect_auto_register` feature does that for all types but is not
-/// among the features this crate enables; this list covers what the glTF loader puts in a
-/// skinned character's scene.
+/// be registered. [`CharacterRigPlugin`] calls this, so apps need not.
+///
+/// Why a list: in Bevy 0.19 the plugins no longer register these types themselves; Bevy's
+/// `reflect_auto_register` feature (in Bevy's default features) registers every reflected
+/// type at start-up instead. This crate takes Bevy without default features, and turning that
+/// one on changes the features of `bevy_reflect`, `bevy_ecs`, `bevy_app` and `bevy_render`, so
+/// all of Bevy is built again for it (and it relies on link-time registration through the
+/// `inventory` crate). Registering the handful of types a skinned glTF scene is made of costs
+/// nothing; an app that enables `reflect_auto_register` is unaffected (registering twice is
+/// harmless).
 #[cfg(feature = "gltf")]
 pub fn register_gltf_character_types(app: &mut App) {
     use bevy::camera::primitives::Aabb;
