@@ -149,6 +149,14 @@ pub fn example_app(spec: ExampleSpec) -> App {
             ..default()
         }))
         .add_systems(Update, orbit_camera);
+        if let Some(path) = std::env::var_os("REACH_SCREENSHOT") {
+            app.insert_resource(WindowShot {
+                path: PathBuf::from(path),
+                done_at: None,
+                requested: false,
+            })
+            .add_systems(Last, window_screenshot);
+        }
         #[cfg(feature = "egui")]
         app.add_plugins(panel::PanelPlugin);
     }
@@ -685,4 +693,46 @@ fn diagnose_failures(
             );
         }
     }
+}
+
+/// Windowed runs with `REACH_SCREENSHOT`: a picture of the whole window, panel included, once
+/// the reaches are done; then the app exits with the run's verdict.
+#[derive(Resource)]
+struct WindowShot {
+    path: PathBuf,
+    done_at: Option<Duration>,
+    requested: bool,
+}
+
+fn window_screenshot(
+    mut commands: Commands,
+    mut shot: ResMut<WindowShot>,
+    time: Res<Time<Real>>,
+    tally: Res<ReachTally>,
+    rigs: Query<Entity, With<ArmRig>>,
+) {
+    if shot.done_at.is_none() && tally.succeeded(rigs.iter()) {
+        shot.done_at = Some(time.elapsed());
+    }
+    // A second after the last reach, so the panel's statistics are up to date.
+    let Some(done) = shot.done_at else {
+        return;
+    };
+    if shot.requested || time.elapsed() < done + Duration::from_secs(1) {
+        return;
+    }
+    shot.requested = true;
+    let path = shot.path.clone();
+    commands.spawn(Screenshot::primary_window()).observe(
+        move |captured: On<ScreenshotCaptured>, mut exit: MessageWriter<AppExit>| {
+            match captured.image.clone().try_into_dynamic() {
+                Ok(image) => match image.to_rgb8().save(&path) {
+                    Ok(()) => info!("screenshot saved to {}", path.display()),
+                    Err(e) => error!("cannot save {}: {e}", path.display()),
+                },
+                Err(e) => error!("cannot convert the screenshot: {e:?}"),
+            }
+            exit.write(AppExit::Success);
+        },
+    );
 }
