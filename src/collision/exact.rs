@@ -17,7 +17,7 @@ use super::distance::{
 use super::scene::SceneEntry;
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    KindFilter, LinkSegment, ObstacleShape,
+    ImmediateVerdicts, KindFilter, LinkSegment, ObstacleShape,
 };
 
 /// Exact geometric backend: verdicts and clearances from capsule–box, capsule–sphere and
@@ -26,8 +26,7 @@ use super::{
 pub struct ExactBackend {
     scene: CollisionScene,
     filter: KindFilter,
-    next_id: u64,
-    ready: Vec<(CheckId, CollisionVerdict)>,
+    verdicts: ImmediateVerdicts,
     stats: CheckStats,
 }
 
@@ -242,15 +241,12 @@ impl CollisionBackend for ExactBackend {
     }
 
     fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
-        let id = CheckId(self.next_id);
-        self.next_id += 1;
         let verdict = self.check(capsules);
-        self.ready.push((id, verdict));
-        id
+        self.verdicts.push(verdict)
     }
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
-        verdicts.append(&mut self.ready);
+        self.verdicts.drain_into(verdicts);
     }
 
     /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
@@ -260,7 +256,7 @@ impl CollisionBackend for ExactBackend {
     }
 
     fn in_flight(&self) -> usize {
-        self.ready.len()
+        self.verdicts.len()
     }
 
     fn scene(&self) -> &CollisionScene {

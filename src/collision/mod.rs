@@ -150,6 +150,39 @@ pub struct CheckStats {
     pub exact_pair_tests: u64,
 }
 
+/// The verdict queue of a backend that answers every check as it is submitted (the CPU
+/// backends): ids in submission order, verdicts kept until collected.
+#[derive(Clone, Debug, Default)]
+pub struct ImmediateVerdicts {
+    next_id: u64,
+    ready: Vec<(CheckId, CollisionVerdict)>,
+}
+
+impl ImmediateVerdicts {
+    /// Queues a verdict just computed; its id is what [`CollisionBackend::submit`] returns.
+    pub fn push(&mut self, verdict: CollisionVerdict) -> CheckId {
+        let id = CheckId(self.next_id);
+        self.next_id += 1;
+        self.ready.push((id, verdict));
+        id
+    }
+
+    /// Hands every queued verdict over, as [`CollisionBackend::collect`] does.
+    pub fn drain_into(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        verdicts.append(&mut self.ready);
+    }
+
+    /// Verdicts not collected yet.
+    pub fn len(&self) -> usize {
+        self.ready.len()
+    }
+
+    /// Whether every verdict has been collected.
+    pub fn is_empty(&self) -> bool {
+        self.ready.is_empty()
+    }
+}
+
 /// The one collision interface of the crate.
 ///
 /// Backends own the obstacle scene they check against (so a GPU backend can mirror it into

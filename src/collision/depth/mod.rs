@@ -49,7 +49,7 @@ use super::bvh::Aabb;
 use super::exact::lower_bound;
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    KindFilter,
+    ImmediateVerdicts, KindFilter,
 };
 use crate::random::SplitMix64;
 use raster::{Projection, Scissor, draw_triangle};
@@ -163,8 +163,7 @@ pub struct DepthBackend {
     settings: DepthSettings,
     filter: KindFilter,
     maps: HashMap<MapKey, Arc<LinkDepthMap>>,
-    next_id: u64,
-    ready: Vec<(CheckId, CollisionVerdict)>,
+    verdicts: ImmediateVerdicts,
     stats: CheckStats,
 }
 
@@ -176,8 +175,7 @@ impl DepthBackend {
             settings,
             filter: KindFilter::All,
             maps: HashMap::new(),
-            next_id: 0,
-            ready: Vec::new(),
+            verdicts: ImmediateVerdicts::default(),
             stats: CheckStats::default(),
         }
     }
@@ -408,15 +406,12 @@ impl CollisionBackend for DepthBackend {
     }
 
     fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
-        let id = CheckId(self.next_id);
-        self.next_id += 1;
         let verdict = self.check(capsules);
-        self.ready.push((id, verdict));
-        id
+        self.verdicts.push(verdict)
     }
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
-        verdicts.append(&mut self.ready);
+        self.verdicts.drain_into(verdicts);
     }
 
     /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
@@ -426,7 +421,7 @@ impl CollisionBackend for DepthBackend {
     }
 
     fn in_flight(&self) -> usize {
-        self.ready.len()
+        self.verdicts.len()
     }
 
     fn scene(&self) -> &CollisionScene {
