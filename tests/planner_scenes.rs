@@ -110,7 +110,13 @@ fn smoothing_makes_the_improved_wrist_path_no_longer_than_the_raw_search_path() 
         let mut lengths = Vec::new();
         for smoothing in [false, true] {
             let mut backend = ExactBackend::new(task.scene.clone());
-            let config = untimed(PlannerConfig::improved().with_smoothing(smoothing));
+            // Lazy edges need smoothing (it certifies their path), which would change the
+            // search itself: off in both, so only the smoothing differs.
+            let config = untimed(
+                PlannerConfig::improved()
+                    .with_lazy_edges(false)
+                    .with_smoothing(smoothing),
+            );
             let mut planner = ReachPlanner::new(task.model.clone(), config);
             planner.begin(task.start, task.target);
             let plan = planner.run_to_end(&mut backend).expect("plan").clone();
@@ -151,4 +157,51 @@ fn min_jerk_timing_follows_the_planned_path_from_rest_to_rest() {
     }
     let early = plan.posture_at(dt, duration);
     assert!(early.max_abs_diff(&first) / dt < 0.01);
+}
+
+#[test]
+fn fail_fast_motion_checks_find_the_same_path_with_no_more_checks() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let run = |config: PlannerConfig| {
+            let mut backend = ExactBackend::new(task.scene.clone());
+            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+            planner.begin(task.start, task.target);
+            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+            (plan, planner.stats().collision_checks)
+        };
+        let (batched, batched_checks) = run(PlannerConfig::improved().with_fail_fast(false));
+        let (fast, fast_checks) = run(PlannerConfig::improved().with_fail_fast(true));
+        // The same verdicts decide every motion, so the search takes the same path; a blocked
+        // motion only stops sooner.
+        assert_eq!(fast.waypoints, batched.waypoints, "{name}");
+        assert!(
+            fast_checks <= batched_checks,
+            "{name}: {fast_checks} > {batched_checks}"
+        );
+    }
+}
+
+#[test]
+fn goal_connection_attempts_find_valid_paths_on_shared_scenes() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = PlannerConfig::improved().with_goal_connect(true);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        plan_with(&task, config, &mut backend);
+        let mut backend = DepthBackend::new(task.scene.clone(), DepthSettings::default());
+        plan_with(&task, config, &mut backend);
+    }
+}
+
+#[test]
+fn lazy_edges_return_only_certified_paths_on_shared_scenes() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = PlannerConfig::improved().with_lazy_edges(true);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        plan_with(&task, config, &mut backend);
+        let mut backend = DepthBackend::new(task.scene.clone(), DepthSettings::default());
+        plan_with(&task, config, &mut backend);
+    }
 }

@@ -47,8 +47,8 @@ use crate::collision::CollisionBackend;
 
 use grid::WorkspaceGrid;
 use motion::{CheckBroker, CheckRadius, MotionCheck, MotionState, Verdict};
-use search::{AStarSearch, Advance, CoveredPosture, PaperSearch, SearchContext};
-use smoothing::{MIN_JERK_PEAK_RATE, Shortcutter, min_jerk, subdivide};
+use search::{AStarSearch, Advance, CoveredPosture, GOAL_CELL, PaperSearch, SearchContext};
+use smoothing::{MIN_JERK_PEAK_RATE, Shortcutter, SmoothStep, min_jerk, subdivide};
 
 /// Which search the planner runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -101,6 +101,20 @@ pub struct PlannerConfig {
     pub smoothing: bool,
     /// Most collision checks kept in flight with an asynchronous backend.
     pub max_in_flight: usize,
+    /// With a synchronous backend, check a motion's samples one at a time, the middle ones
+    /// first, so that a blocked motion stops at its first blocked sample (an asynchronous
+    /// backend still gets whole batches).
+    pub fail_fast: bool,
+    /// From every node nearer the goal than any before, try the straight motion to a goal
+    /// posture before expanding further (the "connect" of RRT-Connect): open space is crossed
+    /// in one motion instead of cell by cell.
+    pub goal_connect: bool,
+    /// Lazy edges: the A* search checks only the postures it visits, not the motions between
+    /// them; the found path is then certified motion by motion while it is shortcut, and if a
+    /// motion of it is blocked the search runs again with every motion checked (reusing the
+    /// cached verdicts). Needs `motion_checks` and `smoothing`; safety is unchanged, since no
+    /// path is returned before each of its motions is proven free.
+    pub lazy_edges: bool,
 }
 
 impl Default for PlannerConfig {
@@ -119,16 +133,23 @@ impl PlannerConfig {
             motion_checks: false,
             safety_margin: 0.0,
             smoothing: false,
+            fail_fast: false,
+            goal_connect: false,
+            lazy_edges: false,
             ..Self::improved()
         }
     }
 
-    /// The improved planner with every improvement on.
+    /// The improved planner with the improvements that pay on the shared scenes on; goal
+    /// connection attempts and lazy edges are off (both measured slower or longer there, see
+    /// docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
     /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
     /// lets the search leave the near-singular hanging arm, whose shoulder angles change fast
-    /// per centimetre of wrist motion; weight 3 makes A* nearly greedy in open space; a 1 cm
+    /// per centimetre of wrist motion; weight 6 makes A* nearly greedy (against 3, it visits 30 %
+    /// fewer cells on the desk and 10 % fewer on the cube, for a desk wrist path 5 % longer
+    /// with the exact backend and the same elsewhere); fail-fast motion checks; a 1 cm
     /// margin halves the motion samples of backends without clearance compared with 5 mm.
     pub fn improved() -> Self {
         Self {
@@ -142,9 +163,12 @@ impl PlannerConfig {
             max_joint_step: 0.6,
             motion_checks: true,
             safety_margin: 0.01,
-            heuristic_weight: 3.0,
+            heuristic_weight: 6.0,
             smoothing: true,
             max_in_flight: 64,
+            fail_fast: true,
+            goal_connect: false,
+            lazy_edges: false,
         }
     }
 
@@ -205,6 +229,24 @@ impl PlannerConfig {
     /// Builder: smoothing on or off.
     pub fn with_smoothing(mut self, on: bool) -> Self {
         self.smoothing = on;
+        self
+    }
+
+    /// Builder: fail-fast motion checks on or off.
+    pub fn with_fail_fast(mut self, on: bool) -> Self {
+        self.fail_fast = on;
+        self
+    }
+
+    /// Builder: goal connection attempts on or off.
+    pub fn with_goal_connect(mut self, on: bool) -> Self {
+        self.goal_connect = on;
+        self
+    }
+
+    /// Builder: lazy edges on or off.
+    pub fn with_lazy_edges(mut self, on: bool) -> Self {
+        self.lazy_edges = on;
         self
     }
 
@@ -482,6 +524,10 @@ enum Phase {
     Done,
 }
 
+/// Most lazy searches per query before the search checks every motion: each broken lazy path
+/// teaches the next search one blocked move.
+const MAX_LAZY_SEARCHES: usize = 4;
+
 /// Most goal postures sampled to decide that every goal posture collides.
 const MAX_GOAL_SAMPLES: usize = 64;
 
@@ -499,6 +545,11 @@ pub struct ReachPlanner {
     checks_base: usize,
     /// Whether the backend of the last step answered at once.
     synchronous: bool,
+    /// The start of the current search with its cover, for the eager search that follows a
+    /// lazy path found broken.
+    search_start: Option<CoveredPosture>,
+    /// Lazy searches run for the current query (see [`MAX_LAZY_SEARCHES`]).
+    lazy_searches: usize,
 }
 
 impl ReachPlanner {
@@ -515,6 +566,8 @@ impl ReachPlanner {
             start: ArmPosture::ZERO,
             checks_base: 0,
             synchronous: true,
+            search_start: None,
+            lazy_searches: 0,
         }
     }
 
@@ -648,6 +701,11 @@ impl ReachPlanner {
         {
             s.set_parallel(parallel);
         }
+        if let Some(ctx) = self.ctx.as_mut() {
+            let one_at_a_time = self.synchronous && ctx.config.fail_fast;
+            ctx.broker
+                .set_request_batch(if one_at_a_time { 1 } else { usize::MAX });
+        }
         let moved = self
             .ctx
             .as_mut()
@@ -717,6 +775,7 @@ impl ReachPlanner {
             return;
         };
         ctx.obstacle_cells.clear();
+        ctx.blocked_moves.clear();
         let target = ctx.target;
         match &self.phase {
             Phase::Validate(v) => {
@@ -808,9 +867,12 @@ impl ReachPlanner {
                         } else {
                             ctx.config.max_in_flight
                         };
-                        Search::AStar(AStarSearch::new(ctx, start, parallel))
+                        let lazy = ctx.config.lazy_edges && ctx.config.smoothing;
+                        self.lazy_searches = lazy as usize;
+                        Search::AStar(AStarSearch::with_lazy_edges(ctx, start, parallel, lazy))
                     }
                 };
+                self.search_start = Some(start);
                 self.phase = Phase::Search(Box::new(search));
                 Advance::Progressed
             }
@@ -822,7 +884,10 @@ impl ReachPlanner {
                 match advance {
                     Advance::Found(path) => {
                         self.stats.solution_nodes = path.len();
-                        if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 {
+                        let lazy = matches!(search.as_ref(), Search::AStar(s) if s.is_lazy());
+                        if lazy {
+                            self.phase = Phase::Smooth(Box::new(Shortcutter::certifying(path)));
+                        } else if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 {
                             self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
                         } else {
                             self.finish(path);
@@ -838,13 +903,42 @@ impl ReachPlanner {
             }
             Phase::Smooth(smoother) => {
                 let mut progressed = false;
-                match smoother.advance(&mut ctx.broker, &ctx.bound, &mut progressed) {
-                    Some(path) => {
+                match smoother.step(&mut ctx.broker, &ctx.bound, &mut progressed) {
+                    SmoothStep::Done(path) => {
                         self.finish(path);
                         Advance::Progressed
                     }
-                    None if progressed => Advance::Progressed,
-                    None => Advance::Stalled,
+                    SmoothStep::Broken(at) => {
+                        // The lazy search's path has a blocked move: search lazily again
+                        // without that move, at most a few times, then with every motion
+                        // checked. The verdicts so far stay cached.
+                        let Some(start) = self.search_start else {
+                            self.fail(PlanFailure::NoPath);
+                            return Advance::Progressed;
+                        };
+                        let path = smoother.path();
+                        let cell =
+                            |i: usize| ctx.grid.cell_of(ctx.model.wrist_position(&path[i].posture));
+                        let to = if at + 2 >= path.len() {
+                            GOAL_CELL
+                        } else {
+                            cell(at + 1)
+                        };
+                        ctx.blocked_moves.insert((cell(at), to), ());
+                        let parallel = if self.synchronous {
+                            1
+                        } else {
+                            ctx.config.max_in_flight.max(1)
+                        };
+                        let lazy = self.lazy_searches < MAX_LAZY_SEARCHES;
+                        self.lazy_searches += 1;
+                        self.phase = Phase::Search(Box::new(Search::AStar(
+                            AStarSearch::with_lazy_edges(ctx, start, parallel, lazy),
+                        )));
+                        Advance::Progressed
+                    }
+                    SmoothStep::Pending if progressed => Advance::Progressed,
+                    SmoothStep::Pending => Advance::Stalled,
                 }
             }
             Phase::Validate(v) => {

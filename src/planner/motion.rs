@@ -174,6 +174,9 @@ pub struct CheckBroker {
     requested: FastMap<CacheKey, ()>,
     in_flight: FastMap<CheckId, CacheKey>,
     arrived: Vec<(CheckId, CollisionVerdict)>,
+    /// Most unknown samples one [`MotionCheck::poll`] asks for at once (see
+    /// [`CheckBroker::set_request_batch`]).
+    request_batch: usize,
     /// Checks submitted so far (the planner's statistics).
     pub submitted: usize,
 }
@@ -191,8 +194,22 @@ impl CheckBroker {
             requested: FastMap::default(),
             in_flight: FastMap::default(),
             arrived: Vec::new(),
+            request_batch: usize::MAX,
             submitted: 0,
         }
+    }
+
+    /// How many unknown samples a motion check asks for at once. With a synchronous backend
+    /// one at a time (`1`) makes a blocked motion stop at its first blocked sample instead of
+    /// paying for every sample of its level; an asynchronous backend wants whole levels
+    /// (`usize::MAX`, the default) so that a batch is in flight.
+    pub fn set_request_batch(&mut self, batch: usize) {
+        self.request_batch = batch.max(1);
+    }
+
+    /// The current request batch.
+    pub fn request_batch(&self) -> usize {
+        self.request_batch
     }
 
     /// The safety margin (m).
@@ -252,6 +269,14 @@ impl CheckBroker {
             self.queue.push_back((key, *q));
         }
         None
+    }
+
+    /// The cached verdict on `q` at the inflated radius with each link's cover, without
+    /// queueing a check.
+    fn known_with_links(&self, q: &ArmPosture) -> Option<(Verdict, [f64; 3])> {
+        self.cache
+            .get(&(posture_key(q), CheckRadius::Inflated))
+            .copied()
     }
 
     /// The cached verdict on `q` at the inflated radius, without queueing a check.
@@ -411,6 +436,9 @@ impl MotionCheck {
     }
 
     /// Advances the check with what the broker knows; queues the samples it needs next.
+    ///
+    /// At most [`CheckBroker::request_batch`] unknown samples are asked for per call, the
+    /// middle ones first (farthest from the known-free ends, so the likeliest to be blocked).
     pub fn poll(&mut self, broker: &mut CheckBroker) -> MotionState {
         if !self.start_refined {
             self.start_refined = true;
@@ -426,16 +454,41 @@ impl MotionCheck {
         }
         loop {
             let mut waiting = false;
+            let mut unknown = 0usize;
+            let mut blocked = false;
             for i in 0..self.samples.len() {
                 if self.samples[i].1.is_some() {
                     continue;
                 }
                 let q = self.at(self.samples[i].0);
-                match broker.request_with_links(&q, CheckRadius::Inflated) {
-                    Some((Verdict::Blocked, _)) => return MotionState::Blocked,
+                match broker.known_with_links(&q) {
+                    Some((Verdict::Blocked, _)) => {
+                        blocked = true;
+                        break;
+                    }
                     Some((Verdict::Free { .. }, links)) => self.samples[i].1 = Some(links),
-                    None => waiting = true,
+                    None => unknown += 1,
                 }
+            }
+            if blocked {
+                return MotionState::Blocked;
+            }
+            if unknown > 0 {
+                // Ask for the middle unknown samples first, at most a batch of them.
+                let batch = broker.request_batch.min(unknown);
+                let skip = (unknown - batch) / 2;
+                let mut seen = 0usize;
+                for i in 0..self.samples.len() {
+                    if self.samples[i].1.is_some() {
+                        continue;
+                    }
+                    if seen >= skip && seen < skip + batch {
+                        let q = self.at(self.samples[i].0);
+                        broker.request_with_links(&q, CheckRadius::Inflated);
+                    }
+                    seen += 1;
+                }
+                waiting = true;
             }
             if waiting {
                 return MotionState::Waiting;

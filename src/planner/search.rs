@@ -65,7 +65,14 @@ pub struct SearchContext {
     /// Cells where every posture tried collided, with how often: the obstacle knowledge the
     /// A* heuristic learns (valid while the backend's epoch is unchanged).
     pub obstacle_cells: FastMap<IVec3, u8>,
+    /// Moves between cells (`to` = [`GOAL_CELL`] for the last move onto the goal) that a lazy
+    /// search's path was found blocked on: later lazy searches avoid them. Valid while the
+    /// backend's epoch is unchanged.
+    pub blocked_moves: FastMap<(IVec3, IVec3), ()>,
 }
+
+/// Stands for the goal in [`SearchContext::blocked_moves`].
+pub const GOAL_CELL: IVec3 = IVec3::MAX;
 
 impl SearchContext {
     /// A context for one query.
@@ -89,6 +96,7 @@ impl SearchContext {
             visited_nodes: 0,
             ik_solves: 0,
             obstacle_cells: FastMap::default(),
+            blocked_moves: FastMap::default(),
         }
     }
 
@@ -175,6 +183,29 @@ impl SearchContext {
                     }
                 }
             }
+        }
+    }
+
+    /// The goal posture a long-range connection from `previous` tries: the IK solution
+    /// nearest `previous` (its swivel and hand angles), if the straight motion to it is no
+    /// jump, i.e. within `max_joint_step` per cell size of wrist travel.
+    pub fn connect_posture(&mut self, goal: &IkGoal, previous: &ArmPosture) -> Vec<ArmPosture> {
+        let Ok(ik) = ReachIk::new(&self.model, goal) else {
+            return Vec::new();
+        };
+        self.ik_solves += 1;
+        let Ok(q) = ik.solve(Some(previous)) else {
+            return Vec::new();
+        };
+        let travel = self
+            .model
+            .wrist_position(previous)
+            .distance(goal.position());
+        let cells = (travel / self.grid.step).max(1.0);
+        if q.max_abs_diff(previous) <= self.config.max_joint_step * cells {
+            vec![q]
+        } else {
+            Vec::new()
         }
     }
 
@@ -400,6 +431,9 @@ struct OpenEntry {
     cell: IVec3,
     parent: u32,
     goal: bool,
+    /// A long-range attempt at the goal from a node beyond one step of it
+    /// ([`PlannerConfig::goal_connect`]): one posture, no alternatives.
+    connect: bool,
 }
 
 impl PartialEq for OpenEntry {
@@ -464,14 +498,33 @@ pub struct AStarSearch {
     open: BinaryHeap<OpenEntry>,
     tasks: Vec<AStarTask>,
     best_node: u32,
+    /// The goal distance of the last node a goal connection was tried from: the next is
+    /// tried only from a node nearer still.
+    connect_from: f64,
     /// Most evaluations kept going at once (1 with a synchronous backend).
     parallel: usize,
+    /// Whether only the postures are checked, not the motions between them
+    /// ([`PlannerConfig::lazy_edges`]): the found path must then be certified.
+    lazy: bool,
 }
 
 impl AStarSearch {
     /// A search from `start` (already checked, with its cover); `parallel` evaluations are
     /// kept going at once so an asynchronous backend always has a batch in flight.
     pub fn new(ctx: &SearchContext, start: CoveredPosture, parallel: usize) -> Self {
+        Self::with_lazy_edges(ctx, start, parallel, false)
+    }
+
+    /// [`AStarSearch::new`], checking only the postures (not the motions between them) when
+    /// `lazy`: the path it finds is then *not* proven free and must be certified (see
+    /// [`super::smoothing::Shortcutter::certifying`]); meanwhile
+    /// [`AStarSearch::current_path`] offers no motion.
+    pub fn with_lazy_edges(
+        ctx: &SearchContext,
+        start: CoveredPosture,
+        parallel: usize,
+        lazy: bool,
+    ) -> Self {
         let wrist = ctx.model.wrist_position(&start.posture);
         let cell = ctx.grid.cell_of(wrist);
         let mut search = Self {
@@ -482,7 +535,9 @@ impl AStarSearch {
             open: BinaryHeap::new(),
             tasks: Vec::new(),
             best_node: 0,
+            connect_from: f64::INFINITY,
             parallel: parallel.max(1),
+            lazy: lazy && ctx.checks_motion(),
         };
         let h = wrist.distance(ctx.target.position);
         search.nodes.push(AStarNode {
@@ -502,12 +557,16 @@ impl AStarSearch {
         self.parallel = parallel.max(1);
     }
 
-    /// The path to the node nearest the goal so far (start first).
+    /// Whether this search checks postures only (its path still needs certifying).
+    pub fn is_lazy(&self) -> bool {
+        self.lazy
+    }
+
+    /// The path to the node nearest the goal so far (start first); just the start while the
+    /// search is lazy, since its motions are not proven yet.
     pub fn current_path(&self) -> Vec<ArmPosture> {
-        self.chain(self.best_node)
-            .into_iter()
-            .map(|c| c.posture)
-            .collect()
+        let last = if self.lazy { 0 } else { self.best_node };
+        self.chain(last).into_iter().map(|c| c.posture).collect()
     }
 
     fn chain(&self, mut index: u32) -> Vec<CoveredPosture> {
@@ -550,6 +609,9 @@ impl AStarSearch {
             if !ctx.grid.within_reach(n) {
                 continue;
             }
+            if self.lazy && ctx.blocked_moves.contains_key(&(cell, n)) {
+                continue;
+            }
             let g2 = g + ctx.grid.centre(n).distance(wrist);
             if self.best_g.get(&n).is_some_and(|b| *b <= g2) {
                 continue;
@@ -562,16 +624,27 @@ impl AStarSearch {
                 cell: n,
                 parent: index,
                 goal: false,
+                connect: false,
             });
         }
         let to_goal = wrist.distance(ctx.target.position);
-        if to_goal <= ctx.grid.goal_radius(ctx.config.neighbourhood) {
+        let near = to_goal <= ctx.grid.goal_radius(ctx.config.neighbourhood);
+        let connect = !near
+            && ctx.config.goal_connect
+            && ctx.checks_motion()
+            && (index == 0 || to_goal < self.connect_from);
+        let near = near && !(self.lazy && ctx.blocked_moves.contains_key(&(cell, GOAL_CELL)));
+        if near || connect {
+            if connect {
+                self.connect_from = to_goal;
+            }
             self.open.push(OpenEntry {
                 f: g + to_goal,
                 g: g + to_goal,
                 cell,
                 parent: index,
                 goal: true,
+                connect,
             });
         }
     }
@@ -586,7 +659,11 @@ impl AStarSearch {
         if !entry.goal {
             ctx.note_visit(entry.cell);
         }
-        let candidates = ctx.postures_for(&goal, &parent.posture, true);
+        let candidates = if entry.connect {
+            ctx.connect_posture(&goal, &parent.posture)
+        } else {
+            ctx.postures_for(&goal, &parent.posture, true)
+        };
         if candidates.is_empty() {
             if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
                 // No posture reaches this cell at all, from any parent.
@@ -601,12 +678,13 @@ impl AStarSearch {
             parent.posture,
             Some(parent.cover),
             candidates[0],
-            ctx.checks_motion(),
+            ctx.checks_motion() && !self.lazy,
         );
         Some(AStarTask {
             entry,
             ik_goal: goal,
-            expanded: false,
+            // A connection attempt tries its one posture only.
+            expanded: entry.connect,
             candidates,
             next: 1,
             check,
@@ -652,7 +730,7 @@ impl AStarSearch {
                         parent.posture,
                         Some(parent.cover),
                         q,
-                        ctx.checks_motion(),
+                        ctx.checks_motion() && !self.lazy,
                     );
                 }
             }

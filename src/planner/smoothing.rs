@@ -28,8 +28,25 @@ pub struct Shortcutter {
     /// The furthest waypoint proven reachable from `i` (with the cover of its check).
     reach: (usize, Option<f64>),
     check: Option<MotionCheck>,
+    /// Whether the path's own segments are unproven (a lazy search's), so that every taken
+    /// segment must be proven here, not only the shortcuts.
+    certify: bool,
+    /// The last shortcut from `i` was blocked: take the furthest proven waypoint next.
+    settle: bool,
     /// Shortcut motions tried (for statistics).
     pub attempts: usize,
+}
+
+/// What one [`Shortcutter::advance`] call achieved.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SmoothStep {
+    /// Waiting on verdicts, or more to do.
+    Pending,
+    /// The smoothed path, every segment proven free.
+    Done(Vec<CoveredPosture>),
+    /// A certifying smoother met a segment of the path itself that is not free (after
+    /// waypoint `usize`): the path is unusable.
+    Broken(usize),
 }
 
 impl Shortcutter {
@@ -42,29 +59,68 @@ impl Shortcutter {
             i: 0,
             reach: (1, None),
             check: None,
+            certify: false,
+            settle: false,
             attempts: 0,
         }
     }
 
+    /// Smoothing of a path whose segments are not proven free (a lazy search's): each segment
+    /// taken is proven here, and a path segment that cannot be proven ends the smoothing with
+    /// [`SmoothStep::Broken`].
+    pub fn certifying(path: Vec<CoveredPosture>) -> Self {
+        Self {
+            certify: true,
+            ..Self::new(path)
+        }
+    }
+
+    /// The path being smoothed.
+    pub fn path(&self) -> &[CoveredPosture] {
+        &self.path
+    }
+
     /// Advances; `Some(path)` when done. `None` means waiting on verdicts (or more to do, when
-    /// `progressed` is set).
+    /// `progressed` is set). A certifying smoother that meets a broken segment returns the
+    /// path as far as it was proven; use [`Shortcutter::step`] to tell the two apart.
     pub fn advance(
         &mut self,
         broker: &mut CheckBroker,
         bound: &MotionBound,
         progressed: &mut bool,
     ) -> Option<Vec<CoveredPosture>> {
+        match self.step(broker, bound, progressed) {
+            SmoothStep::Pending => None,
+            SmoothStep::Done(path) => Some(path),
+            SmoothStep::Broken(_) => Some(std::mem::take(&mut self.out)),
+        }
+    }
+
+    /// Advances by bounded work (see [`SmoothStep`]).
+    pub fn step(
+        &mut self,
+        broker: &mut CheckBroker,
+        bound: &MotionBound,
+        progressed: &mut bool,
+    ) -> SmoothStep {
         let last = self.path.len().saturating_sub(1);
         loop {
             if self.i >= last {
-                return Some(std::mem::take(&mut self.out));
+                return SmoothStep::Done(std::mem::take(&mut self.out));
             }
-            let j = self.reach.0 + 1;
-            if j > last {
+            let settling = self.settle || self.reach.0 + 1 > last;
+            if settling && (!self.certify || self.reach.1.is_some()) {
                 self.accept();
                 *progressed = true;
                 continue;
             }
+            // Either the next shortcut, or (certifying, nothing proven yet from `i`) the
+            // path's own next segment.
+            let j = if settling {
+                self.reach.0
+            } else {
+                self.reach.0 + 1
+            };
             let check = self.check.get_or_insert_with(|| {
                 let from = self.path[self.i];
                 MotionCheck::new(
@@ -76,16 +132,21 @@ impl Shortcutter {
                 )
             });
             match check.poll(broker) {
-                MotionState::Waiting => return None,
+                MotionState::Waiting => return SmoothStep::Pending,
                 MotionState::Free(cover) => {
                     self.attempts += 1;
                     self.check = None;
                     self.reach = (j, Some(cover));
                     *progressed = true;
                 }
+                MotionState::Blocked if settling => {
+                    self.check = None;
+                    return SmoothStep::Broken(self.i);
+                }
                 MotionState::Blocked => {
                     self.attempts += 1;
-                    self.accept();
+                    self.check = None;
+                    self.settle = true;
                     *progressed = true;
                 }
             }
@@ -103,6 +164,7 @@ impl Shortcutter {
         self.i = j;
         self.reach = (j + 1, None);
         self.check = None;
+        self.settle = false;
     }
 }
 
