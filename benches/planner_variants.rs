@@ -19,13 +19,20 @@ const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let now = PlannerConfig::improved();
-    // The improved preset before fail-fast checks and weight 6.
-    let before = now.with_fail_fast(false).with_heuristic_weight(3.0);
+    // The improved preset before fail-fast checks, weight 6 and the coupled shoulder bound.
+    let before = now
+        .with_fail_fast(false)
+        .with_heuristic_weight(3.0)
+        .with_coupled_shoulder_bound(false);
     vec![
         ("paper", PlannerConfig::paper()),
         ("improved, previous preset (batched checks, w 3)", before),
         ("previous + fail-fast", before.with_fail_fast(true)),
-        ("improved (fail-fast, w 6)", now),
+        (
+            "previous + fail-fast + w 6",
+            now.with_coupled_shoulder_bound(false),
+        ),
+        ("improved (+ coupled shoulder bound)", now),
         ("improved + goal connect", now.with_goal_connect(true)),
         ("improved + lazy edges", now.with_lazy_edges(true)),
     ]
@@ -71,7 +78,10 @@ fn main() {
                 let result = planner.run_to_end(b.as_mut()).cloned();
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 ok += result.is_ok() as usize;
-                last = Some((result.map(|p| p.wrist_length(&scene.model)), *planner.stats()));
+                last = Some((
+                    result.map(|p| p.wrist_length(&scene.model)),
+                    *planner.stats(),
+                ));
             }
             times.sort_by(f64::total_cmp);
             let Some((wrist, stats)) = last else { continue };

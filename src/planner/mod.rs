@@ -115,6 +115,11 @@ pub struct PlannerConfig {
     /// cached verdicts). Needs `motion_checks` and `smoothing`; safety is unchanged, since no
     /// path is returned before each of its motions is proven free.
     pub lazy_edges: bool,
+    /// Bound the motion of the three shoulder joints together, by the norm of their combined
+    /// angular velocity instead of the sum of their rates
+    /// ([`motion::MotionBound::with_coupled_shoulder`]): a tighter, still rigorous bound, so
+    /// fewer motion samples.
+    pub coupled_shoulder_bound: bool,
 }
 
 impl Default for PlannerConfig {
@@ -136,6 +141,7 @@ impl PlannerConfig {
             fail_fast: false,
             goal_connect: false,
             lazy_edges: false,
+            coupled_shoulder_bound: false,
             ..Self::improved()
         }
     }
@@ -169,6 +175,7 @@ impl PlannerConfig {
             fail_fast: true,
             goal_connect: false,
             lazy_edges: false,
+            coupled_shoulder_bound: true,
         }
     }
 
@@ -247,6 +254,12 @@ impl PlannerConfig {
     /// Builder: lazy edges on or off.
     pub fn with_lazy_edges(mut self, on: bool) -> Self {
         self.lazy_edges = on;
+        self
+    }
+
+    /// Builder: the coupled shoulder bound on or off.
+    pub fn with_coupled_shoulder_bound(mut self, on: bool) -> Self {
+        self.coupled_shoulder_bound = on;
         self
     }
 

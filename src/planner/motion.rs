@@ -56,6 +56,10 @@ pub struct MotionBound {
     link_rho: [[f64; 7]; 3],
     /// Upper arm, forearm, hand lengths and the link radius.
     lengths: [f64; 4],
+    /// Whether the three shoulder joints are bounded together by the norm of their combined
+    /// angular velocity (see [`MotionBound::with_coupled_shoulder`]) rather than by the sum
+    /// of their rates.
+    coupled_shoulder: bool,
 }
 
 impl MotionBound {
@@ -81,7 +85,47 @@ impl MotionBound {
                 [whole, whole, whole, from_elbow, hand, hand, hand],
             ],
             lengths: [model.upper_arm, model.forearm, model.hand, r],
+            coupled_shoulder: false,
         }
+    }
+
+    /// Builder: bound the shoulder's three joints together.
+    ///
+    /// They all turn about axes through the shoulder centre, so together they turn the arm
+    /// with one angular velocity `Ω = q̇0·ω0 + q̇1·ω1 + q̇2·ω2`, and a point at distance `ρ`
+    /// from the shoulder moves at most `|Ω|·ρ`. For the format's `Ry(−q0)·Rx(−q1)·Rz(q2)`
+    /// the axes are `ω0 = −y`, `ω1 = Ry(−q0)·(−x)` and `ω2 = Ry(−q0)·Rx(−q1)·z`: `ω1` is
+    /// perpendicular to both others and `ω0·ω2 = −sin q1`, so
+    /// `|Ω|² ≤ q̇0² + q̇1² + q̇2² + 2|q̇0·q̇2|·max|sin q1|` over the motion — never more than
+    /// the sum `|q̇0| + |q̇1| + |q̇2|` the uncoupled bound uses, and up to √3 times less.
+    pub fn with_coupled_shoulder(mut self, on: bool) -> Self {
+        self.coupled_shoulder = on;
+        self
+    }
+
+    /// The shoulder joints' combined "rate" over the motion `a → b`: the factor their lever
+    /// arm is multiplied by (the sum of `|Δq_i|`, or `|Ω|` when coupled).
+    fn shoulder_rate(&self, a: &ArmPosture, b: &ArmPosture) -> f64 {
+        let d: [f64; 3] = std::array::from_fn(|i| (a.0[i] - b.0[i]).abs());
+        let sum = d[0] + d[1] + d[2];
+        if !self.coupled_shoulder {
+            return sum;
+        }
+        let (lo, hi) = (a.0[1].min(b.0[1]), a.0[1].max(b.0[1]));
+        // max |sin| over [lo, hi]: 1 if a multiple of π/2 with |sin| = 1 lies inside.
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let k = ((lo - half_pi) / std::f64::consts::PI).ceil();
+        let peak = half_pi + k * std::f64::consts::PI;
+        let max_sin = if peak <= hi {
+            1.0
+        } else {
+            lo.sin().abs().max(hi.sin().abs())
+        };
+        let coupled = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + 2.0 * d[0] * d[2] * max_sin)
+            .max(0.0)
+            .sqrt();
+        // Float safety: never above the uncoupled bound.
+        coupled.min(sum)
     }
 
     /// Upper bounds on each link's displacement (upper arm, forearm, hand) along the straight
@@ -104,10 +148,14 @@ impl MotionBound {
         // Never above the configuration-free lever arms (float safety).
         let fore_arm = (u.max(shoulder_wrist) + r).min(self.link_rho[1][0]);
         let hand_arm = (shoulder_wrist + h + r).min(self.link_rho[2][0]);
-        let mut rho = self.link_rho;
-        rho[1][..3].fill(fore_arm);
-        rho[2][..3].fill(hand_arm);
-        std::array::from_fn(|l| (0..7).map(|i| (a.0[i] - b.0[i]).abs() * rho[l][i]).sum())
+        let shoulder_arm = [self.link_rho[0][0], fore_arm, hand_arm];
+        let shoulder = self.shoulder_rate(a, b);
+        std::array::from_fn(|l| {
+            shoulder * shoulder_arm[l]
+                + (3..7)
+                    .map(|i| (a.0[i] - b.0[i]).abs() * self.link_rho[l][i])
+                    .sum::<f64>()
+        })
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -565,40 +613,53 @@ mod tests {
     #[test]
     fn per_link_displacement_bounds_hold_along_random_motions() {
         let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
-        let bound = MotionBound::new(&model);
-        let mut rng = SplitMix64::new(7);
-        let random = |rng: &mut SplitMix64| {
-            ArmPosture(std::array::from_fn(|i| {
-                let l = model.limits[i];
-                rng.range(l.lower, l.upper)
-            }))
-        };
-        for _ in 0..300 {
-            let a = random(&mut rng);
-            // Short and long motions, the elbow crossing straight or not.
-            let b = if rng.next_f64() < 0.5 {
-                a.lerp(&random(&mut rng), 0.1)
-            } else {
-                random(&mut rng)
+        let uncoupled = MotionBound::new(&model);
+        for coupled in [false, true] {
+            let bound = MotionBound::new(&model).with_coupled_shoulder(coupled);
+            let mut rng = SplitMix64::new(7);
+            let mut tighter = 0;
+            let random = |rng: &mut SplitMix64| {
+                ArmPosture(std::array::from_fn(|i| {
+                    let l = model.limits[i];
+                    rng.range(l.lower, l.upper)
+                }))
             };
-            let total = bound.link_displacements(&a, &b);
-            let start = link_points(&model, &a);
-            for k in 1..=50 {
-                let t = k as f64 / 50.0;
-                let now = link_points(&model, &a.lerp(&b, t));
-                for l in 0..3 {
-                    for p in 0..3 {
-                        let moved = now[l][p].distance(start[l][p]);
-                        assert!(
-                            moved <= total[l] * t + 1e-9,
-                            "link {l}: {moved} > {}",
-                            total[l] * t
-                        );
+            for _ in 0..300 {
+                let a = random(&mut rng);
+                // Short and long motions, the elbow crossing straight or not.
+                let b = if rng.next_f64() < 0.5 {
+                    a.lerp(&random(&mut rng), 0.1)
+                } else {
+                    random(&mut rng)
+                };
+                let total = bound.link_displacements(&a, &b);
+                let start = link_points(&model, &a);
+                for k in 1..=50 {
+                    let t = k as f64 / 50.0;
+                    let now = link_points(&model, &a.lerp(&b, t));
+                    for l in 0..3 {
+                        for p in 0..3 {
+                            let moved = now[l][p].distance(start[l][p]);
+                            assert!(
+                                moved <= total[l] * t + 1e-9,
+                                "link {l}: {moved} > {}",
+                                total[l] * t
+                            );
+                        }
                     }
                 }
+                let whole = bound.displacement(&a, &b);
+                assert!(total.iter().all(|d| *d <= whole + 1e-12));
+                let loose = uncoupled.link_displacements(&a, &b);
+                assert!((0..3).all(|l| total[l] <= loose[l] + 1e-12));
+                tighter += (total[2] < 0.9 * loose[2]) as usize;
             }
-            let whole = bound.displacement(&a, &b);
-            assert!(total.iter().all(|d| *d <= whole + 1e-12));
+            // The coupled bound is a real saving on many motions, not a no-op.
+            assert_eq!(
+                tighter > 50,
+                coupled,
+                "{tighter} of 300 motions bound tighter"
+            );
         }
     }
 }

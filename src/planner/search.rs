@@ -83,7 +83,7 @@ impl SearchContext {
         target: ReachTarget,
         broker: CheckBroker,
     ) -> Self {
-        let bound = MotionBound::new(&model);
+        let bound = MotionBound::new(&model).with_coupled_shoulder(config.coupled_shoulder_bound);
         Self {
             model,
             config,
