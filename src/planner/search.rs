@@ -788,25 +788,25 @@ impl AStarSearch {
     /// One bounded piece of work: polls the evaluations in progress, starts new ones.
     pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
         let mut progressed = false;
+        // Polled in place (the list is taken out meanwhile): a task is a few hundred bytes,
+        // and with one-at-a-time checks this loop runs once per check.
+        let mut tasks = std::mem::take(&mut self.tasks);
         let mut i = 0;
-        while i < self.tasks.len() {
-            let mut task = self.tasks.swap_remove(i);
-            match self.poll_task(ctx, &mut task) {
-                None => {
-                    self.tasks.push(task);
-                    let last = self.tasks.len() - 1;
-                    self.tasks.swap(i, last);
-                    i += 1;
-                }
+        while i < tasks.len() {
+            match self.poll_task(ctx, &mut tasks[i]) {
+                None => i += 1,
                 Some(result) => {
                     progressed = true;
+                    let task = tasks.swap_remove(i);
                     if let Some(path) = self.settle(ctx, &task, result) {
-                        self.tasks.clear();
+                        tasks.clear();
+                        self.tasks = tasks;
                         return Advance::Found(path);
                     }
                 }
             }
         }
+        self.tasks = tasks;
         // Start the best open entries, as many as the backend has room for.
         let mut started = 0;
         while self.tasks.len() < self.parallel && (started == 0 || ctx.broker.room() > 0) {
