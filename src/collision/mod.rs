@@ -127,6 +127,17 @@ impl CollisionVerdict {
         clearance: None,
         link_clearance: None,
     };
+
+    /// A free verdict whose links are at least these distances (m) from every obstacle (a
+    /// lower bound, or exact); the posture's clearance is the smallest.
+    pub fn free_with_link_clearance(link_clearance: [f32; 3]) -> Self {
+        Self {
+            colliding: false,
+            link: None,
+            clearance: Some(link_clearance.into_iter().fold(f32::INFINITY, f32::min)),
+            link_clearance: Some(link_clearance),
+        }
+    }
 }
 
 /// Names a submitted check so its verdict can be matched when it arrives.

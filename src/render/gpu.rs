@@ -8,7 +8,7 @@ use std::sync::{Arc, Weak};
 use bevy::math::Mat4;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
-    BindGroupEntry, BindGroupLayout, BindGroupLayoutEntry, BindingResource, BindingType, Buffer,
+    BindGroupEntries, BindGroupLayout, BindGroupLayoutEntry, BindingResource, BindingType, Buffer,
     BufferBinding, BufferBindingType, BufferDescriptor, BufferInitDescriptor, BufferUsages,
     CommandEncoderDescriptor, CompareFunction, ComputePassDescriptor, ComputePipeline,
     DepthStencilState, DownlevelFlags, Extent3d, LoadOp, MapMode, MultisampleState, Operations,
@@ -614,20 +614,6 @@ fn add_stats(to: &mut CheckStats, s: &CheckStats) {
     to.exact_pair_tests += s.exact_pair_tests;
 }
 
-/// A free verdict with the CPU backend's clearance (the smallest link lower bound).
-fn free_verdict(link_clearance: [f32; 3]) -> CollisionVerdict {
-    CollisionVerdict {
-        colliding: false,
-        link: None,
-        clearance: Some(
-            link_clearance[0]
-                .min(link_clearance[1])
-                .min(link_clearance[2]),
-        ),
-        link_clearance: Some(link_clearance),
-    }
-}
-
 /// Reports checks nobody could look at (device lost) as colliding, so that a planner never
 /// accepts such a posture.
 fn fail_checks(channel: &Weak<Channel>, checks: &[CheckId]) {
@@ -708,7 +694,10 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
         };
         if c.views.is_empty() {
             // Every link cleared by its bound or by culling: free without rendering.
-            free.push((*id, free_verdict(c.link_clearance)));
+            free.push((
+                *id,
+                CollisionVerdict::free_with_link_clearance(c.link_clearance),
+            ));
             add_stats(&mut free_stats, &stats);
         } else {
             views += c.views.len();
@@ -926,39 +915,18 @@ pub(crate) fn render_depth_views(
                 device.create_bind_group(
                     "bevy_reach depth views: draw and compare",
                     &renderer.fragment_layout,
-                    &[
-                        BindGroupEntry {
-                            binding: 0,
-                            resource: whole(&view_buffer),
-                        },
-                        BindGroupEntry {
-                            binding: 1,
-                            resource: whole(&transforms),
-                        },
-                        BindGroupEntry {
-                            binding: 2,
-                            resource: whole(&maps),
-                        },
-                        BindGroupEntry {
-                            binding: 3,
-                            resource: whole(&hits),
-                        },
-                    ],
+                    &BindGroupEntries::sequential((
+                        whole(&view_buffer),
+                        whole(&transforms),
+                        whole(&maps),
+                        whole(&hits),
+                    )),
                 )
             } else {
                 device.create_bind_group(
                     "bevy_reach depth views: draw",
                     &renderer.draw_layout,
-                    &[
-                        BindGroupEntry {
-                            binding: 0,
-                            resource: whole(&view_buffer),
-                        },
-                        BindGroupEntry {
-                            binding: 1,
-                            resource: whole(&transforms),
-                        },
-                    ],
+                    &BindGroupEntries::sequential((whole(&view_buffer), whole(&transforms))),
                 )
             };
             let instanced = renderer.instanced_pipeline.as_ref().filter(|_| fragment);
@@ -995,28 +963,13 @@ pub(crate) fn render_depth_views(
             let bind_group = device.create_bind_group(
                 "bevy_reach depth views: compare",
                 &renderer.compare_layout,
-                &[
-                    BindGroupEntry {
-                        binding: 0,
-                        resource: whole(&view_buffer),
-                    },
-                    BindGroupEntry {
-                        binding: 1,
-                        resource: BindingResource::TextureView(&atlas),
-                    },
-                    BindGroupEntry {
-                        binding: 2,
-                        resource: whole(&maps),
-                    },
-                    BindGroupEntry {
-                        binding: 3,
-                        resource: whole(&hits),
-                    },
-                    BindGroupEntry {
-                        binding: 4,
-                        resource: whole(params),
-                    },
-                ],
+                &BindGroupEntries::sequential((
+                    whole(&view_buffer),
+                    BindingResource::TextureView(&atlas),
+                    whole(&maps),
+                    whole(&hits),
+                    whole(params),
+                )),
             );
             let mut pass = encoder.begin_compute_pass(&ComputePassDescriptor {
                 label: Some("bevy_reach depth compare"),
@@ -1115,7 +1068,7 @@ pub(crate) fn read_back_depth_verdicts(
                             clearance: None,
                             link_clearance: None,
                         },
-                        None => free_verdict(*clearance),
+                        None => CollisionVerdict::free_with_link_clearance(*clearance),
                     };
                     queue.verdicts.push((*id, verdict));
                 }

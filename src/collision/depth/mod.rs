@@ -264,17 +264,7 @@ impl DepthBackend {
                 }
             }
         }
-        let link_clearance = bounds.map(|b| b.max(0.0));
-        CollisionVerdict {
-            colliding: false,
-            link: None,
-            clearance: Some(
-                link_clearance[0]
-                    .min(link_clearance[1])
-                    .min(link_clearance[2]),
-            ),
-            link_clearance: Some(link_clearance),
-        }
+        CollisionVerdict::free_with_link_clearance(bounds.map(|b| b.max(0.0)))
     }
 
     /// Draws the obstacles into one view, calling `fragment(pixel, 1/z)` per fragment until it
