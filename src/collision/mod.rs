@@ -127,6 +127,17 @@ impl CollisionVerdict {
         clearance: None,
         link_clearance: None,
     };
+
+    /// A free verdict whose links are at least these distances (m) from every obstacle (a
+    /// lower bound, or exact); the posture's clearance is the smallest.
+    pub fn free_with_link_clearance(link_clearance: [f32; 3]) -> Self {
+        Self {
+            colliding: false,
+            link: None,
+            clearance: Some(link_clearance.into_iter().fold(f32::INFINITY, f32::min)),
+            link_clearance: Some(link_clearance),
+        }
+    }
 }
 
 /// Names a submitted check so its verdict can be matched when it arrives.
@@ -148,6 +159,39 @@ pub struct CheckStats {
     pub pixels_compared: u64,
     /// Obstacle pairs tested with exact geometry.
     pub exact_pair_tests: u64,
+}
+
+/// The verdict queue of a backend that answers every check as it is submitted (the CPU
+/// backends): ids in submission order, verdicts kept until collected.
+#[derive(Clone, Debug, Default)]
+pub struct ImmediateVerdicts {
+    next_id: u64,
+    ready: Vec<(CheckId, CollisionVerdict)>,
+}
+
+impl ImmediateVerdicts {
+    /// Queues a verdict just computed; its id is what [`CollisionBackend::submit`] returns.
+    pub fn push(&mut self, verdict: CollisionVerdict) -> CheckId {
+        let id = CheckId(self.next_id);
+        self.next_id += 1;
+        self.ready.push((id, verdict));
+        id
+    }
+
+    /// Hands every queued verdict over, as [`CollisionBackend::collect`] does.
+    pub fn drain_into(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        verdicts.append(&mut self.ready);
+    }
+
+    /// Verdicts not collected yet.
+    pub fn len(&self) -> usize {
+        self.ready.len()
+    }
+
+    /// Whether every verdict has been collected.
+    pub fn is_empty(&self) -> bool {
+        self.ready.is_empty()
+    }
 }
 
 /// The one collision interface of the crate.
