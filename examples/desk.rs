@@ -21,9 +21,13 @@ fn main() -> AppExit {
         title: "desk (Figure 4)",
         expected_reaches: 2,
         camera: (Vec3::new(1.3, 1.65, -1.5), Vec3::new(0.2, 0.85, -0.45)),
+        // Task A searches ~1,700 cells of the 36,640-triangle scene: ~0.13 s of planning in
+        // a debug build, more on a loaded machine or beside a software-rendered window, so the
+        // default 0.2 s limit would turn a slow machine into a failed reach.
         plugin: ReachPlannerPlugin::default()
             .with_backend(ReachBackend::Depth)
-            .with_step_size(0.03),
+            .with_step_size(0.03)
+            .with_time_limit(std::time::Duration::from_secs(2)),
     });
     app.insert_resource(DeskScene(scene))
         .add_systems(Startup, setup);

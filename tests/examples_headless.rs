@@ -11,15 +11,16 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// (example, frame limit). Each run stops 10 frames after its reaches are done; the limits
-/// are about twice the frames that takes (cube 178, desk 311, sequence 497, interactive 129,
-/// crowd 85 in the dev profile), so a run that stops succeeding fails instead of running on.
+/// (example, frame limit). Each run stops 10 frames after its reaches are done. The frames
+/// that takes vary with the machine (the planner works to a time budget per frame): in the
+/// dev profile here cube took 178, desk 245–398, sequence 497, interactive 128, crowd 84. The
+/// limits leave about 2.5× that, so a run that no longer succeeds fails instead of running on.
 const EXAMPLES: [(&str, u32); 5] = [
-    ("cube", 400),
-    ("desk", 700),
-    ("sequence", 1000),
-    ("interactive", 300),
-    ("crowd", 300),
+    ("cube", 500),
+    ("desk", 1000),
+    ("sequence", 1200),
+    ("interactive", 400),
+    ("crowd", 400),
 ];
 
 fn examples_dir() -> PathBuf {

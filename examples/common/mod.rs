@@ -298,13 +298,20 @@ fn count_reaches(
     mut tally: ResMut<ReachTally>,
     mut completed: MessageReader<ReachCompleted>,
     mut failed: MessageReader<ReachFailed>,
+    states: Query<&ReachState>,
 ) {
     for c in completed.read() {
         tally.completed += 1;
         tally.characters_done.insert(c.entity);
+        let stats = states.get(c.entity).map(|s| *s.stats()).unwrap_or_default();
         info!(
-            "reach completed by {} ({}/{})",
-            c.entity, tally.completed, tally.expected
+            "reach completed by {} ({}/{}): {} visited, {} solution nodes, {:.2} ms planning",
+            c.entity,
+            tally.completed,
+            tally.expected,
+            stats.visited_nodes,
+            stats.solution_nodes,
+            stats.elapsed.as_secs_f64() * 1e3
         );
     }
     for f in failed.read() {
