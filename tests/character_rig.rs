@@ -291,10 +291,23 @@ fn left_arm_rig_uses_the_left_bones() {
 /// of the torso).
 #[test]
 fn generated_humanoid_reaches_in_front_of_its_own_body_from_its_rest_pose() {
-    use bevy_reach::character::HumanoidSpec;
+    humanoid_reaches_in_front_of_its_body(bevy_reach::character::HumanoidSpec::default());
+}
+
+/// A straight arm at rest (a T-pose or straight-armed rig): the first step from full extension
+/// bends the elbow fast, which the planner's continuity rule must allow.
+#[test]
+fn humanoid_with_straight_arms_at_rest_reaches_too() {
+    humanoid_reaches_in_front_of_its_body(bevy_reach::character::HumanoidSpec {
+        elbow_flexion: 0.0,
+        ..Default::default()
+    });
+}
+
+fn humanoid_reaches_in_front_of_its_body(spec: bevy_reach::character::HumanoidSpec) {
     let mut app = app();
     let root = app.world_mut().spawn(Transform::IDENTITY).id();
-    let bones = HumanoidSpec::default().bones();
+    let bones = spec.bones();
     let mut entities: Vec<Entity> = Vec::new();
     for bone in &bones {
         let (parent, parent_pos) = match bone.parent {

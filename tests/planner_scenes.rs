@@ -205,3 +205,24 @@ fn lazy_edges_return_only_certified_paths_on_shared_scenes() {
         plan_with(&task, config, &mut backend);
     }
 }
+
+/// An arm that starts fully stretched (elbow at its 0 limit, a T-pose): the first steps bend
+/// the elbow faster than the continuity bound allows other joints to move, and must still be
+/// taken.
+#[test]
+fn planner_leaves_a_fully_stretched_start() {
+    for name in ["cube", "desk"] {
+        let mut task = shared_task(name);
+        task.start.0[3] = 0.0;
+        let oracle = ExactBackend::new(task.scene.clone());
+        let clear = oracle.clearance(&bevy_reach::collision::ArmCapsules::from_pose(
+            &task.model.forward(&task.start),
+            task.model.link_radius,
+        ));
+        assert!(clear > 0.0, "{name}: stretched start collides ({clear})");
+        for config in [PlannerConfig::improved(), paper_with_motion_checks()] {
+            let mut backend = ExactBackend::new(task.scene.clone());
+            plan_with(&task, config, &mut backend);
+        }
+    }
+}

@@ -156,7 +156,7 @@ impl SearchContext {
         };
         let wanted = self.config.postures_per_cell.max(1);
         let max_step = self.config.max_joint_step;
-        let continuous = |q: &ArmPosture| q.max_abs_diff(previous) <= max_step;
+        let continuous = |q: &ArmPosture| branch_jump(q, previous) <= max_step;
         if !nearest_known {
             self.ik_solves += 1;
             if let Ok(q) = ik.solve(Some(previous))
@@ -202,7 +202,7 @@ impl SearchContext {
             .wrist_position(previous)
             .distance(goal.position());
         let cells = (travel / self.grid.step).max(1.0);
-        if q.max_abs_diff(previous) <= self.config.max_joint_step * cells {
+        if branch_jump(&q, previous) <= self.config.max_joint_step * cells {
             vec![q]
         } else {
             Vec::new()
@@ -858,4 +858,21 @@ impl AStarSearch {
             Advance::Stalled
         }
     }
+}
+
+/// Index of elbow flexion in [`ArmPosture`].
+const ELBOW_FLEXION: usize = 3;
+
+/// How far `q` is from `previous` in the joints that can jump between IK branches: all but
+/// elbow flexion. The elbow angle is a function of the shoulder–wrist distance alone, so it
+/// cannot flip; near full extension it legitimately changes fast (a 3 cm wrist step from a
+/// straight arm bends the elbow by about 0.65 rad), and bounding it would trap an arm that
+/// starts straight (a T-pose or a rest pose with straight arms).
+pub(crate) fn branch_jump(q: &ArmPosture, previous: &ArmPosture) -> f64 {
+    q.0.iter()
+        .zip(previous.0.iter())
+        .enumerate()
+        .filter(|(i, _)| *i != ELBOW_FLEXION)
+        .map(|(_, (a, b))| (a - b).abs())
+        .fold(0.0, f64::max)
 }

@@ -371,9 +371,14 @@ pub(crate) fn posture_from_positions(
     let f = (w - e).normalize();
     let d = (h - w).normalize();
     let q3 = u.dot(f).clamp(-1.0, 1.0).acos();
-    let perpendicular = |v: DVec3| (v - v.dot(u) * u).try_normalize();
+    // A direction nearly along the upper arm says nothing about the twist: its perpendicular
+    // part is rounding noise, which would give a random twist (out of limits, then clamped,
+    // twisting the skin) for a straight arm with the hand in line.
+    let perpendicular = |v: DVec3| {
+        let p = v - v.dot(u) * u;
+        (p.length() > 1e-4).then(|| p.normalize())
+    };
     let x = perpendicular(f)
-        .filter(|_| q3 > 1e-6)
         .or_else(|| perpendicular(d))
         .or_else(|| perpendicular(DVec3::X))
         .or_else(|| perpendicular(DVec3::Y))
@@ -453,6 +458,29 @@ mod tests {
             let l = model.limits[i];
             l.lower + (l.upper - l.lower) * rng.next_f64()
         }))
+    }
+
+    #[test]
+    fn straight_arm_with_the_hand_in_line_reads_as_no_twist() {
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let model = ArmModel::human(side)
+                .with_shoulder(DVec3::new(0.3, 1.4, -0.2))
+                .with_frame(DQuat::from_rotation_y(0.7) * FILE_TO_BEVY);
+            let straight = ArmPosture::ZERO;
+            let pose = model.forward(&straight);
+            // Rounding noise of the size a glTF skeleton's f32 transforms carry.
+            let noise = DVec3::new(3e-8, -2e-8, 1e-8);
+            let found = posture_from_positions(
+                &model,
+                pose.elbow + noise,
+                pose.wrist - noise,
+                pose.hand_tip + noise,
+            );
+            assert!(
+                found.max_abs_diff(&straight) < 1e-3,
+                "{side:?}: {found:?} for a straight arm"
+            );
+        }
     }
 
     #[test]
