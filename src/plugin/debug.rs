@@ -101,11 +101,17 @@ fn draw_reach_debug(
                 drawn += 1;
             }
         }
-        if settings.path && state.path().len() > 1 {
-            let samples = crate::planner::Plan {
-                waypoints: state.path().to_vec(),
-            }
-            .sample(0.05);
+        // The path being executed, or while searching the proven partial path the arm
+        // already follows.
+        let path = if state.path().len() > 1 {
+            state.path().to_vec()
+        } else if settings.path {
+            search.partial_path()
+        } else {
+            Vec::new()
+        };
+        if settings.path && path.len() > 1 {
+            let samples = crate::planner::Plan { waypoints: path }.sample(0.05);
             gizmos.linestrip(
                 samples.iter().map(|q| model.wrist_position(q).as_vec3()),
                 PATH,
