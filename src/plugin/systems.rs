@@ -46,7 +46,7 @@ impl Execution {
         for w in waypoints {
             if path
                 .last()
-                .is_none_or(|l: &ArmPosture| l.max_abs_diff(w) > 1e-9)
+                .is_none_or(|l: &ArmPosture| l.max_abs_diff(w) >= SAME_WAYPOINT)
             {
                 path.push(*w);
             }
@@ -241,6 +241,39 @@ impl ArmPlanner {
         state.target = Some(target.position.as_vec3());
     }
 
+    /// The settings of the running search (what it was begun with), else the world's.
+    fn active_config(&self, settings: &ReachSettings) -> crate::planner::PlannerConfig {
+        self.planner
+            .as_ref()
+            .map_or(settings.planner, |p| *p.config())
+    }
+
+    /// Begins the unfinished query again from the current posture (what the old search knew
+    /// no longer holds).
+    fn restart_query(&mut self, state: &mut ReachState, config: crate::planner::PlannerConfig) {
+        if let Some(q) = self.query.clone()
+            && !q.finished
+        {
+            self.begin(state, q.target, q.to_rest, config);
+        }
+    }
+
+    /// The verdict on `posture` if it collides and executed postures are verified (synchronous
+    /// backends only).
+    fn collision_at(
+        &self,
+        posture: &ArmPosture,
+        backend: &mut dyn CollisionBackend,
+        settings: &ReachSettings,
+    ) -> Option<crate::collision::CollisionVerdict> {
+        if !settings.verify_motion {
+            return None;
+        }
+        let model = &self.rig.as_ref()?.model;
+        let capsules = ArmCapsules::from_pose(&model.forward(posture), model.link_radius);
+        backend.check_now(&capsules).filter(|v| v.colliding)
+    }
+
     /// The next posture would collide (an obstacle moved onto the way): the arm holds and the
     /// query starts over from here, or fails after too many tries in a row.
     fn on_blocked(
@@ -251,17 +284,13 @@ impl ArmPlanner {
     ) {
         self.colliding = link.or(Some(ArmLink::UpperArm));
         self.blocked_replans += 1;
-        let Some(query) = self.query.clone() else {
+        if self.query.is_none() {
             return;
-        };
+        }
         if self.blocked_replans > settings.max_blocked_replans {
             self.fail(state, ReachFailure::Blocked);
         } else {
-            let config = self
-                .planner
-                .as_ref()
-                .map_or(settings.planner, |p| *p.config());
-            self.begin(state, query.target, query.to_rest, config);
+            self.restart_query(state, self.active_config(settings));
         }
     }
 
@@ -492,16 +521,9 @@ fn ensure_rig(
                 || p.model().frame.angle_between(frame) > PLACEMENT_DRIFT_ANGLE
         });
         if drifted {
-            let config = planner
-                .planner
-                .as_ref()
-                .map_or(ctx.settings.planner, |p| *p.config());
+            let config = planner.active_config(ctx.settings);
             planner.planner = Some(ReachPlanner::new(model, config));
-            if let Some(q) = planner.query.clone()
-                && !q.finished
-            {
-                planner.begin(state, q.target, q.to_rest, config);
-            }
+            planner.restart_query(state, config);
         }
     }
     true
@@ -529,15 +551,8 @@ fn plan_character(
     if planner.backend_version != ctx.collision.backend_version() {
         // A new backend: checks in flight on the old one never come back.
         planner.backend_version = ctx.collision.backend_version();
-        if planner.awaiting_plan
-            && let Some(q) = planner.query.clone()
-            && !q.finished
-        {
-            let config = planner
-                .planner
-                .as_ref()
-                .map_or(settings.planner, |p| *p.config());
-            planner.begin(state, q.target, q.to_rest, config);
+        if planner.awaiting_plan {
+            planner.restart_query(state, planner.active_config(settings));
         }
     }
     match goal {
@@ -658,7 +673,7 @@ fn execution_waypoint_to_plan_index(
     let target = execution.path[next.min(execution.path.len() - 1)];
     plan.waypoints
         .iter()
-        .position(|w| w.max_abs_diff(&target) < 1e-9)
+        .position(|w| w.max_abs_diff(&target) < SAME_WAYPOINT)
         .unwrap_or(0)
 }
 
@@ -767,25 +782,18 @@ fn execute_character(
     execution.elapsed += dt;
     let s = execution.progress(execution.elapsed, settings.speed, settings.timing);
     let (posture, waypoint) = execution.at(s);
-    if settings.verify_motion
-        && let Some(model) = planner.rig.as_ref().map(|r| &r.model)
-    {
-        let capsules = ArmCapsules::from_pose(&model.forward(&posture), model.link_radius);
-        if let Some(verdict) = backend.check_now(&capsules)
-            && verdict.colliding
-        {
-            // Never write a colliding posture: hold, and replan from here.
-            execution.elapsed = previous_elapsed;
-            if execution.final_rest_hop {
-                planner.colliding = verdict.link.or(Some(ArmLink::UpperArm));
-                planner.query = None;
-                state.phase = ReachPhase::Idle;
-                state.returning = false;
-            } else {
-                planner.on_blocked(state, verdict.link, settings);
-            }
-            return;
+    if let Some(verdict) = planner.collision_at(&posture, backend, settings) {
+        // Never write a colliding posture: hold, and replan from here.
+        execution.elapsed = previous_elapsed;
+        if execution.final_rest_hop {
+            planner.colliding = verdict.link.or(Some(ArmLink::UpperArm));
+            planner.query = None;
+            state.phase = ReachPhase::Idle;
+            state.returning = false;
+        } else {
+            planner.on_blocked(state, verdict.link, settings);
         }
+        return;
     }
     planner.colliding = None;
     planner.posture = posture;
@@ -807,7 +815,7 @@ fn execute_character(
     }
     let rest = planner.rig.as_ref().map(|r| r.model.clamp(&r.rest_posture));
     match rest {
-        Some(rest) if !execution.final_rest_hop && rest.max_abs_diff(&posture) > 1e-9 => {
+        Some(rest) if !execution.final_rest_hop && rest.max_abs_diff(&posture) >= SAME_WAYPOINT => {
             let mut hop = Execution::new(posture, &[rest]);
             hop.final_rest_hop = true;
             state.path = hop.path.clone();
@@ -854,17 +862,10 @@ fn follow_partial_path(
     if planner.posture.max_abs_diff(&before.0) < SAME_WAYPOINT {
         return;
     }
-    if settings.verify_motion
-        && let Some(model) = planner.rig.as_ref().map(|r| &r.model)
-    {
-        let capsules = ArmCapsules::from_pose(&model.forward(&planner.posture), model.link_radius);
-        if let Some(verdict) = backend.check_now(&capsules)
-            && verdict.colliding
-        {
-            (planner.posture, planner.trail, planner.heading) = before;
-            planner.on_blocked(state, verdict.link, settings);
-            return;
-        }
+    if let Some(verdict) = planner.collision_at(&planner.posture, backend, settings) {
+        (planner.posture, planner.trail, planner.heading) = before;
+        planner.on_blocked(state, verdict.link, settings);
+        return;
     }
     planner.colliding = None;
     state.posture = planner.posture;
