@@ -97,6 +97,15 @@ fn a_goal_inside_an_obstacle_fails_as_goal_in_collision() {
             ReachTarget::point(inside),
         );
         assert_eq!(f, PlanFailure::GoalInCollision);
+        if config.wrist_culling {
+            // The goal's wrist ball already overlaps the cube: no goal posture is checked,
+            // only the start (at the real and the inflated radius).
+            assert!(
+                planner.stats().collision_checks <= 2,
+                "{:?}",
+                planner.stats()
+            );
+        }
     }
 }
 

@@ -183,6 +183,30 @@ fn fail_fast_motion_checks_find_the_same_path_with_no_more_checks() {
 }
 
 #[test]
+fn wrist_culling_finds_the_same_path_with_fewer_ik_solves_and_checks() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let run = |config: PlannerConfig| {
+            let mut backend = ExactBackend::new(task.scene.clone());
+            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+            planner.begin(task.start, task.target);
+            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+            (plan, *planner.stats())
+        };
+        let (plain, plain_stats) = run(PlannerConfig::improved().with_wrist_culling(false));
+        let (culled, culled_stats) = run(PlannerConfig::improved().with_wrist_culling(true));
+        // A culled cell is one whose every posture the exact backend would have found blocked,
+        // so the search takes the same path without solving or checking those postures.
+        assert_eq!(culled.waypoints, plain.waypoints, "{name}");
+        assert!(
+            culled_stats.ik_solves < plain_stats.ik_solves
+                && culled_stats.collision_checks < plain_stats.collision_checks,
+            "{name}: {culled_stats:?} vs {plain_stats:?}"
+        );
+    }
+}
+
+#[test]
 fn goal_connection_attempts_find_valid_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);

@@ -234,6 +234,19 @@ pub trait CollisionBackend: Send + Sync {
     /// Zeroes the counters.
     fn reset_stats(&mut self);
 
+    /// Whether the ball of `radius` around `centre` surely overlaps an obstacle this backend
+    /// checks against, by exact geometry.
+    ///
+    /// A cheap necessary condition, not a verdict: a planner skips a wrist position for which
+    /// it holds, since every capsule of that radius ending there collides. Backends that check
+    /// against their [`CollisionBackend::scene`] answer it from the scene
+    /// ([`CollisionScene::ball_touches_obstacle`]) with their own kind filter; the default,
+    /// `false`, skips nothing.
+    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
+        let _ = (centre, radius);
+        false
+    }
+
     /// Submits one check and returns its verdict if the backend answers at once.
     ///
     /// The default collects every verdict that has arrived and keeps only this one, so

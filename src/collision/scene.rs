@@ -317,6 +317,34 @@ impl CollisionScene {
     pub(crate) fn entries(&self) -> &[SceneEntry] {
         &self.entries
     }
+
+    /// Whether the ball of `radius` around `centre` overlaps an obstacle that `filter` admits,
+    /// by exact geometry (a mesh counts as the solid it encloses).
+    ///
+    /// A planner asks this of a wrist position before solving IK there: every link capsule
+    /// that ends at the wrist contains this ball, so when it overlaps an obstacle no posture
+    /// with the wrist there can be free, and the IK solves and checks can be skipped.
+    pub fn ball_touches_obstacle(&self, centre: Vec3, radius: f32, filter: KindFilter) -> bool {
+        self.entries.iter().any(|e| {
+            if !e.passes(filter)
+                || e.world_center.distance(centre) > e.geometry.sphere_radius + radius
+            {
+                return false;
+            }
+            let p = e.to_local(centre);
+            match &e.obstacle.shape {
+                ObstacleShape::Box { half_extents } => {
+                    super::distance::point_box_signed_distance(p, *half_extents) < radius
+                }
+                ObstacleShape::Sphere { radius: r } => p.length() < r + radius,
+                ObstacleShape::Mesh(_) => {
+                    let bvh = &e.geometry.bvh;
+                    super::distance::mesh_point_distance_squared(bvh, p) < radius * radius
+                        || super::distance::mesh_contains(bvh, p)
+                }
+            }
+        })
+    }
 }
 
 /// A box's 12 outward-facing triangles.
@@ -452,6 +480,75 @@ mod tests {
             translation: Vec3::new(x, 0.0, 0.0),
             rotation: Quat::IDENTITY,
         }
+    }
+
+    #[test]
+    fn ball_test_agrees_with_exact_distances_and_honours_the_filter() {
+        let half = Vec3::new(0.2, 0.1, 0.05);
+        let rotation = Quat::from_rotation_z(0.4) * Quat::from_rotation_x(0.3);
+        let placed = |shape: ObstacleShape, translation: Vec3, kind: ObstacleKind| Obstacle {
+            name: "o".into(),
+            kind,
+            shape,
+            translation,
+            rotation,
+        };
+        let solid_box = placed(
+            ObstacleShape::Box { half_extents: half },
+            Vec3::new(0.5, 0.0, 0.0),
+            ObstacleKind::Environment,
+        );
+        let mesh_box = placed(
+            ObstacleShape::Mesh(Arc::new(box_mesh(half))),
+            Vec3::new(0.5, 0.0, 0.0),
+            ObstacleKind::Environment,
+        );
+        let ball = placed(
+            ObstacleShape::Sphere { radius: 0.1 },
+            Vec3::new(-0.5, 0.0, 0.0),
+            ObstacleKind::Body,
+        );
+        let boxes = CollisionScene::from_obstacles([solid_box]);
+        let meshes = CollisionScene::from_obstacles([mesh_box]);
+        let body = CollisionScene::from_obstacles([ball]);
+        let mut rng = crate::random::SplitMix64::new(11);
+        let (mut touching, mut apart) = (0, 0);
+        for _ in 0..4000 {
+            let p = Vec3::new(
+                rng.range(-0.8, 0.8) as f32,
+                rng.range(-0.3, 0.3) as f32,
+                rng.range(-0.3, 0.3) as f32,
+            );
+            let r = 0.05;
+            let local = rotation.inverse() * (p - Vec3::new(0.5, 0.0, 0.0));
+            let d = super::super::distance::point_box_signed_distance(local, half);
+            let truth = d < r;
+            assert_eq!(
+                boxes.ball_touches_obstacle(p, r, KindFilter::All),
+                truth,
+                "{p}"
+            );
+            // The mesh is the same box's surface: the same answer away from the boundary.
+            if (d - r).abs() > 1e-4 {
+                assert_eq!(
+                    meshes.ball_touches_obstacle(p, r, KindFilter::All),
+                    truth,
+                    "{p}"
+                );
+            }
+            let sphere_truth = p.distance(Vec3::new(-0.5, 0.0, 0.0)) < 0.1 + r;
+            assert_eq!(
+                body.ball_touches_obstacle(p, r, KindFilter::All),
+                sphere_truth
+            );
+            assert!(!body.ball_touches_obstacle(p, r, KindFilter::EnvironmentOnly));
+            if truth {
+                touching += 1;
+            } else {
+                apart += 1;
+            }
+        }
+        assert!(touching > 100 && apart > 100, "{touching} / {apart}");
     }
 
     #[test]

@@ -121,6 +121,12 @@ pub struct PlannerConfig {
     /// ([`motion::MotionBound::with_coupled_shoulder`]): a tighter, still rigorous bound, so
     /// fewer motion samples.
     pub coupled_shoulder_bound: bool,
+    /// Skip a wrist cell without solving IK or checking anything when the ball of the
+    /// checking radius around its wrist position overlaps an obstacle
+    /// ([`CollisionBackend::ball_blocked`]): every link capsule ending at the wrist contains
+    /// that ball, so every posture there would be blocked anyway. The same test makes a goal
+    /// inside an obstacle fail at once.
+    pub wrist_culling: bool,
 }
 
 impl Default for PlannerConfig {
@@ -143,6 +149,7 @@ impl PlannerConfig {
             goal_connect: false,
             lazy_edges: false,
             coupled_shoulder_bound: false,
+            wrist_culling: false,
             ..Self::improved()
         }
     }
@@ -177,6 +184,7 @@ impl PlannerConfig {
             goal_connect: false,
             lazy_edges: false,
             coupled_shoulder_bound: true,
+            wrist_culling: true,
         }
     }
 
@@ -261,6 +269,12 @@ impl PlannerConfig {
     /// Builder: the coupled shoulder bound on or off.
     pub fn with_coupled_shoulder_bound(mut self, on: bool) -> Self {
         self.coupled_shoulder_bound = on;
+        self
+    }
+
+    /// Builder: wrist-cell culling on or off.
+    pub fn with_wrist_culling(mut self, on: bool) -> Self {
+        self.wrist_culling = on;
         self
     }
 
@@ -732,7 +746,7 @@ impl ReachPlanner {
         let spent_before = self.stats.elapsed;
         while let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.collect(backend);
-            let advance = self.advance_phase();
+            let advance = self.advance_phase(&*backend);
             let Some(ctx) = self.ctx.as_mut() else {
                 break;
             };
@@ -830,7 +844,7 @@ impl ReachPlanner {
     }
 
     /// Advances the current phase by one bounded piece of work.
-    fn advance_phase(&mut self) -> Advance {
+    fn advance_phase(&mut self, backend: &dyn CollisionBackend) -> Advance {
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
@@ -841,6 +855,10 @@ impl ReachPlanner {
                 let inflated = ctx.broker.request(&self.start);
                 if real == Some(Verdict::Blocked) {
                     self.fail(PlanFailure::StartInCollision);
+                    return Advance::Progressed;
+                }
+                if !prep.goal_free && ctx.wrist_blocked(backend, ctx.target.position) {
+                    self.fail(PlanFailure::GoalInCollision);
                     return Advance::Progressed;
                 }
                 while !prep.goal_free && prep.goal_next < prep.goal_postures.len() {
@@ -892,8 +910,8 @@ impl ReachPlanner {
             }
             Phase::Search(search) => {
                 let advance = match search.as_mut() {
-                    Search::Paper(s) => s.advance(ctx),
-                    Search::AStar(s) => s.advance(ctx),
+                    Search::Paper(s) => s.advance(ctx, backend),
+                    Search::AStar(s) => s.advance(ctx, backend),
                 };
                 match advance {
                     Advance::Found(path) => {
@@ -1056,7 +1074,7 @@ impl ReachPlanner {
                 return false;
             };
             ctx.broker.collect(backend);
-            let advance = self.advance_phase();
+            let advance = self.advance_phase(&*backend);
             if let Some(ctx) = self.ctx.as_mut() {
                 ctx.broker.flush(backend);
                 if advance == Advance::Stalled && ctx.broker.outstanding() == 0 {

@@ -237,7 +237,7 @@ impl CheckBroker {
             margin: margin.max(0.0),
             max_in_flight: max_in_flight.max(1),
             epoch: None,
-            cache: FastMap::with_capacity_and_hasher(1024, Default::default()),
+            cache: FastMap::with_capacity_and_hasher(256, Default::default()),
             queue: VecDeque::new(),
             requested: FastMap::default(),
             in_flight: FastMap::default(),

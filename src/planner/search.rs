@@ -12,6 +12,7 @@ use std::collections::BinaryHeap;
 use bevy::math::{DVec3, IVec3};
 
 use crate::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
+use crate::collision::CollisionBackend;
 
 use super::grid::{FastMap, WorkspaceGrid};
 use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
@@ -116,6 +117,16 @@ impl SearchContext {
         if self.visited_set.insert(cell, ()).is_none() {
             self.visited_order.push(cell);
         }
+    }
+
+    /// Whether no posture with the wrist at `wrist` can be free, by the backend's cheap ball
+    /// test at the checking radius (only with [`PlannerConfig::wrist_culling`]).
+    pub fn wrist_blocked(&self, backend: &dyn CollisionBackend, wrist: DVec3) -> bool {
+        self.config.wrist_culling
+            && backend.ball_blocked(
+                wrist.as_vec3(),
+                (self.model.link_radius + self.broker.margin()) as f32,
+            )
     }
 
     /// Whether every motion between postures is checked (needs a margin, see
@@ -318,8 +329,8 @@ impl PaperSearch {
         }
     }
 
-    /// One bounded piece of work.
-    pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
+    /// One bounded piece of work; `backend` answers the wrist-culling test.
+    pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
         if let Some(task) = &mut self.task {
             // Steps 6–7: FK and the three-link check (and the motion, when configured).
             match task.check.poll(&mut ctx.broker) {
@@ -408,6 +419,10 @@ impl PaperSearch {
         self.visited.insert(cell, ());
         ctx.note_visit(cell);
         let wrist = ctx.grid.centre(cell);
+        if ctx.wrist_blocked(backend, wrist) {
+            *ctx.obstacle_cells.entry(cell).or_insert(0) += 1;
+            return Advance::Progressed;
+        }
         self.try_cell(ctx, false, cell, wrist, from);
         Advance::Progressed
     }
@@ -649,7 +664,12 @@ impl AStarSearch {
         }
     }
 
-    fn start_task(&mut self, ctx: &mut SearchContext, entry: OpenEntry) -> Option<AStarTask> {
+    fn start_task(
+        &mut self,
+        ctx: &mut SearchContext,
+        backend: &dyn CollisionBackend,
+        entry: OpenEntry,
+    ) -> Option<AStarTask> {
         let parent = self.nodes[entry.parent as usize].at;
         let goal = if entry.goal {
             ctx.goal_ik()
@@ -658,6 +678,12 @@ impl AStarSearch {
         };
         if !entry.goal {
             ctx.note_visit(entry.cell);
+            if ctx.wrist_blocked(backend, goal.position()) {
+                // Blocked from every parent: never evaluated again.
+                self.dead.insert(entry.cell, ());
+                *ctx.obstacle_cells.entry(entry.cell).or_insert(0) += 1;
+                return None;
+            }
         }
         let candidates = if entry.connect {
             ctx.connect_posture(&goal, &parent.posture)
@@ -785,8 +811,9 @@ impl AStarSearch {
         }
     }
 
-    /// One bounded piece of work: polls the evaluations in progress, starts new ones.
-    pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
+    /// One bounded piece of work: polls the evaluations in progress, starts new ones;
+    /// `backend` answers the wrist-culling test.
+    pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
         let mut progressed = false;
         // Polled in place (the list is taken out meanwhile): a task is a few hundred bytes,
         // and with one-at-a-time checks this loop runs once per check.
@@ -830,7 +857,7 @@ impl AStarSearch {
             }
             progressed = true;
             started += 1;
-            let Some(mut task) = self.start_task(ctx, entry) else {
+            let Some(mut task) = self.start_task(ctx, backend, entry) else {
                 if self.parallel == 1 {
                     break;
                 }

@@ -652,4 +652,8 @@ impl CollisionBackend for RoutedBackend<'_> {
     fn reset_stats(&mut self) {
         self.inner.reset_stats();
     }
+
+    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
+        self.inner.ball_blocked(centre, radius)
+    }
 }

@@ -255,6 +255,11 @@ impl CollisionBackend for GpuDepthBackend {
             cpu.reset_stats();
         }
     }
+
+    fn ball_blocked(&self, centre: bevy::math::Vec3, radius: f32) -> bool {
+        self.scene()
+            .ball_touches_obstacle(centre, radius, self.filter)
+    }
 }
 
 impl std::fmt::Debug for GpuDepthBackend {

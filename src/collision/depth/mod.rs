@@ -433,4 +433,9 @@ impl CollisionBackend for DepthBackend {
     fn reset_stats(&mut self) {
         self.stats = CheckStats::default();
     }
+
+    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
+        self.scene
+            .ball_touches_obstacle(centre, radius, self.filter)
+    }
 }
