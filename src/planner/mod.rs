@@ -556,6 +556,9 @@ enum Phase {
 /// teaches the next search one blocked move.
 const MAX_LAZY_SEARCHES: usize = 4;
 
+/// How many rounds of [`ReachPlanner::step`]'s loop go by between readings of the clock.
+const CLOCK_ROUNDS: u32 = 8;
+
 /// Most goal postures sampled to decide that every goal posture collides.
 const MAX_GOAL_SAMPLES: usize = 64;
 
@@ -744,7 +747,9 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
+        let mut rounds = 0u32;
         while let Some(ctx) = self.ctx.as_mut() {
+            rounds += 1;
             ctx.broker.collect(backend);
             let advance = self.advance_phase(&*backend);
             let Some(ctx) = self.ctx.as_mut() else {
@@ -756,19 +761,24 @@ impl ReachPlanner {
             if self.status != PlanStatus::Searching {
                 break;
             }
-            let spent = t0.elapsed();
-            if spent_before + spent >= time_limit {
-                self.fail(PlanFailure::TimeLimit);
-                break;
-            }
             if visited >= self.config.node_budget {
                 self.fail(PlanFailure::NodeBudget);
                 break;
             }
-            if visited.saturating_sub(visited_before) >= budget.max_expansions
-                || spent >= budget.max_time
-            {
+            if visited.saturating_sub(visited_before) >= budget.max_expansions {
                 break;
+            }
+            // With a CPU backend a round is about one check, and reading the clock costs
+            // nearly as much: read it in the first round and then every few.
+            if rounds % CLOCK_ROUNDS == 1 || advance == Advance::Stalled {
+                let spent = t0.elapsed();
+                if spent_before + spent >= time_limit {
+                    self.fail(PlanFailure::TimeLimit);
+                    break;
+                }
+                if spent >= budget.max_time {
+                    break;
+                }
             }
             if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {
                 break;
