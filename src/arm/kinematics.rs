@@ -54,7 +54,43 @@ impl ArmModel {
 
     /// The wrist position alone (cheaper than [`ArmModel::forward`] when only it is needed).
     pub fn wrist_position(&self, q: &ArmPosture) -> DVec3 {
-        self.forward(q).wrist
+        self.joint_positions(q)[2]
+    }
+
+    /// Shoulder, elbow, wrist and hand tip, without the link frames: what a collision check
+    /// needs, for about half the cost of [`ArmModel::forward`] (no quaternion products).
+    ///
+    /// The link directions are the frames' −z columns written out: with `X, Y, Z` the columns
+    /// of `R_sh`, the upper arm runs along `−Z`, the forearm along `R_sh·Ry(−q3)·(−z)` and the
+    /// hand along `R_sh·Ry(−q3)·Rz(q4)·Ry(−q5)·Rx(q6)·(−z)`.
+    pub fn joint_positions(&self, q: &ArmPosture) -> [DVec3; 4] {
+        let [q0, q1, q2, q3, q4, q5, q6] = q.0;
+        let (s0, c0) = q0.sin_cos();
+        let (s1, c1) = q1.sin_cos();
+        let (s2, c2) = q2.sin_cos();
+        let (s3, c3) = q3.sin_cos();
+        let (s4, c4) = q4.sin_cos();
+        let (s5, c5) = q5.sin_cos();
+        let (s6, c6) = q6.sin_cos();
+        // Columns of R_sh = Ry(−q0)·Rx(−q1)·Rz(q2).
+        let z = DVec3::new(-s0 * c1, s1, c0 * c1);
+        let x = DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2);
+        let y = z.cross(x);
+        let in_shoulder = |v: DVec3| x * v.x + y * v.y + z * v.z;
+        // Forearm direction: Ry(−q3)·(−z) in the upper-arm frame.
+        let fore = in_shoulder(DVec3::new(s3, 0.0, -c3));
+        // Hand direction in the forearm frame, then through Ry(−q3).
+        let w = DVec3::new(c4 * s5 * c6 - s4 * s6, s4 * s5 * c6 + c4 * s6, -c5 * c6);
+        let hand = in_shoulder(DVec3::new(c3 * w.x - s3 * w.z, w.y, s3 * w.x + c3 * w.z));
+        let elbow = -self.upper_arm * z;
+        let wrist = elbow + self.forearm * fore;
+        let hand_tip = wrist + self.hand * hand;
+        [
+            self.shoulder,
+            self.from_anatomical(elbow),
+            self.from_anatomical(wrist),
+            self.from_anatomical(hand_tip),
+        ]
     }
 }
 
@@ -62,6 +98,25 @@ impl ArmModel {
 mod tests {
     use super::*;
     use crate::arm::ArmSide;
+
+    #[test]
+    fn joint_positions_match_the_full_forward_kinematics() {
+        let mut rng = crate::random::SplitMix64::new(3);
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+            for _ in 0..500 {
+                let q = ArmPosture(std::array::from_fn(|_| rng.range(-3.5, 3.5)));
+                let full = arm.forward(&q);
+                let points = arm.joint_positions(&q);
+                for (a, b) in [full.shoulder, full.elbow, full.wrist, full.hand_tip]
+                    .into_iter()
+                    .zip(points)
+                {
+                    assert!(a.abs_diff_eq(b, 1e-12), "{q:?}: {a} vs {b}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn zero_pose_hangs_every_link_straight_down() {

@@ -67,22 +67,21 @@ pub struct ArmCapsules {
 impl ArmCapsules {
     /// The capsules of a posed arm with the given radius.
     pub fn from_pose(pose: &ArmPose, radius: f64) -> Self {
-        let v = |p: DVec3| p.as_vec3();
+        Self::from_joint_positions(
+            &[pose.shoulder, pose.elbow, pose.wrist, pose.hand_tip],
+            radius,
+        )
+    }
+
+    /// The capsules through shoulder, elbow, wrist and hand tip
+    /// ([`crate::arm::ArmModel::joint_positions`]).
+    pub fn from_joint_positions(points: &[DVec3; 4], radius: f64) -> Self {
+        let segment = |i: usize| LinkSegment {
+            start: points[i].as_vec3(),
+            end: points[i + 1].as_vec3(),
+        };
         Self {
-            links: [
-                LinkSegment {
-                    start: v(pose.shoulder),
-                    end: v(pose.elbow),
-                },
-                LinkSegment {
-                    start: v(pose.elbow),
-                    end: v(pose.wrist),
-                },
-                LinkSegment {
-                    start: v(pose.wrist),
-                    end: v(pose.hand_tip),
-                },
-            ],
+            links: [segment(0), segment(1), segment(2)],
             radius: radius as f32,
         }
     }

@@ -364,7 +364,8 @@ impl CheckBroker {
                 CheckRadius::Inflated => self.model.link_radius + self.margin,
                 CheckRadius::Real => self.model.link_radius,
             };
-            let capsules = ArmCapsules::from_pose(&self.model.forward(&q), radius);
+            let capsules =
+                ArmCapsules::from_joint_positions(&self.model.joint_positions(&q), radius);
             let id = backend.submit(&capsules);
             self.submitted += 1;
             self.in_flight.insert(id, key);
