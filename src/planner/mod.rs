@@ -812,7 +812,7 @@ impl ReachPlanner {
         let Some(ctx) = self.ctx.as_mut() else {
             return;
         };
-        ctx.obstacle_cells.clear();
+        ctx.forget_obstacle_cells();
         ctx.blocked_moves.clear();
         let target = ctx.target;
         match &self.phase {

@@ -8,6 +8,7 @@
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::collections::hash_map::Entry;
 
 use bevy::math::{DVec3, IVec3};
 
@@ -66,6 +67,10 @@ pub struct SearchContext {
     /// Cells where every posture tried collided, with how often: the obstacle knowledge the
     /// A* heuristic learns (valid while the backend's epoch is unchanged).
     pub obstacle_cells: FastMap<IVec3, u8>,
+    /// Per cell, how many of its six face neighbours are in `obstacle_cells`: what the
+    /// heuristic penalises, kept up to date as cells are learned so that it costs the
+    /// heuristic one lookup instead of six.
+    blocked_neighbours: FastMap<IVec3, u8>,
     /// Moves between cells (`to` = [`GOAL_CELL`] for the last move onto the goal) that a lazy
     /// search's path was found blocked on: later lazy searches avoid them. Valid while the
     /// backend's epoch is unchanged.
@@ -97,6 +102,7 @@ impl SearchContext {
             visited_nodes: 0,
             ik_solves: 0,
             obstacle_cells: FastMap::default(),
+            blocked_neighbours: FastMap::default(),
             blocked_moves: FastMap::default(),
         }
     }
@@ -110,6 +116,23 @@ impl SearchContext {
             },
             None => IkGoal::Position(self.target.position),
         }
+    }
+
+    /// Learns that every posture tried at `cell` collided.
+    pub fn note_obstacle_cell(&mut self, cell: IVec3) {
+        let count = self.obstacle_cells.entry(cell).or_insert(0);
+        *count = count.saturating_add(1);
+        if *count == 1 {
+            for o in WorkspaceGrid::offsets(Neighbourhood::Six) {
+                *self.blocked_neighbours.entry(cell + *o).or_insert(0) += 1;
+            }
+        }
+    }
+
+    /// Forgets the learned obstacle cells (the obstacles moved).
+    pub fn forget_obstacle_cells(&mut self) {
+        self.obstacle_cells.clear();
+        self.blocked_neighbours.clear();
     }
 
     fn note_visit(&mut self, cell: IVec3) {
@@ -375,7 +398,7 @@ impl PaperSearch {
                     }
                     let task = self.task.take().expect("task present");
                     if !task.goal {
-                        *ctx.obstacle_cells.entry(task.cell).or_insert(0) += 1;
+                        ctx.note_obstacle_cell(task.cell);
                     }
                     return Advance::Progressed;
                 }
@@ -420,7 +443,7 @@ impl PaperSearch {
         ctx.note_visit(cell);
         let wrist = ctx.grid.centre(cell);
         if ctx.wrist_blocked(backend, wrist) {
-            *ctx.obstacle_cells.entry(cell).or_insert(0) += 1;
+            ctx.note_obstacle_cell(cell);
             return Advance::Progressed;
         }
         self.try_cell(ctx, false, cell, wrist, from);
@@ -597,12 +620,8 @@ impl AStarSearch {
     fn heuristic(&self, ctx: &SearchContext, cell: IVec3, parent_cover: f64) -> f64 {
         let step = ctx.grid.step;
         let mut h = ctx.grid.centre(cell).distance(ctx.target.position);
-        if !ctx.obstacle_cells.is_empty() {
-            let blocked = WorkspaceGrid::offsets(Neighbourhood::Six)
-                .iter()
-                .filter(|o| ctx.obstacle_cells.contains_key(&(cell + **o)))
-                .count();
-            h += BLOCKED_NEIGHBOUR_PENALTY * step * blocked as f64;
+        if let Some(blocked) = ctx.blocked_neighbours.get(&cell) {
+            h += BLOCKED_NEIGHBOUR_PENALTY * step * f64::from(*blocked);
         }
         let margin = ctx.broker.margin();
         if parent_cover > margin {
@@ -628,10 +647,17 @@ impl AStarSearch {
                 continue;
             }
             let g2 = g + ctx.grid.centre(n).distance(wrist);
-            if self.best_g.get(&n).is_some_and(|b| *b <= g2) {
-                continue;
+            match self.best_g.entry(n) {
+                Entry::Occupied(mut best) => {
+                    if *best.get() <= g2 {
+                        continue;
+                    }
+                    best.insert(g2);
+                }
+                Entry::Vacant(slot) => {
+                    slot.insert(g2);
+                }
             }
-            self.best_g.insert(n, g2);
             let h = self.heuristic(ctx, n, cover);
             self.open.push(OpenEntry {
                 f: g2 + w * h,
@@ -681,7 +707,7 @@ impl AStarSearch {
             if ctx.wrist_blocked(backend, goal.position()) {
                 // Blocked from every parent: never evaluated again.
                 self.dead.insert(entry.cell, ());
-                *ctx.obstacle_cells.entry(entry.cell).or_insert(0) += 1;
+                ctx.note_obstacle_cell(entry.cell);
                 return None;
             }
         }
@@ -803,7 +829,7 @@ impl AStarSearch {
                     // Another parent may still reach it; let it be pushed again.
                     self.best_g.remove(&entry.cell);
                     if !task.any_node_free {
-                        *ctx.obstacle_cells.entry(entry.cell).or_insert(0) += 1;
+                        ctx.note_obstacle_cell(entry.cell);
                     }
                 }
                 None
