@@ -19,20 +19,27 @@ const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let now = PlannerConfig::improved();
-    // The improved preset before fail-fast checks, weight 6 and the coupled shoulder bound.
+    // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
+    // wrist culling.
     let before = now
         .with_fail_fast(false)
         .with_heuristic_weight(3.0)
-        .with_coupled_shoulder_bound(false);
+        .with_coupled_shoulder_bound(false)
+        .with_wrist_culling(false);
     vec![
         ("paper", PlannerConfig::paper()),
         ("improved, previous preset (batched checks, w 3)", before),
         ("previous + fail-fast", before.with_fail_fast(true)),
         (
             "previous + fail-fast + w 6",
-            now.with_coupled_shoulder_bound(false),
+            now.with_coupled_shoulder_bound(false)
+                .with_wrist_culling(false),
         ),
-        ("improved (+ coupled shoulder bound)", now),
+        (
+            "... + coupled shoulder bound",
+            now.with_wrist_culling(false),
+        ),
+        ("improved (+ wrist culling)", now),
         ("improved + goal connect", now.with_goal_connect(true)),
         ("improved + lazy edges", now.with_lazy_edges(true)),
     ]

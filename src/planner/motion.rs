@@ -23,6 +23,15 @@
 //! clearances ([`crate::collision::CollisionVerdict::link_clearance`]). The upper arm, which
 //! hugs the torso but barely moves, then no longer forces the whole arm to fine samples.
 //!
+//! The joint-rate bound above is 2–3× the links' real travel on the shared scenes' steps: the
+//! shoulder joints turn a lot and partly cancel. Between two samples whose joint positions are
+//! known, a second bound is then used where it is smaller: each point of a link's axis stays
+//! within `deviation` of the chord between its two sampled positions
+//! ([`MotionBound::chord_deviations`], shrinking with the square of the interval), so it moves
+//! at most `chord + 2·deviation` in all. The axis is what counts: a link's clearance is the
+//! distance from its axis to the obstacles less its radius, so an axis that moved by less than
+//! the cover keeps the real capsule free.
+//!
 //! ## Why a broker
 //! The search never calls the backend directly: it asks the [`CheckBroker`] for verdicts by
 //! posture. The broker queues what it does not know, submits at most `max_in_flight` checks,
@@ -32,6 +41,8 @@
 //! backend's epoch is unchanged, which lets a retargeted query reuse what was checked.
 
 use std::collections::VecDeque;
+
+use bevy::math::DVec3;
 
 use crate::arm::{ArmModel, ArmPosture};
 use crate::collision::{ArmCapsules, CheckId, CollisionBackend, CollisionVerdict};
@@ -156,6 +167,32 @@ impl MotionBound {
                     .map(|i| (a.0[i] - b.0[i]).abs() * self.link_rho[l][i])
                     .sum::<f64>()
         })
+    }
+
+    /// Per link (upper arm, forearm, hand), a bound on how far any point of the link's *axis*
+    /// strays from its chord (the straight line between where it is at `a` and at `b`) along
+    /// the straight joint-space motion from `a` to `b`; over a part of the motion a fraction
+    /// `h` long, the bound shrinks with `h²`.
+    ///
+    /// Why it holds: with the joints moving at constant rates `Δq_i`, a point `p` of the chain
+    /// has `p'' = Σ_ij Δq_i Δq_j ∂²p/∂q_i∂q_j`, and each second partial of a revolute chain is
+    /// at most twice the distance `ρ` from `p` to the joint centres, so `|p''| ≤ 2ρ(Σ|Δq_i|)²`;
+    /// a curve with `|p''| ≤ M` strays at most `M/8` from its chord. Only the joints that move
+    /// the link's axis count: the upper arm's axis turns with `q0`, `q1` alone (`q2` spins it
+    /// about itself), the forearm's with `q0..q3` (pronation spins it about itself), the hand
+    /// with all seven. A point of the axis is a blend of its two ends, so it strays no more
+    /// than they do.
+    pub fn chord_deviations(&self, a: &ArmPosture, b: &ArmPosture) -> [f64; 3] {
+        let [u, f, h, _] = self.lengths;
+        let rate = |joints: std::ops::Range<usize>| -> f64 {
+            joints.map(|i| (a.0[i] - b.0[i]).abs()).sum()
+        };
+        let (upper, fore, hand) = (rate(0..2), rate(0..4), rate(0..7));
+        [
+            u * upper * upper / 4.0,
+            (u + f) * fore * fore / 4.0,
+            (u + f + h) * hand * hand / 4.0,
+        ]
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -418,8 +455,13 @@ pub struct MotionCheck {
     pub to: ArmPosture,
     /// Displacement bound of each link over the whole motion.
     total: [f64; 3],
+    /// How far each link's axis strays from its chord over the whole motion
+    /// ([`MotionBound::chord_deviations`]).
+    deviation: [f64; 3],
     /// Samples in motion order: parameter and per-link covers once known (start included).
     samples: Vec<(f64, Option<[f64; 3]>)>,
+    /// Shoulder, elbow, wrist and hand tip at each sample, once computed (for the chords).
+    points: Vec<Option<[DVec3; 4]>>,
     check_motion: bool,
     /// Whether the start's given cover has been refined with the broker's per-link covers.
     start_refined: bool,
@@ -452,11 +494,14 @@ impl MotionCheck {
         } else {
             vec![(1.0, None)]
         };
+        let points = vec![None; samples.len()];
         Self {
             from,
             to,
             total: bound.link_displacements(&from, &to),
+            deviation: bound.chord_deviations(&from, &to),
             samples,
+            points,
             check_motion,
             start_refined: false,
         }
@@ -468,7 +513,9 @@ impl MotionCheck {
             from: q,
             to: q,
             total: [0.0; 3],
+            deviation: [0.0; 3],
             samples: vec![(1.0, None)],
+            points: vec![None],
             check_motion: false,
             start_refined: true,
         }
@@ -552,17 +599,35 @@ impl MotionCheck {
             }
             // Every sample known: certify each interval or subdivide it.
             let margin = broker.margin().max(1e-4);
+            for i in 0..self.samples.len() {
+                if self.points[i].is_none() {
+                    let q = self.at(self.samples[i].0);
+                    self.points[i] = Some(broker.model.joint_positions(&q));
+                }
+            }
             let mut next = Vec::with_capacity(self.samples.len() * 2);
+            let mut next_points = Vec::with_capacity(self.samples.len() * 2);
             let mut refined = false;
-            for pair in self.samples.windows(2) {
+            for (k, pair) in self.samples.windows(2).enumerate() {
                 let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or([0.0; 3]));
                 let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or([0.0; 3]));
+                let (p0, p1) = (
+                    self.points[k].unwrap_or_default(),
+                    self.points[k + 1].unwrap_or_default(),
+                );
                 next.push(pair[0]);
-                // Each link must be covered by its own ends' covers over its own displacement.
+                next_points.push(self.points[k]);
+                // Each link must be covered by its own ends' covers over its own displacement:
+                // the smaller of the joint-rate bound and the chord-and-deviation bound (every
+                // point of the axis stays within `chord·s + dev` of where it was at `t0` and
+                // `chord·(1 − s) + dev` of where it is at `t1`, so covers adding up to
+                // `chord + 2·dev` leave no point of the motion uncovered).
+                let h = t1 - t0;
                 let mut by_cover: f64 = 0.0;
                 let mut by_margin: f64 = 0.0;
                 for l in 0..3 {
-                    let length = self.total[l] * (t1 - t0);
+                    let chord = p0[l].distance(p1[l]).max(p0[l + 1].distance(p1[l + 1]));
+                    let length = (self.total[l] * h).min(chord + 2.0 * self.deviation[l] * h * h);
                     if c0[l] + c1[l] >= length {
                         continue;
                     }
@@ -579,13 +644,16 @@ impl MotionCheck {
                     // Cannot refine further: a posture with no cover next to the motion.
                     return MotionState::Blocked;
                 }
-                for k in 1..pieces as usize {
-                    next.push((t0 + (t1 - t0) * k as f64 / pieces, None));
+                for j in 1..pieces as usize {
+                    next.push((t0 + (t1 - t0) * j as f64 / pieces, None));
+                    next_points.push(None);
                 }
                 refined = true;
             }
             next.extend(self.samples.last().copied());
+            next_points.extend(self.points.last().copied());
             self.samples = next;
+            self.points = next_points;
             if !refined {
                 return MotionState::Free(end_cover);
             }
@@ -609,6 +677,37 @@ mod tests {
             seg(p.elbow, p.wrist),
             seg(p.wrist, p.hand_tip),
         ]
+    }
+
+    #[test]
+    fn link_axes_stay_within_the_chord_deviation_bound_along_random_motions() {
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let bound = MotionBound::new(&model);
+        let mut rng = SplitMix64::new(17);
+        let mut worst_ratio: f64 = 0.0;
+        for _ in 0..400 {
+            let a = ArmPosture(std::array::from_fn(|_| rng.range(-3.0, 3.0)));
+            let step = [0.02, 0.1, 0.5, 1.5][(rng.next_f64() * 4.0) as usize % 4];
+            let b = ArmPosture(std::array::from_fn(|i| a.0[i] + rng.range(-step, step)));
+            let dev = bound.chord_deviations(&a, &b);
+            let (pa, pb) = (link_points(&model, &a), link_points(&model, &b));
+            for k in 1..40 {
+                let s = k as f64 / 40.0;
+                let now = link_points(&model, &a.lerp(&b, s));
+                for l in 0..3 {
+                    for p in 0..3 {
+                        let chord_point = pa[l][p].lerp(pb[l][p], s);
+                        let off = now[l][p].distance(chord_point);
+                        assert!(off <= dev[l] + 1e-12, "link {l}: {off} > {}", dev[l]);
+                        if dev[l] > 1e-6 {
+                            worst_ratio = worst_ratio.max(off / dev[l]);
+                        }
+                    }
+                }
+            }
+        }
+        // Not vacuous: some motions come within a factor of ten of the bound.
+        assert!(worst_ratio > 0.1, "{worst_ratio}");
     }
 
     #[test]
