@@ -2,7 +2,7 @@
 //! triangles, in the obstacle's local frame. The exact backend is built from these; they are
 //! tested against dense sampling.
 
-use bevy::math::Vec3;
+use bevy::math::{Vec3, Vec3A};
 
 use super::bvh::{Aabb, TriangleBvh};
 
@@ -21,74 +21,86 @@ pub fn point_segment_distance_squared(p: Vec3, a: Vec3, d: Vec3) -> f32 {
     (a + d * t - p).length_squared()
 }
 
-/// Squared distance from segment `o + t·d` (`t ∈ [0, 1]`) to the box `|x_i| ≤ h_i`.
+/// Where segment `o + t·d` (`t ∈ [0, 1]`) stands to the box `|x_i| ≤ h_i`.
+pub(crate) enum SegmentBox {
+    /// Inside the box for `t` in this interval.
+    Overlap(f32, f32),
+    /// Apart, at this squared distance.
+    Apart(f32),
+}
+
+/// Stands in for a zero direction component in the slab test, so that its parameters are
+/// huge but finite (never `0·∞`): the same slabs for every coordinate below 10³⁸·10⁻³⁰.
+const TINY_DIRECTION: f32 = 1e-30;
+
+/// The one pass behind the segment–box queries (four-wide SIMD): a slab test, and when the
+/// segment misses the box its squared distance.
 ///
-/// Along the segment the squared distance is a convex piecewise quadratic whose pieces change
-/// where the segment crosses a face plane; each piece is minimised in closed form.
+/// Along the segment the squared distance `f(t) = Σ max(0, |o_i + d_i·t| − h_i)²` is convex
+/// and continuously differentiable; its slope is non-decreasing and linear between the (at
+/// most six) parameters where the segment crosses a face plane, the slab test's own
+/// parameters. So the minimum is where the slope changes sign: the crossings bracket it (the
+/// last one with a negative slope, the first one with a non-negative slope, found without
+/// sorting), and inside the bracket the slope is linear, so one interpolation gives it
+/// exactly.
+#[inline]
+pub(crate) fn segment_box(o: Vec3A, d: Vec3A, h: Vec3A) -> SegmentBox {
+    let safe = Vec3A::select(d.cmpeq(Vec3A::ZERO), Vec3A::splat(TINY_DIRECTION), d);
+    let inv = safe.recip();
+    let ta = (-h - o) * inv;
+    let tb = (h - o) * inv;
+    let t_in = ta.min(tb).max_element().max(0.0);
+    let t_out = ta.max(tb).min_element().min(1.0);
+    if t_in <= t_out {
+        return SegmentBox::Overlap(t_in, t_out);
+    }
+    let excess = |t: f32| {
+        let p = o + d * t;
+        p - p.max(-h).min(h)
+    };
+    let slope = |t: f32| d.dot(excess(t));
+    let (mut tl, mut gl) = (0f32, slope(0.0));
+    if gl >= 0.0 {
+        return SegmentBox::Apart(excess(0.0).length_squared());
+    }
+    let (mut tr, mut gr) = (1f32, slope(1.0));
+    if gr <= 0.0 {
+        return SegmentBox::Apart(excess(1.0).length_squared());
+    }
+    for t in [ta.x, ta.y, ta.z, tb.x, tb.y, tb.z] {
+        // Only crossings inside the bracket narrow it; the bracket only shrinks, so at the
+        // end no crossing lies strictly inside it (a zero direction's huge parameters never
+        // enter it, and its coordinate adds nothing to the slope).
+        if t > tl && t < tr {
+            let g = slope(t);
+            if g < 0.0 {
+                (tl, gl) = (t, g);
+            } else {
+                (tr, gr) = (t, g);
+            }
+        }
+    }
+    let t = tl + (tr - tl) * (-gl / (gr - gl));
+    SegmentBox::Apart(excess(t).length_squared())
+}
+
+/// The parameter interval `[t_in, t_out] ⊆ [0, 1]` over which segment `o + t·d` lies inside
+/// the box `|x_i| ≤ h_i` (slab test), or `None` when it misses the box.
+pub fn segment_box_overlap(o: Vec3, d: Vec3, h: Vec3) -> Option<(f32, f32)> {
+    match segment_box(o.into(), d.into(), h.into()) {
+        SegmentBox::Overlap(a, b) => Some((a, b)),
+        SegmentBox::Apart(_) => None,
+    }
+}
+
+/// Squared distance from segment `o + t·d` (`t ∈ [0, 1]`) to the box `|x_i| ≤ h_i`: exactly
+/// 0 for a segment that enters the box, otherwise the minimum of the convex piecewise
+/// quadratic along it, bracketed between face-plane crossings (no sorting, no search).
 pub fn segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
-    let mut ts = [0f32; 8];
-    let mut n = 0;
-    ts[n] = 0.0;
-    n += 1;
-    for i in 0..3 {
-        if d[i] != 0.0 {
-            for bound in [-h[i], h[i]] {
-                let t = (bound - o[i]) / d[i];
-                if t > 0.0 && t < 1.0 {
-                    ts[n] = t;
-                    n += 1;
-                }
-            }
-        }
+    match segment_box(o.into(), d.into(), h.into()) {
+        SegmentBox::Overlap(..) => 0.0,
+        SegmentBox::Apart(sq) => sq,
     }
-    ts[n] = 1.0;
-    n += 1;
-    let ts = &mut ts[..n];
-    // Insertion sort: at most 8 values.
-    for i in 1..ts.len() {
-        let mut j = i;
-        while j > 0 && ts[j - 1] > ts[j] {
-            ts.swap(j - 1, j);
-            j -= 1;
-        }
-    }
-    let mut best = f32::INFINITY;
-    for w in ts.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let m = 0.5 * (a + b);
-        // Which face bound each coordinate is clamped to on this piece.
-        let mut qa = 0.0;
-        let mut qb = 0.0;
-        let mut bounds = [0f32; 3];
-        let mut active = [false; 3];
-        for i in 0..3 {
-            let v = o[i] + d[i] * m;
-            if v > h[i] {
-                bounds[i] = h[i];
-                active[i] = true;
-            } else if v < -h[i] {
-                bounds[i] = -h[i];
-                active[i] = true;
-            }
-            if active[i] {
-                qa += d[i] * d[i];
-                qb += d[i] * (o[i] - bounds[i]);
-            }
-        }
-        let t = if qa > 0.0 { (-qb / qa).clamp(a, b) } else { a };
-        let mut s = 0.0;
-        for i in 0..3 {
-            if active[i] {
-                let e = o[i] + d[i] * t - bounds[i];
-                s += e * e;
-            }
-        }
-        best = best.min(s);
-        if best == 0.0 {
-            break;
-        }
-    }
-    best
 }
 
 /// Signed distance of a point to the box `|x_i| ≤ h_i` (negative inside).
@@ -100,38 +112,41 @@ pub fn point_box_signed_distance(p: Vec3, h: Vec3) -> f32 {
 /// Smallest signed distance from the segment `o + t·d` to the box: the Euclidean distance
 /// when apart, minus the deepest penetration of the axis when it enters the box.
 pub fn segment_box_signed_distance(o: Vec3, d: Vec3, h: Vec3) -> f32 {
-    let sq = segment_box_distance_squared(o, d, h);
-    if sq > 0.0 {
-        return sq.sqrt();
-    }
-    // The box's signed distance is convex, so along the segment golden-section search finds
-    // its minimum; 40 steps shrink the bracket below 1e-8 of the segment.
-    minimise_convex(|t| point_box_signed_distance(o + d * t, h))
+    segment_box_signed(o.into(), d.into(), h.into())
 }
 
-/// Minimum over `[0, 1]` of a convex function, by golden-section search.
-fn minimise_convex(f: impl Fn(f32) -> f32) -> f32 {
-    const INV_PHI: f32 = 0.618_034;
-    let (mut a, mut b) = (0f32, 1f32);
-    let mut c = b - (b - a) * INV_PHI;
-    let mut d = a + (b - a) * INV_PHI;
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..40 {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - (b - a) * INV_PHI;
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + (b - a) * INV_PHI;
-            fd = f(d);
+/// [`segment_box_signed_distance`] in SIMD form.
+///
+/// Inside the box the signed distance is `φ(t) = max_i(|x_i(t)| − h_i)`, the upper envelope
+/// of lines in `t`. A convex envelope is lowest at an end of the inside interval or where a
+/// rising line meets a falling one: for axes `i`, `j` with non-zero direction, the rising
+/// line `σ_i·x_i − h_i` (`σ = sign d`) meets the falling `−σ_j·x_j − h_j` at
+/// `t = (h_i − h_j − σ_i·o_i − σ_j·o_j) / (|d_i| + |d_j|)` (for `i = j`, the axis's centre
+/// plane): nine candidates, each clamped into the interval. An axis the segment runs parallel
+/// to only adds a constant to the envelope, which shifts no minimum, so it adds no candidate.
+#[inline]
+pub(crate) fn segment_box_signed(o: Vec3A, d: Vec3A, h: Vec3A) -> f32 {
+    let (t_in, t_out) = match segment_box(o, d, h) {
+        SegmentBox::Overlap(a, b) => (a, b),
+        SegmentBox::Apart(sq) => return sq.sqrt(),
+    };
+    let inside = |t: f32| ((o + d * t).abs() - h).max_element();
+    let mut best = inside(t_in).min(inside(t_out));
+    let moving = d.cmpne(Vec3A::ZERO);
+    let sigma = Vec3A::select(moving, d.signum(), Vec3A::ZERO);
+    let rising = h - sigma * o;
+    let falling = h + sigma * o;
+    let speed = d.abs();
+    for i in 0..3 {
+        if d[i] == 0.0 {
+            continue;
         }
+        let t = (Vec3A::splat(rising[i]) - falling) / (Vec3A::splat(speed[i]) + speed);
+        let t = Vec3A::select(moving, t, Vec3A::splat(t_in))
+            .clamp(Vec3A::splat(t_in), Vec3A::splat(t_out));
+        best = best.min(inside(t.x)).min(inside(t.y)).min(inside(t.z));
     }
-    fc.min(fd).min(f(0.0)).min(f(1.0))
+    best.min(0.0)
 }
 
 /// Point of triangle `abc` nearest `p` (Ericson, Real-Time Collision Detection §5.1.5).
@@ -416,6 +431,99 @@ mod tests {
             assert!(exact <= brute + 1e-5, "{exact} > {brute}");
             assert!(exact >= brute - slack, "{exact} < {brute}");
         }
+    }
+
+    /// The previous segment–box distance, kept as a reference: every piece between sorted
+    /// face-plane crossings minimised in closed form.
+    fn piecewise_segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
+        let mut ts = vec![0.0, 1.0];
+        for i in 0..3 {
+            if d[i] != 0.0 {
+                for bound in [-h[i], h[i]] {
+                    let t = (bound - o[i]) / d[i];
+                    if t > 0.0 && t < 1.0 {
+                        ts.push(t);
+                    }
+                }
+            }
+        }
+        ts.sort_by(f32::total_cmp);
+        let mut best = f32::INFINITY;
+        for w in ts.windows(2) {
+            let m = 0.5 * (w[0] + w[1]);
+            let (mut qa, mut qb) = (0.0, 0.0);
+            let mut bounds = [None; 3];
+            for i in 0..3 {
+                let v = o[i] + d[i] * m;
+                if v > h[i] {
+                    bounds[i] = Some(h[i]);
+                } else if v < -h[i] {
+                    bounds[i] = Some(-h[i]);
+                }
+                if let Some(b) = bounds[i] {
+                    qa += d[i] * d[i];
+                    qb += d[i] * (o[i] - b);
+                }
+            }
+            let t = if qa > 0.0 {
+                (-qb / qa).clamp(w[0], w[1])
+            } else {
+                w[0]
+            };
+            let s: f32 = (0..3)
+                .filter_map(|i| bounds[i].map(|b| (o[i] + d[i] * t - b).powi(2)))
+                .sum();
+            best = best.min(s);
+        }
+        best
+    }
+
+    /// Random boxes and segments, a third of them with axis-parallel or degenerate
+    /// directions (the cases without face crossings on some axis).
+    fn random_box_cases(seed: u64, n: usize) -> Vec<(Vec3, Vec3, Vec3)> {
+        let mut rng = SplitMix64::new(seed);
+        (0..n)
+            .map(|i| {
+                let h = Vec3::new(
+                    rng.range(0.01, 0.5) as f32,
+                    rng.range(0.01, 0.5) as f32,
+                    rng.range(0.01, 0.5) as f32,
+                );
+                let o = rv(&mut rng, 0.8);
+                let mut d = rv(&mut rng, 1.2);
+                match i % 9 {
+                    0 => d.x = 0.0,
+                    1 => (d.y, d.z) = (0.0, 0.0),
+                    2 => d = Vec3::ZERO,
+                    _ => {}
+                }
+                (o, d, h)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bracketed_segment_box_distance_equals_the_piecewise_minimisation() {
+        for (o, d, h) in random_box_cases(3, 20000) {
+            let new = segment_box_distance_squared(o, d, h).sqrt();
+            let old = piecewise_segment_box_distance_squared(o, d, h).sqrt();
+            assert!((new - old).abs() < 1e-5, "{o} {d} {h}: {new} vs {old}");
+            assert_eq!(new == 0.0, segment_box_overlap(o, d, h).is_some());
+        }
+    }
+
+    #[test]
+    fn segment_box_penetration_is_the_deepest_sampled_axis_point() {
+        let mut inside = 0;
+        for (o, d, h) in random_box_cases(4, 4000) {
+            let exact = segment_box_signed_distance(o, d, h);
+            let brute = sampled(o, o + d, |p| point_box_signed_distance(p, h));
+            let slack = d.length() / 4000.0 + 1e-5;
+            assert!(exact <= brute + 1e-5, "{exact} > {brute}");
+            assert!(exact >= brute - slack, "{exact} < {brute}");
+            inside += (exact < 0.0) as u32;
+        }
+        assert!(inside > 300, "{inside} penetrating cases");
     }
 
     #[test]

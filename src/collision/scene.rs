@@ -8,7 +8,7 @@
 
 use std::sync::Arc;
 
-use bevy::math::{Mat3, Quat, Vec3};
+use bevy::math::{Mat3, Mat3A, Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
 use super::KindFilter;
@@ -108,6 +108,10 @@ pub(crate) struct ObstacleGeometry {
     /// Local bounding sphere centre and radius.
     pub(crate) sphere_center: Vec3,
     pub(crate) sphere_radius: f32,
+    /// Centre and half extents of the local box around the shape (the BVH root: for a box
+    /// obstacle the box itself), whose exact distance bounds the shape's from below.
+    pub(crate) box_center: Vec3,
+    pub(crate) box_half_extents: Vec3,
 }
 
 impl ObstacleGeometry {
@@ -138,11 +142,18 @@ impl ObstacleGeometry {
                 (c, r)
             }
         };
+        let (box_center, box_half_extents) = match shape {
+            ObstacleShape::Box { half_extents } => (Vec3::ZERO, *half_extents),
+            _ if bvh.is_empty() => (Vec3::ZERO, Vec3::ZERO),
+            _ => (bvh.bounds().center(), bvh.bounds().half_extents()),
+        };
         Self {
             render,
             bvh,
             sphere_center,
             sphere_radius,
+            box_center,
+            box_half_extents,
         }
     }
 }
@@ -155,15 +166,39 @@ pub(crate) struct SceneEntry {
     pub(crate) geometry: Arc<ObstacleGeometry>,
     /// Local-to-world rotation as a matrix (cheaper to apply than the quaternion).
     pub(crate) rotation: Mat3,
+    /// World-to-local rotation (the transpose), in SIMD form for the distance queries.
+    pub(crate) inverse_rotation: Mat3A,
     /// World box around the obstacle's triangles (for boxes and spheres: around the shape).
     pub(crate) world_aabb: Aabb,
     /// World bounding-sphere centre (radius in `geometry`).
     pub(crate) world_center: Vec3,
+    /// The world box, sphere centre and translation again in SIMD form, for the exact
+    /// backend's pruning.
+    pub(crate) simd: EntrySimd,
+}
+
+/// A scene entry's placement in SIMD form.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct EntrySimd {
+    pub(crate) world_min: Vec3A,
+    pub(crate) world_max: Vec3A,
+    pub(crate) world_center: Vec3A,
+    pub(crate) translation: Vec3A,
+}
+
+impl EntrySimd {
+    const ZERO: Self = Self {
+        world_min: Vec3A::ZERO,
+        world_max: Vec3A::ZERO,
+        world_center: Vec3A::ZERO,
+        translation: Vec3A::ZERO,
+    };
 }
 
 impl SceneEntry {
     fn place(&mut self) {
         self.rotation = Mat3::from_quat(self.obstacle.rotation.normalize());
+        self.inverse_rotation = Mat3A::from(self.rotation.transpose());
         let t = self.obstacle.translation;
         self.world_aabb = match self.obstacle.shape {
             ObstacleShape::Sphere { radius } => Aabb {
@@ -173,11 +208,19 @@ impl SceneEntry {
             _ => self.geometry.bvh.bounds().transformed(&self.rotation, t),
         };
         self.world_center = self.rotation * self.geometry.sphere_center + t;
+        self.simd = EntrySimd {
+            world_min: self.world_aabb.min.into(),
+            world_max: self.world_aabb.max.into(),
+            world_center: self.world_center.into(),
+            translation: t.into(),
+        };
     }
 
-    /// A world point in the obstacle's local frame.
-    pub(crate) fn to_local(&self, p: Vec3) -> Vec3 {
-        self.rotation.transpose() * (p - self.obstacle.translation)
+    /// A world segment given as origin and direction in the obstacle's local frame (what the
+    /// local-frame distance queries take).
+    pub(crate) fn local_segment(&self, start: Vec3A, direction: Vec3A) -> (Vec3A, Vec3A) {
+        let m = &self.inverse_rotation;
+        (*m * (start - self.simd.translation), *m * direction)
     }
 
     /// Whether a filter admits this obstacle.
@@ -239,8 +282,10 @@ impl CollisionScene {
             obstacle,
             geometry,
             rotation: Mat3::IDENTITY,
+            inverse_rotation: Mat3A::IDENTITY,
             world_aabb: Aabb::EMPTY,
             world_center: Vec3::ZERO,
+            simd: EntrySimd::ZERO,
         };
         entry.place();
         self.entries.push(entry);

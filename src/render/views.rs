@@ -15,7 +15,7 @@ use bevy::math::{Mat4, Vec3, Vec4};
 
 use crate::collision::exact::lower_bound;
 use crate::collision::{
-    Aabb, ArmCapsules, CollisionScene, DepthSettings, KindFilter, LinkView, TriangleBvh,
+    ArmCapsules, CollisionScene, DepthSettings, KindFilter, LinkView, TriangleBvh,
 };
 
 /// One link view as GPU matrices.
@@ -200,14 +200,13 @@ impl CulledPosture {
         let mut touching = Vec::with_capacity(entries.len());
         for (i, seg) in capsules.links.iter().enumerate() {
             // The CPU backend's link culling, with the same bound: obstacles that may touch it.
-            let seg_box = Aabb::from_points([seg.start, seg.end]);
             let mut bound = f32::INFINITY;
             touching.clear();
             for (slot, e) in entries.iter().enumerate() {
                 if !e.passes(filter) {
                     continue;
                 }
-                let lb = lower_bound(e, *seg, &seg_box) - r;
+                let lb = lower_bound(e, *seg) - r;
                 bound = bound.min(lb);
                 if lb <= 0.0 {
                     touching.push(slot);

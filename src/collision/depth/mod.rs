@@ -45,7 +45,6 @@ use bevy::reflect::Reflect;
 
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
-use super::bvh::Aabb;
 use super::exact::lower_bound;
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
@@ -219,11 +218,14 @@ impl DepthBackend {
     /// The depth verdict for one posture.
     ///
     /// Geometry culling first (the paper's future work): each link gets a conservative lower
-    /// bound on its clearance from the obstacles' bounding spheres and world boxes. A link with
-    /// a positive bound cannot touch anything, so its views are not drawn at all, and the bound
-    /// is reported as its clearance (a free verdict's `clearance` is the smallest link bound,
-    /// zero for a link the depth maps had to clear) so that a planner can take long covered
-    /// steps in open space. The depth maps stay the narrow phase for every other link.
+    /// bound on its clearance from every obstacle: the exact distance from its axis to the
+    /// obstacle's oriented bounding box (for a box obstacle, the box itself; for a sphere, the
+    /// sphere), or the bounding-sphere gap when larger. A link with a positive bound cannot
+    /// touch anything, so its views are not drawn at all, and the bound is reported as its
+    /// clearance (a free verdict's `clearance` is the smallest link bound, zero for a link the
+    /// depth maps had to clear) so that a planner can take long covered steps even near
+    /// obstacles. In a scene of boxes, views are drawn only for links whose capsule touches a
+    /// box; the depth maps stay the narrow phase for those and for links near meshes.
     pub fn check(&mut self, capsules: &ArmCapsules) -> CollisionVerdict {
         self.stats.checks += 1;
         let r = capsules.radius;
@@ -231,12 +233,11 @@ impl DepthBackend {
         // Per link, the obstacles (of the first 64; later ones always) that may touch it.
         let mut near = [u64::MAX; 3];
         for (li, seg) in capsules.links.iter().enumerate() {
-            let seg_box = Aabb::from_points([seg.start, seg.end]);
             for (ei, e) in self.scene.entries().iter().enumerate() {
                 if !e.passes(self.filter) {
                     continue;
                 }
-                let lb = lower_bound(e, *seg, &seg_box) - r;
+                let lb = lower_bound(e, *seg) - r;
                 bounds[li] = bounds[li].min(lb);
                 if lb > 0.0 && ei < 64 {
                     near[li] &= !(1u64 << ei);
