@@ -226,3 +226,49 @@ fn culled_links_report_conservative_clearances_below_the_exact_ones() {
     assert!(v.clearance.unwrap() > 0.0);
     assert_eq!(d.stats().links, 0);
 }
+
+#[test]
+fn among_boxes_only_links_touching_a_box_are_drawn_and_the_others_get_their_exact_clearance() {
+    use bevy_reach::collision::ExactBackend;
+    use bevy_reach::collision::accuracy::random_posture;
+    use bevy_reach::random::SplitMix64;
+    use bevy_reach::scene::{SceneFile, SceneFrame};
+    let file = SceneFile::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/scenes/desk.json"
+    ))
+    .expect("shared scene");
+    let arm = file.arm_model(SceneFrame::File);
+    let scene = file.collision_scene(SceneFrame::File);
+    let exact = ExactBackend::new(scene.clone());
+    let mut d = DepthBackend::new(scene, DepthSettings::default().with_resolution(32));
+    let mut rng = SplitMix64::new(8);
+    let (mut drawn, mut culled) = (0, 0);
+    for i in 0..400 {
+        let q = random_posture(&arm, &mut rng);
+        let caps = ArmCapsules::from_pose(&arm.forward(&q), arm.link_radius);
+        let per_link = caps.links.map(|l| exact.link_clearance(l, caps.radius));
+        let before = d.stats().links;
+        let v = d.check(&caps);
+        let views = d.stats().links - before;
+        if per_link.iter().all(|c| *c > 0.0) {
+            // Every capsule misses every box: nothing is drawn, and each link's clearance
+            // is its exact one.
+            assert_eq!(views, 0, "posture {i}");
+            let links = v.link_clearance.expect("per-link bounds");
+            for l in 0..3 {
+                assert!(
+                    (links[l] - per_link[l]).abs() < 1e-5,
+                    "posture {i} link {l}: {} vs {}",
+                    links[l],
+                    per_link[l]
+                );
+            }
+            culled += 1;
+        } else {
+            assert!(views > 0, "posture {i}: a touching link must be drawn");
+            drawn += 1;
+        }
+    }
+    assert!(drawn > 40 && culled > 40, "{drawn} drawn, {culled} culled");
+}

@@ -394,48 +394,16 @@ pub fn mesh_segment_signed_distance(bvh: &TriangleBvh, a: Vec3, b: Vec3, limit: 
     -depth.max(f32::MIN_POSITIVE)
 }
 
+/// The previous closed-form queries, kept for tests to compare the faster ones against.
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::random::SplitMix64;
+pub(crate) mod reference {
+    use bevy::math::Vec3;
 
-    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
-        Vec3::new(
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-        )
-    }
-
-    fn sampled<F: Fn(Vec3) -> f32>(a: Vec3, b: Vec3, f: F) -> f32 {
-        (0..=4000)
-            .map(|i| f(a.lerp(b, i as f32 / 4000.0)))
-            .fold(f32::INFINITY, f32::min)
-    }
-
-    #[test]
-    fn segment_box_signed_distance_matches_dense_sampling() {
-        let mut rng = SplitMix64::new(11);
-        for _ in 0..2000 {
-            let h = Vec3::new(
-                rng.range(0.01, 0.5) as f32,
-                rng.range(0.01, 0.5) as f32,
-                rng.range(0.01, 0.5) as f32,
-            );
-            let a = rv(&mut rng, 0.8);
-            let b = rv(&mut rng, 0.8);
-            let exact = segment_box_signed_distance(a, b - a, h);
-            let brute = sampled(a, b, |p| point_box_signed_distance(p, h));
-            // Sampling overestimates the minimum by at most half the sample spacing.
-            let slack = (b - a).length() / 4000.0 + 1e-5;
-            assert!(exact <= brute + 1e-5, "{exact} > {brute}");
-            assert!(exact >= brute - slack, "{exact} < {brute}");
-        }
-    }
+    use super::point_box_signed_distance;
 
     /// The previous segment–box distance, kept as a reference: every piece between sorted
     /// face-plane crossings minimised in closed form.
-    fn piecewise_segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
+    pub(crate) fn piecewise_segment_box_distance_squared(o: Vec3, d: Vec3, h: Vec3) -> f32 {
         let mut ts = vec![0.0, 1.0];
         for i in 0..3 {
             if d[i] != 0.0 {
@@ -478,6 +446,80 @@ mod tests {
         best
     }
 
+    /// The previous signed segment–box distance: the piecewise distance, and inside the box
+    /// a golden-section search of the convex signed distance.
+    pub(crate) fn golden_segment_box_signed_distance(o: Vec3, d: Vec3, h: Vec3) -> f32 {
+        let sq = piecewise_segment_box_distance_squared(o, d, h);
+        if sq > 0.0 {
+            return sq.sqrt();
+        }
+        const INV_PHI: f32 = 0.618_034;
+        let f = |t: f32| point_box_signed_distance(o + d * t, h);
+        let (mut a, mut b) = (0f32, 1f32);
+        let mut c = b - (b - a) * INV_PHI;
+        let mut e = a + (b - a) * INV_PHI;
+        let (mut fc, mut fe) = (f(c), f(e));
+        for _ in 0..40 {
+            if fc < fe {
+                b = e;
+                e = c;
+                fe = fc;
+                c = b - (b - a) * INV_PHI;
+                fc = f(c);
+            } else {
+                a = c;
+                c = e;
+                fc = fe;
+                e = a + (b - a) * INV_PHI;
+                fe = f(e);
+            }
+        }
+        fc.min(fe).min(f(0.0)).min(f(1.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reference::{
+        golden_segment_box_signed_distance, piecewise_segment_box_distance_squared,
+    };
+    use super::*;
+    use crate::random::SplitMix64;
+
+    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
+        Vec3::new(
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+        )
+    }
+
+    fn sampled<F: Fn(Vec3) -> f32>(a: Vec3, b: Vec3, f: F) -> f32 {
+        (0..=4000)
+            .map(|i| f(a.lerp(b, i as f32 / 4000.0)))
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    #[test]
+    fn segment_box_signed_distance_matches_dense_sampling() {
+        let mut rng = SplitMix64::new(11);
+        for _ in 0..2000 {
+            let h = Vec3::new(
+                rng.range(0.01, 0.5) as f32,
+                rng.range(0.01, 0.5) as f32,
+                rng.range(0.01, 0.5) as f32,
+            );
+            let a = rv(&mut rng, 0.8);
+            let b = rv(&mut rng, 0.8);
+            let exact = segment_box_signed_distance(a, b - a, h);
+            let brute = sampled(a, b, |p| point_box_signed_distance(p, h));
+            // Sampling overestimates the minimum by at most half the sample spacing.
+            let slack = (b - a).length() / 4000.0 + 1e-5;
+            assert!(exact <= brute + 1e-5, "{exact} > {brute}");
+            assert!(exact >= brute - slack, "{exact} < {brute}");
+        }
+    }
+
     /// Random boxes and segments, a third of them with axis-parallel or degenerate
     /// directions (the cases without face crossings on some axis).
     fn random_box_cases(seed: u64, n: usize) -> Vec<(Vec3, Vec3, Vec3)> {
@@ -513,10 +555,12 @@ mod tests {
     }
 
     #[test]
-    fn segment_box_penetration_is_the_deepest_sampled_axis_point() {
+    fn segment_box_penetration_is_the_deepest_axis_point_as_before_and_by_sampling() {
         let mut inside = 0;
         for (o, d, h) in random_box_cases(4, 4000) {
             let exact = segment_box_signed_distance(o, d, h);
+            let golden = golden_segment_box_signed_distance(o, d, h);
+            assert!((exact - golden).abs() < 1e-5, "{exact} vs {golden}");
             let brute = sampled(o, o + d, |p| point_box_signed_distance(p, h));
             let slack = d.length() / 4000.0 + 1e-5;
             assert!(exact <= brute + 1e-5, "{exact} > {brute}");

@@ -17,7 +17,7 @@ use super::distance::{
     SegmentBox, mesh_segment_signed_distance, point_segment_distance_squared, segment_box,
     segment_box_signed,
 };
-use super::scene::SceneEntry;
+use super::scene::{EntrySimd, SceneEntry};
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ImmediateVerdicts, KindFilter, LinkSegment, ObstacleShape,
@@ -130,14 +130,9 @@ impl ExactBackend {
         let axis = Axis::new(seg, r);
         let mut best = cutoff;
         let mut nearest = None;
-        let order = (first < entries.len())
-            .then_some(first)
-            .into_iter()
-            .chain((0..entries.len()).filter(|&i| i != first));
-        for i in order {
-            let e = &entries[i];
+        let mut measure = |i: usize, e: &SceneEntry| {
             if !e.passes(self.filter) {
-                continue;
+                return;
             }
             if let Some(c) = axis.clearance_below(e, best) {
                 *pairs += 1;
@@ -145,6 +140,14 @@ impl ExactBackend {
                     best = c;
                     nearest = Some(i);
                 }
+            }
+        };
+        if let Some(e) = entries.get(first) {
+            measure(first, e);
+        }
+        for (i, e) in entries.iter().enumerate() {
+            if i != first {
+                measure(i, e);
             }
         }
         (best, nearest)
@@ -155,7 +158,8 @@ impl ExactBackend {
 struct Axis {
     start: Vec3A,
     direction: Vec3A,
-    length_squared: f32,
+    /// `1 / |direction|²`, 0 for a degenerate axis (whose nearest point is its start).
+    inverse_length_squared: f32,
     min: Vec3A,
     max: Vec3A,
     radius: f32,
@@ -165,14 +169,36 @@ impl Axis {
     fn new(seg: LinkSegment, radius: f32) -> Self {
         let (a, b) = (Vec3A::from(seg.start), Vec3A::from(seg.end));
         let direction = b - a;
+        let dd = direction.length_squared();
         Self {
             start: a,
             direction,
-            length_squared: direction.length_squared(),
+            inverse_length_squared: if dd > f32::MIN_POSITIVE {
+                1.0 / dd
+            } else {
+                0.0
+            },
             min: a.min(b),
             max: a.max(b),
             radius,
         }
+    }
+
+    /// Squared gap between the axis's world box and the entry's (0 when they overlap).
+    #[inline(always)]
+    fn gap_squared(&self, q: &EntrySimd) -> f32 {
+        (self.min - q.world_max)
+            .max(q.world_min - self.max)
+            .max(Vec3A::ZERO)
+            .length_squared()
+    }
+
+    /// Squared distance from the axis to the entry's bounding-sphere centre.
+    #[inline(always)]
+    fn center_distance_squared(&self, q: &EntrySimd) -> f32 {
+        let ac = q.world_center - self.start;
+        let t = (ac.dot(self.direction) * self.inverse_length_squared).clamp(0.0, 1.0);
+        (self.direction * t - ac).length_squared()
     }
 
     /// The capsule's exact clearance to `e` (see the module docs), or `None` when the cheap
@@ -185,23 +211,14 @@ impl Axis {
         // World boxes first: a positive gap between the axis's box and the obstacle's means
         // they are apart, by at least the gap.
         let q = &e.simd;
-        let gap = (self.min - q.world_max)
-            .max(q.world_min - self.max)
-            .max(Vec3A::ZERO)
-            .length_squared();
+        let gap = self.gap_squared(q);
         if gap > 0.0 && (need <= 0.0 || gap >= need * need) {
             return None;
         }
         // Then the bounding sphere (a lower bound even for penetration: no point of the shape
         // lies outside it), on squared distances.
         let reach = need + e.geometry.sphere_radius;
-        let ac = q.world_center - self.start;
-        let t = if self.length_squared > f32::MIN_POSITIVE {
-            (ac.dot(self.direction) / self.length_squared).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let sq = (self.direction * t - ac).length_squared();
+        let sq = self.center_distance_squared(q);
         if reach <= 0.0 || sq >= reach * reach {
             return None;
         }
@@ -248,6 +265,51 @@ pub(crate) fn lower_bound(e: &SceneEntry, seg: LinkSegment) -> f32 {
             local_box_bound(e, o, d, sphere)
         }
     }
+}
+
+/// The lower bound on one capsule's clearance over a scene's entries: the smallest
+/// [`lower_bound`] less the radius (`f32::INFINITY` with nothing to hit), calling
+/// `touching(index)` for every entry whose bound minus the radius is not positive. The one
+/// link culling of the CPU and GPU depth backends, so their verdicts and clearances agree.
+///
+/// An entry is skipped without its full bound when the cheap part of it (the larger of the
+/// bounding-sphere gap and the world-box gap, each at most [`lower_bound`]) already shows that
+/// its bound is positive and not below the smallest so far: the result is the same as with
+/// every bound computed.
+pub(crate) fn link_lower_bound(
+    entries: &[SceneEntry],
+    filter: KindFilter,
+    seg: LinkSegment,
+    r: f32,
+    mut touching: impl FnMut(usize),
+) -> f32 {
+    let axis = Axis::new(seg, r);
+    let mut best = f32::INFINITY;
+    for (i, e) in entries.iter().enumerate() {
+        if !e.passes(filter) {
+            continue;
+        }
+        // Skip when the cheap bound c satisfies c − r > 0 and c − r ≥ best, i.e. c > r and
+        // c ≥ best + r: on squared distances for the world-box gap and the sphere gap.
+        let need = best + r;
+        let q = &e.simd;
+        let gap = axis.gap_squared(q);
+        if gap > r * r && (need <= 0.0 || gap >= need * need) {
+            continue;
+        }
+        let sq = axis.center_distance_squared(q);
+        let big = e.geometry.sphere_radius;
+        let reach = need + big;
+        if sq > (big + r) * (big + r) && (reach <= 0.0 || sq >= reach * reach) {
+            continue;
+        }
+        let lb = lower_bound(e, seg) - r;
+        best = best.min(lb);
+        if lb <= 0.0 {
+            touching(i);
+        }
+    }
+    best
 }
 
 /// [`lower_bound`] for a segment already in the entry's local frame, given the distance from
@@ -303,5 +365,298 @@ impl CollisionBackend for ExactBackend {
 
     fn reset_stats(&mut self) {
         self.stats = CheckStats::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use bevy::math::{Quat, Vec3};
+
+    use super::*;
+    use crate::collision::accuracy::random_posture;
+    use crate::collision::bvh::Aabb;
+    use crate::collision::distance::reference::golden_segment_box_signed_distance;
+    use crate::collision::distance::{
+        mesh_contains, mesh_point_distance_squared, point_box_signed_distance,
+    };
+    use crate::collision::{Obstacle, ObstacleKind, TriangleMesh, box_mesh, icosphere};
+    use crate::random::SplitMix64;
+    use crate::scene::{SceneFile, SceneFrame};
+
+    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
+        Vec3::new(
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+            rng.range(-s, s) as f32,
+        )
+    }
+
+    fn random_rotation(rng: &mut SplitMix64) -> Quat {
+        Quat::from_euler(
+            bevy::math::EulerRot::XYZ,
+            rng.range(-3.2, 3.2) as f32,
+            rng.range(-3.2, 3.2) as f32,
+            rng.range(-3.2, 3.2) as f32,
+        )
+    }
+
+    fn obstacle(shape: ObstacleShape, translation: Vec3, rotation: Quat) -> Obstacle {
+        Obstacle {
+            name: "o".into(),
+            kind: ObstacleKind::Environment,
+            shape,
+            translation,
+            rotation,
+        }
+    }
+
+    /// A closed, non-convex (star-shaped) mesh: an icosphere with each vertex pushed to a
+    /// random radius.
+    fn lumpy_mesh(rng: &mut SplitMix64, radius: f32) -> TriangleMesh {
+        let ball = icosphere(1.0, 1);
+        let vertices = ball
+            .vertices()
+            .iter()
+            .map(|v| *v * radius * rng.range(0.5, 1.0) as f32)
+            .collect();
+        TriangleMesh::new(vertices, ball.triangles().to_vec()).unwrap()
+    }
+
+    /// The old per-pair bound: the larger of the bounding-sphere gap and the world-box gap
+    /// (a lower bound only while the boxes are apart).
+    fn old_lower_bound(e: &SceneEntry, seg: LinkSegment) -> f32 {
+        let seg_box = Aabb::from_points([seg.start, seg.end]);
+        let sphere = point_segment_distance_squared(e.world_center, seg.start, seg.end - seg.start)
+            .sqrt()
+            - e.geometry.sphere_radius;
+        sphere.max(seg_box.gap_squared(&e.world_aabb).sqrt())
+    }
+
+    /// The old per-pair exact clearance (piecewise box distance, golden-section penetration).
+    fn old_exact_clearance(e: &SceneEntry, seg: LinkSegment, radius: f32, best: f32) -> f32 {
+        let r = e.rotation.transpose();
+        let a = r * (seg.start - e.obstacle.translation);
+        let b = r * (seg.end - e.obstacle.translation);
+        let axis = match &e.obstacle.shape {
+            ObstacleShape::Box { half_extents } => {
+                golden_segment_box_signed_distance(a, b - a, *half_extents)
+            }
+            ObstacleShape::Sphere { radius } => {
+                point_segment_distance_squared(Vec3::ZERO, a, b - a).sqrt() - radius
+            }
+            ObstacleShape::Mesh(_) => {
+                mesh_segment_signed_distance(&e.geometry.bvh, a, b, best + radius)
+            }
+        };
+        axis - radius
+    }
+
+    /// The old check's per-link clearances: bounds sorted, smallest first, then every pair
+    /// whose bound beats the link's best.
+    fn old_per_link(scene: &CollisionScene, caps: &ArmCapsules) -> [f32; 3] {
+        caps.links.map(|seg| {
+            let mut bounds: Vec<(f32, &SceneEntry)> = scene
+                .entries()
+                .iter()
+                .map(|e| (old_lower_bound(e, seg) - caps.radius, e))
+                .collect();
+            bounds.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut best = f32::INFINITY;
+            for (lb, e) in bounds {
+                if lb < best {
+                    best = best.min(old_exact_clearance(e, seg, caps.radius, best));
+                }
+            }
+            best
+        })
+    }
+
+    /// Every pair measured, nothing pruned: the ground truth of the old per-pair geometry.
+    fn unpruned_per_link(scene: &CollisionScene, caps: &ArmCapsules) -> [f32; 3] {
+        caps.links.map(|seg| {
+            scene
+                .entries()
+                .iter()
+                .map(|e| old_exact_clearance(e, seg, caps.radius, f32::INFINITY))
+                .fold(f32::INFINITY, f32::min)
+        })
+    }
+
+    fn shared_scene(name: &str) -> (crate::arm::ArmModel, CollisionScene) {
+        let path = format!(
+            "{}/../shared/scenes/{name}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let f = SceneFile::load(path).expect("shared scene");
+        (
+            f.arm_model(SceneFrame::File),
+            f.collision_scene(SceneFrame::File),
+        )
+    }
+
+    /// The desk's obstacles as rotated box meshes, plus a lumpy mesh and a sphere on it.
+    fn mesh_desk(rng: &mut SplitMix64) -> CollisionScene {
+        let (_, desk) = shared_scene("desk");
+        let mut scene = CollisionScene::new();
+        for (_, o) in desk.iter() {
+            let ObstacleShape::Box { half_extents } = o.shape else {
+                continue;
+            };
+            let tilt = Quat::from_rotation_z(rng.range(-0.4, 0.4) as f32);
+            scene.insert(obstacle(
+                ObstacleShape::Mesh(Arc::new(box_mesh(half_extents))),
+                o.translation,
+                o.rotation * tilt,
+            ));
+        }
+        scene.insert(obstacle(
+            ObstacleShape::Mesh(Arc::new(lumpy_mesh(rng, 0.12))),
+            Vec3::new(0.45, -0.3, 0.95),
+            random_rotation(rng),
+        ));
+        scene.insert(obstacle(
+            ObstacleShape::Sphere { radius: 0.07 },
+            Vec3::new(0.35, 0.1, 0.85),
+            Quat::IDENTITY,
+        ));
+        scene
+    }
+
+    #[test]
+    fn checks_give_the_old_implementations_clearances_on_shared_and_mesh_scenes() {
+        let mut rng = SplitMix64::new(2024);
+        let (arm, cube) = shared_scene("cube");
+        let (_, desk) = shared_scene("desk");
+        let meshes = mesh_desk(&mut rng);
+        for (name, scene, postures) in [
+            ("cube", cube, 3000),
+            ("desk", desk, 3000),
+            ("mesh", meshes, 600),
+        ] {
+            let mut backend = ExactBackend::new(scene.clone());
+            let (mut penetrating, mut near) = (0, 0);
+            for i in 0..postures {
+                let caps = ArmCapsules::from_pose(
+                    &arm.forward(&random_posture(&arm, &mut rng)),
+                    arm.link_radius,
+                );
+                let v = backend.check(&caps);
+                let new = v.link_clearance.unwrap();
+                let old = old_per_link(&scene, &caps);
+                let truth = unpruned_per_link(&scene, &caps);
+                for l in 0..3 {
+                    let (n, o, t) = (new[l], old[l], truth[l]);
+                    assert!(
+                        (n - t).abs() <= 1e-5,
+                        "{name} {i} link {l}: {n} vs unpruned {t}"
+                    );
+                    if o >= 0.0 {
+                        assert!((n - o).abs() <= 1e-5, "{name} {i} link {l}: {n} vs old {o}");
+                    } else {
+                        // The old bound was no bound inside a box, so the old check could
+                        // miss a deeper penetration; never a shallower one.
+                        assert!(
+                            n < 0.0 && n <= o + 1e-5,
+                            "{name} {i} link {l}: {n} vs old {o}"
+                        );
+                    }
+                    penetrating += (t < 0.0) as u32;
+                    near += (t >= 0.0 && t < 0.03) as u32;
+                }
+                let min = new[0].min(new[1]).min(new[2]);
+                assert_eq!(v.clearance, Some(min));
+                assert_eq!(v.colliding, min < 0.0);
+                let clearance = backend.clearance(&caps);
+                assert!(
+                    (clearance - min).abs() <= 1e-6,
+                    "{name} {i}: {clearance} vs {min}"
+                );
+            }
+            assert!(
+                penetrating > postures / 10 && near > postures / 20,
+                "{name}: {penetrating} penetrating, {near} near links"
+            );
+        }
+    }
+
+    /// The signed distance from the segment to the shape at 1001 axis points: never below
+    /// the true minimum.
+    fn sampled_signed_distance(e: &SceneEntry, seg: LinkSegment) -> f32 {
+        (0..=1000)
+            .map(|i| {
+                let p = seg.start.lerp(seg.end, i as f32 / 1000.0);
+                let local = e.rotation.transpose() * (p - e.obstacle.translation);
+                match &e.obstacle.shape {
+                    ObstacleShape::Box { half_extents } => {
+                        point_box_signed_distance(local, *half_extents)
+                    }
+                    ObstacleShape::Sphere { radius } => local.length() - radius,
+                    ObstacleShape::Mesh(_) => {
+                        let d = mesh_point_distance_squared(&e.geometry.bvh, local).sqrt();
+                        if mesh_contains(&e.geometry.bvh, local) {
+                            -d
+                        } else {
+                            d
+                        }
+                    }
+                }
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    #[test]
+    fn lower_bound_never_exceeds_the_signed_distance_and_is_a_boxs_exact_distance() {
+        let mut rng = SplitMix64::new(77);
+        let (mut inside, mut apart_boxes) = (0, 0);
+        for case in 0..1500 {
+            let shape = match case % 4 {
+                0 => ObstacleShape::Box {
+                    half_extents: rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
+                },
+                1 => ObstacleShape::Sphere {
+                    radius: rng.range(0.02, 0.3) as f32,
+                },
+                2 => ObstacleShape::Mesh(Arc::new(box_mesh(
+                    rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
+                ))),
+                _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.3))),
+            };
+            let scene = CollisionScene::from_obstacles([obstacle(
+                shape,
+                rv(&mut rng, 0.2),
+                random_rotation(&mut rng),
+            )]);
+            let e = &scene.entries()[0];
+            // Half the segments short, often inside the shape.
+            let c = rv(&mut rng, 0.5);
+            let d = rv(&mut rng, if case % 2 == 0 { 0.08 } else { 0.5 });
+            let seg = LinkSegment {
+                start: c - d,
+                end: c + d,
+            };
+            let bound = lower_bound(e, seg);
+            let sampled = sampled_signed_distance(e, seg);
+            assert!(
+                bound <= sampled + 1e-5,
+                "case {case}: bound {bound} > {sampled}"
+            );
+            inside += (sampled < 0.0) as u32;
+            if case % 4 == 0 && sampled > 0.0 {
+                // A box's bound is its distance (sampling overestimates it by at most half
+                // the sample spacing).
+                apart_boxes += 1;
+                let slack = (seg.end - seg.start).length() / 1000.0 + 1e-5;
+                assert!(
+                    bound >= sampled - slack,
+                    "case {case}: bound {bound} < {sampled}"
+                );
+            }
+        }
+        assert!(
+            inside > 150 && apart_boxes > 150,
+            "{inside} inside, {apart_boxes} apart"
+        );
     }
 }

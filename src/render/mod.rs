@@ -10,7 +10,7 @@
 //!
 //! Why culled first: a view costs what its draws and fragments cost, so each posture is first
 //! culled on the CPU exactly as the CPU depth backend culls it (the same link lower bounds from
-//! the obstacles' bounding spheres and boxes, the same [`KindFilter`](crate::collision::KindFilter),
+//! the obstacles' bounding spheres and oriented boxes, the same [`KindFilter`](crate::collision::KindFilter),
 //! the same ten culling planes per view applied to each obstacle's box and BVH nodes). A link
 //! proved clear gets no view, a posture with nothing left to draw is answered at once, and every
 //! other view draws only the BVH clusters it kept: all of a batch's `(view, cluster range)`

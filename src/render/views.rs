@@ -13,7 +13,7 @@
 
 use bevy::math::{Mat4, Vec3, Vec4};
 
-use crate::collision::exact::lower_bound;
+use crate::collision::exact::link_lower_bound;
 use crate::collision::{
     ArmCapsules, CollisionScene, DepthSettings, KindFilter, LinkView, TriangleBvh,
 };
@@ -200,18 +200,8 @@ impl CulledPosture {
         let mut touching = Vec::with_capacity(entries.len());
         for (i, seg) in capsules.links.iter().enumerate() {
             // The CPU backend's link culling, with the same bound: obstacles that may touch it.
-            let mut bound = f32::INFINITY;
             touching.clear();
-            for (slot, e) in entries.iter().enumerate() {
-                if !e.passes(filter) {
-                    continue;
-                }
-                let lb = lower_bound(e, *seg) - r;
-                bound = bound.min(lb);
-                if lb <= 0.0 {
-                    touching.push(slot);
-                }
-            }
+            let bound = link_lower_bound(entries, filter, *seg, r, |slot| touching.push(slot));
             out.link_clearance[i] = bound.max(0.0);
             let length = (seg.end - seg.start).length();
             if !(length > 1e-6 && r > 0.0) || touching.is_empty() {

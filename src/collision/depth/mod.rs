@@ -45,7 +45,7 @@ use bevy::reflect::Reflect;
 
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
 
-use super::exact::lower_bound;
+use super::exact::link_lower_bound;
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ImmediateVerdicts, KindFilter,
@@ -231,18 +231,13 @@ impl DepthBackend {
         let r = capsules.radius;
         let mut bounds = [f32::INFINITY; 3];
         // Per link, the obstacles (of the first 64; later ones always) that may touch it.
-        let mut near = [u64::MAX; 3];
+        let mut near = [0u64; 3];
         for (li, seg) in capsules.links.iter().enumerate() {
-            for (ei, e) in self.scene.entries().iter().enumerate() {
-                if !e.passes(self.filter) {
-                    continue;
+            bounds[li] = link_lower_bound(self.scene.entries(), self.filter, *seg, r, |ei| {
+                if ei < 64 {
+                    near[li] |= 1u64 << ei;
                 }
-                let lb = lower_bound(e, *seg) - r;
-                bounds[li] = bounds[li].min(lb);
-                if lb > 0.0 && ei < 64 {
-                    near[li] &= !(1u64 << ei);
-                }
-            }
+            });
         }
         for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
             let length = (seg.end - seg.start).length();
