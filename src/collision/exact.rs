@@ -563,7 +563,7 @@ mod tests {
                         );
                     }
                     penetrating += (t < 0.0) as u32;
-                    near += (t >= 0.0 && t < 0.03) as u32;
+                    near += (0.0..0.03).contains(&t) as u32;
                 }
                 let min = new[0].min(new[1]).min(new[2]);
                 assert_eq!(v.clearance, Some(min));
@@ -630,7 +630,7 @@ mod tests {
             )]);
             let e = &scene.entries()[0];
             // Half the segments short, often inside the shape.
-            let c = rv(&mut rng, 0.5);
+            let c = rv(&mut rng, 0.4);
             let d = rv(&mut rng, if case % 2 == 0 { 0.08 } else { 0.5 });
             let seg = LinkSegment {
                 start: c - d,
