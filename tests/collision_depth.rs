@@ -272,3 +272,33 @@ fn among_boxes_only_links_touching_a_box_are_drawn_and_the_others_get_their_exac
     }
     assert!(drawn > 40 && culled > 40, "{drawn} drawn, {culled} culled");
 }
+
+#[test]
+fn backends_with_the_same_settings_share_link_maps_and_other_settings_get_their_own() {
+    let settings = DepthSettings::default().with_resolution(24);
+    let mut a = DepthBackend::new(CollisionScene::new(), settings);
+    let mut b = DepthBackend::new(CollisionScene::new(), settings);
+    let mut c = DepthBackend::new(CollisionScene::new(), settings.with_resolution(25));
+    let (length, radius) = (0.2731, 0.0417);
+    let from_a = a.link_depth_map(length, radius);
+    assert!(Arc::ptr_eq(&from_a, &b.link_depth_map(length, radius)));
+    let from_c = c.link_depth_map(length, radius);
+    assert!(!Arc::ptr_eq(&from_a, &from_c));
+    assert_eq!(from_c.depths().len(), 25 * 25);
+    // The shared map is the map the backend would compute itself (for the length quantised
+    // to 0.1 mm).
+    let own = LinkDepthMap::new(
+        length,
+        radius,
+        24,
+        settings.fov,
+        settings.effective_setback(radius),
+    );
+    let worst = from_a
+        .depths()
+        .iter()
+        .zip(own.depths())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-5, "maps differ by {worst}");
+}

@@ -38,7 +38,7 @@ mod raster;
 mod view;
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, LazyLock, Mutex};
 
 use bevy::math::{Mat3, Vec3};
 use bevy::reflect::Reflect;
@@ -155,6 +155,46 @@ fn map_key(length: f32, radius: f32) -> MapKey {
     ((length * 1e4).round() as u32, radius.to_bits())
 }
 
+/// Most link maps the process-wide cache holds; when full it starts over (maps in use stay
+/// alive through their `Arc`s). 256 maps of 100×100 are 10 MB.
+const SHARED_MAPS_MAX: usize = 256;
+
+/// A shared map's key: the backend key and every setting the map depends on.
+type SharedMapKey = (MapKey, u32, u32, u32);
+
+/// Link maps shared by every depth backend of the process.
+static SHARED_MAPS: LazyLock<Mutex<HashMap<SharedMapKey, Arc<LinkDepthMap>>>> =
+    LazyLock::new(Default::default);
+
+/// The link map for `key` under `settings` from the process-wide cache, computed (outside the
+/// lock) when missing. A poisoned lock is taken over: the cache only ever holds finished maps.
+fn shared_link_map(key: MapKey, settings: &DepthSettings) -> Arc<LinkDepthMap> {
+    let radius = f32::from_bits(key.1);
+    let setback = settings.effective_setback(radius);
+    let shared_key = (
+        key,
+        settings.resolution,
+        settings.fov.to_bits(),
+        setback.to_bits(),
+    );
+    let lock = || SHARED_MAPS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(map) = lock().get(&shared_key) {
+        return map.clone();
+    }
+    let map = Arc::new(LinkDepthMap::new(
+        key.0 as f32 * 1e-4,
+        radius,
+        settings.resolution,
+        settings.fov,
+        setback,
+    ));
+    let mut maps = lock();
+    if maps.len() >= SHARED_MAPS_MAX {
+        maps.clear();
+    }
+    maps.entry(shared_key).or_insert(map).clone()
+}
+
 /// The paper's depth-map backend on the CPU.
 #[derive(Clone, Debug)]
 pub struct DepthBackend {
@@ -198,20 +238,17 @@ impl DepthBackend {
 
     /// The link's own depth map for a capsule of `length` and `radius`, computed on first use
     /// and cached (for the quantised length, see [`LinkDepthMap`]).
+    ///
+    /// The cache has two levels: this backend's own (no lock on the hot path), and one shared
+    /// by every depth backend of the process ([`shared_link_map`]), so that a backend made for
+    /// a new scene or a new character (or each benchmark run) does not recompute the maps of
+    /// an arm already seen: a 100×100 map costs about as much as a whole planning query.
     pub fn link_depth_map(&mut self, length: f32, radius: f32) -> Arc<LinkDepthMap> {
         let key = map_key(length, radius);
         let s = self.settings;
         self.maps
             .entry(key)
-            .or_insert_with(|| {
-                Arc::new(LinkDepthMap::new(
-                    key.0 as f32 * 1e-4,
-                    radius,
-                    s.resolution,
-                    s.fov,
-                    s.effective_setback(radius),
-                ))
-            })
+            .or_insert_with(|| shared_link_map(key, &s))
             .clone()
     }
 
