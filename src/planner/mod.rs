@@ -121,6 +121,12 @@ pub struct PlannerConfig {
     /// ([`motion::MotionBound::with_coupled_shoulder`]): a tighter, still rigorous bound, so
     /// fewer motion samples.
     pub coupled_shoulder_bound: bool,
+    /// Skip a wrist cell without solving IK or checking anything when the ball of the
+    /// checking radius around its wrist position overlaps an obstacle
+    /// ([`CollisionBackend::ball_blocked`]): every link capsule ending at the wrist contains
+    /// that ball, so every posture there would be blocked anyway. The same test makes a goal
+    /// inside an obstacle fail at once.
+    pub wrist_culling: bool,
 }
 
 impl Default for PlannerConfig {
@@ -143,6 +149,7 @@ impl PlannerConfig {
             goal_connect: false,
             lazy_edges: false,
             coupled_shoulder_bound: false,
+            wrist_culling: false,
             ..Self::improved()
         }
     }
@@ -177,6 +184,7 @@ impl PlannerConfig {
             goal_connect: false,
             lazy_edges: false,
             coupled_shoulder_bound: true,
+            wrist_culling: true,
         }
     }
 
@@ -261,6 +269,12 @@ impl PlannerConfig {
     /// Builder: the coupled shoulder bound on or off.
     pub fn with_coupled_shoulder_bound(mut self, on: bool) -> Self {
         self.coupled_shoulder_bound = on;
+        self
+    }
+
+    /// Builder: wrist-cell culling on or off.
+    pub fn with_wrist_culling(mut self, on: bool) -> Self {
+        self.wrist_culling = on;
         self
     }
 
@@ -542,6 +556,9 @@ enum Phase {
 /// teaches the next search one blocked move.
 const MAX_LAZY_SEARCHES: usize = 4;
 
+/// How many rounds of [`ReachPlanner::step`]'s loop go by between readings of the clock.
+const CLOCK_ROUNDS: u32 = 8;
+
 /// Most goal postures sampled to decide that every goal posture collides.
 const MAX_GOAL_SAMPLES: usize = 64;
 
@@ -730,9 +747,11 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
+        let mut rounds = 0u32;
         while let Some(ctx) = self.ctx.as_mut() {
+            rounds += 1;
             ctx.broker.collect(backend);
-            let advance = self.advance_phase();
+            let advance = self.advance_phase(&*backend);
             let Some(ctx) = self.ctx.as_mut() else {
                 break;
             };
@@ -742,19 +761,24 @@ impl ReachPlanner {
             if self.status != PlanStatus::Searching {
                 break;
             }
-            let spent = t0.elapsed();
-            if spent_before + spent >= time_limit {
-                self.fail(PlanFailure::TimeLimit);
-                break;
-            }
             if visited >= self.config.node_budget {
                 self.fail(PlanFailure::NodeBudget);
                 break;
             }
-            if visited.saturating_sub(visited_before) >= budget.max_expansions
-                || spent >= budget.max_time
-            {
+            if visited.saturating_sub(visited_before) >= budget.max_expansions {
                 break;
+            }
+            // With a CPU backend a round is about one check, and reading the clock costs
+            // nearly as much: read it in the first round and then every few.
+            if rounds % CLOCK_ROUNDS == 1 || advance == Advance::Stalled {
+                let spent = t0.elapsed();
+                if spent_before + spent >= time_limit {
+                    self.fail(PlanFailure::TimeLimit);
+                    break;
+                }
+                if spent >= budget.max_time {
+                    break;
+                }
             }
             if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {
                 break;
@@ -830,7 +854,7 @@ impl ReachPlanner {
     }
 
     /// Advances the current phase by one bounded piece of work.
-    fn advance_phase(&mut self) -> Advance {
+    fn advance_phase(&mut self, backend: &dyn CollisionBackend) -> Advance {
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
@@ -841,6 +865,10 @@ impl ReachPlanner {
                 let inflated = ctx.broker.request(&self.start);
                 if real == Some(Verdict::Blocked) {
                     self.fail(PlanFailure::StartInCollision);
+                    return Advance::Progressed;
+                }
+                if !prep.goal_free && ctx.wrist_blocked(backend, ctx.target.position) {
+                    self.fail(PlanFailure::GoalInCollision);
                     return Advance::Progressed;
                 }
                 while !prep.goal_free && prep.goal_next < prep.goal_postures.len() {
@@ -892,8 +920,8 @@ impl ReachPlanner {
             }
             Phase::Search(search) => {
                 let advance = match search.as_mut() {
-                    Search::Paper(s) => s.advance(ctx),
-                    Search::AStar(s) => s.advance(ctx),
+                    Search::Paper(s) => s.advance(ctx, backend),
+                    Search::AStar(s) => s.advance(ctx, backend),
                 };
                 match advance {
                     Advance::Found(path) => {
@@ -1056,7 +1084,7 @@ impl ReachPlanner {
                 return false;
             };
             ctx.broker.collect(backend);
-            let advance = self.advance_phase();
+            let advance = self.advance_phase(&*backend);
             if let Some(ctx) = self.ctx.as_mut() {
                 ctx.broker.flush(backend);
                 if advance == Advance::Stalled && ctx.broker.outstanding() == 0 {
