@@ -216,6 +216,11 @@ impl SceneEntry {
         };
     }
 
+    /// A world point in the obstacle's local frame.
+    pub(crate) fn to_local(&self, p: Vec3) -> Vec3 {
+        self.rotation.transpose() * (p - self.obstacle.translation)
+    }
+
     /// A world segment given as origin and direction in the obstacle's local frame (what the
     /// local-frame distance queries take).
     pub(crate) fn local_segment(&self, start: Vec3A, direction: Vec3A) -> (Vec3A, Vec3A) {
