@@ -130,9 +130,18 @@ impl ExactBackend {
         let axis = Axis::new(seg, r);
         let mut best = cutoff;
         let mut nearest = None;
-        let mut measure = |i: usize, e: &SceneEntry| {
+        let n = entries.len();
+        let first = if first < n { first } else { 0 };
+        for k in 0..n {
+            // `first`, then the others in order.
+            let i = match k {
+                0 => first,
+                k if k <= first => k - 1,
+                k => k,
+            };
+            let e = &entries[i];
             if !e.passes(self.filter) {
-                return;
+                continue;
             }
             if let Some(c) = axis.clearance_below(e, best) {
                 *pairs += 1;
@@ -140,14 +149,6 @@ impl ExactBackend {
                     best = c;
                     nearest = Some(i);
                 }
-            }
-        };
-        if let Some(e) = entries.get(first) {
-            measure(first, e);
-        }
-        for (i, e) in entries.iter().enumerate() {
-            if i != first {
-                measure(i, e);
             }
         }
         (best, nearest)
