@@ -5,11 +5,14 @@
 //! overlaps the obstacle (for an axis that enters a box or sphere, the deepest point of the
 //! axis counts; for meshes the depth inside is measured at evenly spaced axis points).
 //!
-//! Per link, obstacles are pruned by their bounding spheres against the best clearance found
-//! so far, starting with the obstacle that was nearest to the same link in the previous check
-//! (consecutive checks of a planner are neighbouring postures), so the best is small from the
-//! start. Boxes and spheres are then measured exactly in closed form; a mesh first gets the
-//! exact distance to its local bounding box ([`lower_bound`]), and its BVH prunes triangles.
+//! Per link, obstacles are pruned by the gap between world boxes (and spheres and meshes also
+//! by their bounding spheres) against the best clearance found so far, starting with the
+//! obstacle that was nearest to the same link in the previous check (consecutive checks of a
+//! planner are neighbouring postures), so the best is small from the start. Boxes and spheres
+//! are then measured exactly in closed form (no search, no sorting: see
+//! [`segment_box_signed_distance`](super::distance::segment_box_signed_distance)); a mesh
+//! first gets the exact distance to its local bounding box ([`lower_bound`]), and its BVH
+//! prunes triangles.
 
 use bevy::math::{Vec3, Vec3A};
 
@@ -115,8 +118,8 @@ impl ExactBackend {
     /// The smallest clearance of one capsule to the obstacles when it is below `cutoff`
     /// (otherwise `cutoff`), and the index of the entry that has it.
     ///
-    /// Entry `first` is measured first; after it, an obstacle whose world-box gap or
-    /// bounding-sphere gap is not below the best so far is skipped without being transformed.
+    /// Entry `first` is measured first; after it, an obstacle whose world-box gap (or, but for
+    /// a box, bounding-sphere gap) is not below the best so far is skipped untransformed.
     /// `pairs` counts the pairs measured with exact geometry.
     fn nearest_to_link(
         &self,
@@ -216,29 +219,29 @@ impl Axis {
         if gap > 0.0 && (need <= 0.0 || gap >= need * need) {
             return None;
         }
-        // Then the bounding sphere (a lower bound even for penetration: no point of the shape
-        // lies outside it), on squared distances.
+        // A box is measured at once: its exact distance costs little more than a sphere test
+        // that would rarely prune what the box gap kept.
+        if let ObstacleShape::Box { half_extents } = &e.obstacle.shape {
+            let (o, d) = e.local_segment(self.start, self.direction);
+            return Some(segment_box_signed(o, d, Vec3A::from(*half_extents)) - r);
+        }
+        // Otherwise the bounding sphere (a lower bound even for penetration: no point of the
+        // shape lies outside it), on squared distances.
         let reach = need + e.geometry.sphere_radius;
         let sq = self.center_distance_squared(q);
         if reach <= 0.0 || sq >= reach * reach {
             return None;
         }
-        Some(match &e.obstacle.shape {
-            // The bounding sphere is the sphere itself.
-            ObstacleShape::Sphere { .. } => sq.sqrt() - e.geometry.sphere_radius - r,
-            ObstacleShape::Box { half_extents } => {
-                let (o, d) = e.local_segment(self.start, self.direction);
-                segment_box_signed(o, d, Vec3A::from(*half_extents)) - r
-            }
-            ObstacleShape::Mesh(_) => {
-                let (o, d) = e.local_segment(self.start, self.direction);
-                if local_box_bound(e, o, d, sq.sqrt()) - r >= best {
-                    return None;
-                }
-                let (o, d) = (Vec3::from(o), Vec3::from(d));
-                mesh_segment_signed_distance(&e.geometry.bvh, o, o + d, best + r) - r
-            }
-        })
+        let ObstacleShape::Mesh(_) = &e.obstacle.shape else {
+            // A sphere: its bounding sphere is the sphere itself.
+            return Some(sq.sqrt() - e.geometry.sphere_radius - r);
+        };
+        let (o, d) = e.local_segment(self.start, self.direction);
+        if local_box_bound(e, o, d, sq.sqrt()) - r >= best {
+            return None;
+        }
+        let (o, d) = (Vec3::from(o), Vec3::from(d));
+        Some(mesh_segment_signed_distance(&e.geometry.bvh, o, o + d, best + r) - r)
     }
 }
 
