@@ -16,10 +16,7 @@
 
 use bevy::math::{Vec3, Vec3A};
 
-use super::distance::{
-    SegmentBox, mesh_segment_signed_distance, point_segment_distance_squared, segment_box,
-    segment_box_signed,
-};
+use super::distance::{SegmentBox, mesh_segment_signed_distance, segment_box, segment_box_signed};
 use super::scene::{EntrySimd, SceneEntry};
 use super::{
     ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
@@ -257,16 +254,18 @@ impl Axis {
 /// bounds penetration too). For a box obstacle the local box *is* the box, so the bound is
 /// its exact distance whenever the axis misses it, and a depth map is drawn only for a link
 /// whose capsule actually touches a box.
-pub(crate) fn lower_bound(e: &SceneEntry, seg: LinkSegment) -> f32 {
-    let sphere =
-        point_segment_distance_squared(e.world_center, seg.start, seg.end - seg.start).sqrt();
+///
+/// Takes the axis prepared ([`Axis`]) and its squared distance to the entry's bounding-sphere
+/// centre, which the cheaper tests before it have computed already.
+#[inline(always)]
+fn lower_bound(e: &SceneEntry, axis: &Axis, center_distance_squared: f32) -> f32 {
+    let center_distance = center_distance_squared.sqrt();
     match &e.obstacle.shape {
-        ObstacleShape::Sphere { .. } => sphere - e.geometry.sphere_radius,
+        ObstacleShape::Sphere { .. } => center_distance - e.geometry.sphere_radius,
         ObstacleShape::Mesh(_) if e.geometry.bvh.is_empty() => f32::INFINITY,
         _ => {
-            let a = Vec3A::from(seg.start);
-            let (o, d) = e.local_segment(a, Vec3A::from(seg.end) - a);
-            local_box_bound(e, o, d, sphere)
+            let (o, d) = e.local_segment(axis.start, axis.direction);
+            local_box_bound(e, o, d, center_distance)
         }
     }
 }
@@ -307,7 +306,7 @@ pub(crate) fn link_lower_bound(
         if sq > (big + r) * (big + r) && (reach <= 0.0 || sq >= reach * reach) {
             continue;
         }
-        let lb = lower_bound(e, seg) - r;
+        let lb = lower_bound(e, &axis, sq) - r;
         best = best.min(lb);
         if lb <= 0.0 {
             touching(i);
@@ -389,6 +388,7 @@ mod tests {
     use crate::collision::distance::reference::golden_segment_box_signed_distance;
     use crate::collision::distance::{
         mesh_contains, mesh_point_distance_squared, point_box_signed_distance,
+        point_segment_distance_squared,
     };
     use crate::collision::{Obstacle, ObstacleKind, TriangleMesh, box_mesh, icosphere};
     use crate::random::SplitMix64;
@@ -645,7 +645,8 @@ mod tests {
                 start: c - d,
                 end: c + d,
             };
-            let bound = lower_bound(e, seg);
+            let axis = Axis::new(seg, 0.0);
+            let bound = lower_bound(e, &axis, axis.center_distance_squared(&e.simd));
             let sampled = sampled_signed_distance(e, seg);
             assert!(
                 bound <= sampled + 1e-5,
