@@ -156,17 +156,17 @@ fn draw_screen_triangle(
     let lo = v[0].p.min(v[1].p).min(v[2].p);
     let hi = v[0].p.max(v[1].p).max(v[2].p);
     // Pixel centres at i + 0.5 inside the bounding box.
-    let mut x0 = ((lo.x - 0.5).ceil() as i64).max(0);
-    let mut x1 = ((hi.x - 0.5).floor() as i64).min(n - 1);
-    let mut y0 = ((lo.y - 0.5).ceil() as i64).max(0);
-    let mut y1 = ((hi.y - 0.5).floor() as i64).min(n - 1);
+    let mut x0 = ceil_i64(lo.x - 0.5).max(0);
+    let mut x1 = floor_i64(hi.x - 0.5).min(n - 1);
+    let mut y0 = ceil_i64(lo.y - 0.5).max(0);
+    let mut y1 = floor_i64(hi.y - 0.5).min(n - 1);
     if let Some((r2, _)) = disc {
         let r = r2.sqrt() as f64;
         let c = center;
-        x0 = x0.max(((c - r - 0.5).ceil()) as i64);
-        x1 = x1.min(((c + r - 0.5).floor()) as i64);
-        y0 = y0.max(((c - r - 0.5).ceil()) as i64);
-        y1 = y1.min(((c + r - 0.5).floor()) as i64);
+        x0 = x0.max(ceil_i64(c - r - 0.5));
+        x1 = x1.min(floor_i64(c + r - 0.5));
+        y0 = y0.max(ceil_i64(c - r - 0.5));
+        y1 = y1.min(floor_i64(c + r - 0.5));
     }
     if x0 > x1 || y0 > y1 {
         return false;
@@ -194,9 +194,9 @@ fn draw_screen_triangle(
         for (ea, eb, ec) in e {
             let base = eb * py + ec;
             if ea > 0.0 {
-                xs = xs.max(((-base / ea) - 0.5).ceil() as i64 - 1);
+                xs = xs.max(ceil_i64(-base / ea - 0.5) - 1);
             } else if ea < 0.0 {
-                xe = xe.min(((-base / ea) - 0.5).floor() as i64 + 1);
+                xe = xe.min(floor_i64(-base / ea - 0.5) + 1);
             } else if base < 0.0 {
                 xe = xs - 1;
             }
@@ -216,8 +216,8 @@ fn draw_screen_triangle(
                 continue;
             }
             let h = rem.sqrt();
-            xs = xs.max((center - h - 0.5).ceil() as i64);
-            xe = xe.min((center + h - 0.5).floor() as i64);
+            xs = xs.max(ceil_i64(center - h - 0.5));
+            xe = xe.min(floor_i64(center + h - 0.5));
         }
         let row = y as usize * proj.resolution;
         for x in xs..=xe {
@@ -233,4 +233,41 @@ fn draw_screen_triangle(
         }
     }
     false
+}
+
+/// `x.floor() as i64` without the libm call that `floor` is on x86-64 without SSE4.1 (the
+/// rasteriser calls it for every row span). Exact within ±1e15, beyond which it saturates
+/// there (pixel bounds are clamped to the image anyway); NaN gives 0, as the cast does.
+fn floor_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e15, 1e15);
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
+}
+
+/// `x.ceil() as i64`, as [`floor_i64`].
+fn ceil_i64(x: f64) -> i64 {
+    -floor_i64(-x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_floor_and_ceil_agree_with_the_standard_ones() {
+        let mut rng = crate::random::SplitMix64::new(5);
+        let specials = [
+            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 99.5, -1e-300, 1e-300, 123456.0,
+        ];
+        for x in specials
+            .into_iter()
+            .chain((0..10_000).map(|_| rng.range(-300.0, 300.0)))
+        {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
+        }
+        assert_eq!(floor_i64(f64::NAN), 0);
+        assert_eq!(ceil_i64(f64::INFINITY), 1e15 as i64);
+        assert_eq!(floor_i64(f64::NEG_INFINITY), -1e15 as i64);
+    }
 }
