@@ -251,13 +251,14 @@ pub struct CheckBroker {
     max_in_flight: usize,
     epoch: Option<u64>,
     /// Verdicts with each link's own cover (all the verdict's cover when the backend measured
-    /// no per-link clearance; zero when blocked).
-    cache: FastMap<CacheKey, (Verdict, [f64; 3])>,
+    /// no per-link clearance; zero when blocked) and the joint positions the check was made
+    /// at (which motion checks reuse for their chords).
+    cache: FastMap<CacheKey, (Verdict, [f64; 3], [DVec3; 4])>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
     /// Keys queued or in flight, so that nothing is submitted twice.
     requested: FastMap<CacheKey, ()>,
-    in_flight: FastMap<CheckId, CacheKey>,
+    in_flight: FastMap<CheckId, (CacheKey, [DVec3; 4])>,
     arrived: Vec<(CheckId, CollisionVerdict)>,
     /// Most unknown samples one [`MotionCheck::poll`] asks for at once (see
     /// [`CheckBroker::set_request_batch`]).
@@ -276,8 +277,8 @@ impl CheckBroker {
             epoch: None,
             cache: FastMap::with_capacity_and_hasher(256, Default::default()),
             queue: VecDeque::new(),
-            requested: FastMap::default(),
-            in_flight: FastMap::default(),
+            requested: FastMap::with_capacity_and_hasher(16, Default::default()),
+            in_flight: FastMap::with_capacity_and_hasher(16, Default::default()),
             arrived: Vec::new(),
             request_batch: usize::MAX,
             submitted: 0,
@@ -347,8 +348,8 @@ impl CheckBroker {
         radius: CheckRadius,
     ) -> Option<(Verdict, [f64; 3])> {
         let key = (posture_key(q), radius);
-        if let Some(v) = self.cache.get(&key) {
-            return Some(*v);
+        if let Some((v, links, _)) = self.cache.get(&key) {
+            return Some((*v, *links));
         }
         if self.requested.insert(key, ()).is_none() {
             self.queue.push_back((key, *q));
@@ -356,9 +357,9 @@ impl CheckBroker {
         None
     }
 
-    /// The cached verdict on `q` at the inflated radius with each link's cover, without
-    /// queueing a check.
-    fn known_with_links(&self, q: &ArmPosture) -> Option<(Verdict, [f64; 3])> {
+    /// The cached verdict on `q` at the inflated radius with each link's cover and the joint
+    /// positions, without queueing a check.
+    fn known_with_links(&self, q: &ArmPosture) -> Option<(Verdict, [f64; 3], [DVec3; 4])> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
             .copied()
@@ -368,7 +369,7 @@ impl CheckBroker {
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
-            .map(|(v, _)| *v)
+            .map(|(v, _, _)| *v)
     }
 
     /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
@@ -376,7 +377,7 @@ impl CheckBroker {
     /// no per-link clearance.
     pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
         match self.cache.get(&(posture_key(q), CheckRadius::Inflated)) {
-            Some((Verdict::Free { .. }, links)) => Some(*links),
+            Some((Verdict::Free { .. }, links, _)) => Some(*links),
             _ => None,
         }
     }
@@ -401,11 +402,10 @@ impl CheckBroker {
                 CheckRadius::Inflated => self.model.link_radius + self.margin,
                 CheckRadius::Real => self.model.link_radius,
             };
-            let capsules =
-                ArmCapsules::from_joint_positions(&self.model.joint_positions(&q), radius);
-            let id = backend.submit(&capsules);
+            let points = self.model.joint_positions(&q);
+            let id = backend.submit(&ArmCapsules::from_joint_positions(&points, radius));
             self.submitted += 1;
-            self.in_flight.insert(id, key);
+            self.in_flight.insert(id, (key, points));
         }
     }
 
@@ -415,11 +415,11 @@ impl CheckBroker {
         backend.collect(&mut self.arrived);
         let mut filed = 0;
         for (id, v) in self.arrived.drain(..) {
-            let Some(key) = self.in_flight.remove(&id) else {
+            let Some((key, points)) = self.in_flight.remove(&id) else {
                 continue;
             };
             self.requested.remove(&key);
-            let verdict = if v.colliding {
+            let (verdict, links) = if v.colliding {
                 (Verdict::Blocked, [0.0; 3])
             } else {
                 let covered = |c: f32| (c as f64 - CLEARANCE_SLACK).max(0.0);
@@ -439,7 +439,7 @@ impl CheckBroker {
                     links,
                 )
             };
-            self.cache.insert(key, verdict);
+            self.cache.insert(key, (verdict, links, points));
             filed += 1;
         }
         filed
@@ -558,11 +558,14 @@ impl MotionCheck {
                 }
                 let q = self.at(self.samples[i].0);
                 match broker.known_with_links(&q) {
-                    Some((Verdict::Blocked, _)) => {
+                    Some((Verdict::Blocked, _, _)) => {
                         blocked = true;
                         break;
                     }
-                    Some((Verdict::Free { .. }, links)) => self.samples[i].1 = Some(links),
+                    Some((Verdict::Free { .. }, links, points)) => {
+                        self.samples[i].1 = Some(links);
+                        self.points[i] = Some(points);
+                    }
                     None => unknown += 1,
                 }
             }

@@ -566,11 +566,12 @@ impl AStarSearch {
         let wrist = ctx.model.wrist_position(&start.posture);
         let cell = ctx.grid.cell_of(wrist);
         let mut search = Self {
-            nodes: Vec::new(),
-            closed: FastMap::default(),
-            best_g: FastMap::default(),
+            // Room for a typical query's cells, so the maps are not regrown while it runs.
+            nodes: Vec::with_capacity(64),
+            closed: FastMap::with_capacity_and_hasher(64, Default::default()),
+            best_g: FastMap::with_capacity_and_hasher(512, Default::default()),
             dead: FastMap::default(),
-            open: BinaryHeap::new(),
+            open: BinaryHeap::with_capacity(512),
             tasks: Vec::new(),
             best_node: 0,
             connect_from: f64::INFINITY,
