@@ -164,7 +164,9 @@ impl PlannerConfig {
     /// per centimetre of wrist motion; weight 6 makes A* nearly greedy (against 3, it visits 30 %
     /// fewer cells on the desk and 10 % fewer on the cube, for a desk wrist path 5 % longer
     /// with the exact backend and the same elsewhere); fail-fast motion checks; a 1 cm
-    /// margin halves the motion samples of backends without clearance compared with 5 mm.
+    /// margin halves the motion samples of backends without clearance compared with 5 mm;
+    /// wrist-cell culling skips about half of the cube's visited cells and a fifth of the
+    /// desk's before any IK solve.
     pub fn improved() -> Self {
         Self {
             mode: PlannerMode::Improved,

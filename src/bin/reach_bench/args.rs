@@ -24,7 +24,9 @@ options:
   --warmup N         untimed repetitions before them                     [1]
   --resolution N     depth-map resolution, pixels per side               [100]
   --fov DEG          depth camera field of view, degrees                 [45]
-  --setback M        depth camera set-back behind each joint, metres     [0]
+  --setback M        depth camera set-back behind each joint, metres     [0.04]
+                     (half of the blind-zone fix; the other half, a reverse view
+                     per link, is always on: see DepthSettings)
   --time-limit MS    planner time limit, milliseconds        [the mode's default]
   --node-budget N    planner node budget                     [the mode's default]
   --json FILE        write one JSON object per scene x backend x step x mode
