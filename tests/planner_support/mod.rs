@@ -196,6 +196,11 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
         false
     }
 
+    /// Forwarded, so that the asynchronous tests run with wrist culling as a GPU backend does.
+    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
+        self.inner.ball_blocked(centre, radius)
+    }
+
     fn stats(&self) -> CheckStats {
         self.inner.stats()
     }
