@@ -20,12 +20,13 @@ const RUNS: usize = 31;
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let now = PlannerConfig::improved();
     // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
-    // wrist culling.
+    // wrist and posture culling.
     let before = now
         .with_fail_fast(false)
         .with_heuristic_weight(3.0)
         .with_coupled_shoulder_bound(false)
-        .with_wrist_culling(false);
+        .with_wrist_culling(false)
+        .with_posture_culling(false);
     vec![
         ("paper", PlannerConfig::paper()),
         ("improved, previous preset (batched checks, w 3)", before),
@@ -33,13 +34,15 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
         (
             "previous + fail-fast + w 6",
             now.with_coupled_shoulder_bound(false)
-                .with_wrist_culling(false),
+                .with_wrist_culling(false)
+                .with_posture_culling(false),
         ),
         (
             "... + coupled shoulder bound",
-            now.with_wrist_culling(false),
+            now.with_wrist_culling(false).with_posture_culling(false),
         ),
-        ("improved (+ wrist culling)", now),
+        ("... + wrist culling", now.with_posture_culling(false)),
+        ("improved (+ posture culling)", now),
         ("improved + goal connect", now.with_goal_connect(true)),
         ("improved + lazy edges", now.with_lazy_edges(true)),
     ]

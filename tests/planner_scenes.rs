@@ -207,6 +207,33 @@ fn wrist_culling_finds_the_same_path_with_fewer_ik_solves_and_checks() {
 }
 
 #[test]
+fn posture_culling_finds_the_same_path_with_fewer_checks() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let run = |config: PlannerConfig| {
+            let mut backend = ExactBackend::new(task.scene.clone());
+            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+            planner.begin(task.start, task.target);
+            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
+            (plan, *planner.stats())
+        };
+        let (plain, plain_stats) = run(PlannerConfig::improved().with_posture_culling(false));
+        let (culled, culled_stats) = run(PlannerConfig::improved().with_posture_culling(true));
+        // A culled posture is one the exact backend would have found blocked: same search,
+        // without submitting those postures.
+        assert_eq!(culled.waypoints, plain.waypoints, "{name}");
+        assert_eq!(
+            culled_stats.visited_nodes, plain_stats.visited_nodes,
+            "{name}"
+        );
+        assert!(
+            culled_stats.collision_checks < plain_stats.collision_checks,
+            "{name}: {culled_stats:?} vs {plain_stats:?}"
+        );
+    }
+}
+
+#[test]
 fn goal_connection_attempts_find_valid_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);

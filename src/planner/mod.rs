@@ -127,6 +127,10 @@ pub struct PlannerConfig {
     /// that ball, so every posture there would be blocked anyway. The same test makes a goal
     /// inside an obstacle fail at once.
     pub wrist_culling: bool,
+    /// File a posture as blocked without a check when the ball of the checking radius around
+    /// its hand tip overlaps an obstacle ([`motion::CheckBroker::set_posture_culling`]); every
+    /// posture the planner checks, motion samples included.
+    pub posture_culling: bool,
 }
 
 impl Default for PlannerConfig {
@@ -150,6 +154,7 @@ impl PlannerConfig {
             lazy_edges: false,
             coupled_shoulder_bound: false,
             wrist_culling: false,
+            posture_culling: false,
             ..Self::improved()
         }
     }
@@ -187,6 +192,7 @@ impl PlannerConfig {
             lazy_edges: false,
             coupled_shoulder_bound: true,
             wrist_culling: true,
+            posture_culling: true,
         }
     }
 
@@ -277,6 +283,12 @@ impl PlannerConfig {
     /// Builder: wrist-cell culling on or off.
     pub fn with_wrist_culling(mut self, on: bool) -> Self {
         self.wrist_culling = on;
+        self
+    }
+
+    /// Builder: posture culling on or off.
+    pub fn with_posture_culling(mut self, on: bool) -> Self {
+        self.posture_culling = on;
         self
     }
 
@@ -757,7 +769,7 @@ impl ReachPlanner {
             let Some(ctx) = self.ctx.as_mut() else {
                 break;
             };
-            ctx.broker.flush(backend);
+            let culled = ctx.broker.flush(backend);
             let (visited, outstanding) = (ctx.visited_nodes, ctx.broker.outstanding());
             self.refresh_stats();
             if self.status != PlanStatus::Searching {
@@ -782,7 +794,12 @@ impl ReachPlanner {
                     break;
                 }
             }
-            if advance == Advance::Stalled && !(backend.is_synchronous() && outstanding > 0) {
+            // Stalled on verdicts: go on while some are known now (filed by the broker itself)
+            // or, with a synchronous backend, are about to be collected.
+            if advance == Advance::Stalled
+                && culled == 0
+                && !(backend.is_synchronous() && outstanding > 0)
+            {
                 break;
             }
         }
@@ -1088,8 +1105,8 @@ impl ReachPlanner {
             ctx.broker.collect(backend);
             let advance = self.advance_phase(&*backend);
             if let Some(ctx) = self.ctx.as_mut() {
-                ctx.broker.flush(backend);
-                if advance == Advance::Stalled && ctx.broker.outstanding() == 0 {
+                let culled = ctx.broker.flush(backend);
+                if advance == Advance::Stalled && culled == 0 && ctx.broker.outstanding() == 0 {
                     break;
                 }
             }

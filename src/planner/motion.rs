@@ -265,6 +265,11 @@ pub struct CheckBroker {
     request_batch: usize,
     /// Checks submitted so far (the planner's statistics).
     pub submitted: usize,
+    /// Whether postures whose joint balls overlap an obstacle are filed as blocked without a
+    /// check (see [`CheckBroker::set_posture_culling`]).
+    cull_postures: bool,
+    /// Postures filed as blocked by that test so far.
+    pub culled: usize,
 }
 
 impl CheckBroker {
@@ -282,7 +287,23 @@ impl CheckBroker {
             arrived: Vec::new(),
             request_batch: usize::MAX,
             submitted: 0,
+            cull_postures: false,
+            culled: 0,
         }
+    }
+
+    /// Before a posture is submitted, ask the backend whether the ball of the checking radius
+    /// around its hand tip overlaps an obstacle ([`CollisionBackend::ball_blocked`]): that
+    /// ball lies inside the hand's capsule, so such a posture collides, and it is filed as
+    /// blocked without a check.
+    ///
+    /// A blocked verdict is the dear one for a depth backend (it draws the link's views until a
+    /// fragment hits), and the hand tip, 19 cm beyond the wrist, is where most postures first
+    /// touch an obstacle: on the shared desk 66 of the 108 blocked checks have the hand tip
+    /// inside the desk top or the thermos. Testing the elbow and wrist balls as well caught
+    /// few more and cost more than it saved.
+    pub fn set_posture_culling(&mut self, on: bool) {
+        self.cull_postures = on;
     }
 
     /// How many unknown samples a motion check asks for at once. With a synchronous backend
@@ -392,8 +413,11 @@ impl CheckBroker {
         self.max_in_flight.saturating_sub(self.outstanding())
     }
 
-    /// Submits queued checks while fewer than `max_in_flight` are in flight.
-    pub fn flush(&mut self, backend: &mut dyn CollisionBackend) {
+    /// Submits queued checks while fewer than `max_in_flight` are in flight; returns how
+    /// many postures it filed as blocked itself (posture culling), whose verdicts are known at
+    /// once.
+    pub fn flush(&mut self, backend: &mut dyn CollisionBackend) -> usize {
+        let mut filed = 0;
         while self.in_flight.len() < self.max_in_flight {
             let Some((key, q)) = self.queue.pop_front() else {
                 break;
@@ -403,10 +427,18 @@ impl CheckBroker {
                 CheckRadius::Real => self.model.link_radius,
             };
             let points = self.model.joint_positions(&q);
+            if self.cull_postures && backend.ball_blocked(points[3].as_vec3(), radius as f32) {
+                self.requested.remove(&key);
+                self.cache.insert(key, (Verdict::Blocked, [0.0; 3], points));
+                self.culled += 1;
+                filed += 1;
+                continue;
+            }
             let id = backend.submit(&ArmCapsules::from_joint_positions(&points, radius));
             self.submitted += 1;
             self.in_flight.insert(id, (key, points));
         }
+        filed
     }
 
     /// Files every verdict that has arrived; returns how many.

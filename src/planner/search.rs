@@ -87,9 +87,10 @@ impl SearchContext {
         config: PlannerConfig,
         grid: WorkspaceGrid,
         target: ReachTarget,
-        broker: CheckBroker,
+        mut broker: CheckBroker,
     ) -> Self {
         let bound = MotionBound::new(&model).with_coupled_shoulder(config.coupled_shoulder_bound);
+        broker.set_posture_culling(config.posture_culling);
         Self {
             model,
             config,
