@@ -171,7 +171,8 @@ impl PlannerConfig {
     /// with the exact backend and the same elsewhere); fail-fast motion checks; a 1 cm
     /// margin halves the motion samples of backends without clearance compared with 5 mm;
     /// wrist-cell culling skips about half of the cube's visited cells and a fifth of the
-    /// desk's before any IK solve.
+    /// desk's before any IK solve, and posture culling files most of the desk's blocked
+    /// postures (the hand tip in the desk top) without a check.
     pub fn improved() -> Self {
         Self {
             mode: PlannerMode::Improved,
