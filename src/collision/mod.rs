@@ -236,8 +236,9 @@ pub trait CollisionBackend: Send + Sync {
     /// Whether the ball of `radius` around `centre` surely overlaps an obstacle this backend
     /// checks against, by exact geometry.
     ///
-    /// A cheap necessary condition, not a verdict: a planner skips a wrist position for which
-    /// it holds, since every capsule of that radius ending there collides. Backends that check
+    /// A cheap sufficient condition for a collision, not a verdict: a planner skips a wrist
+    /// position for which it holds, and files a posture whose hand tip it holds for as blocked,
+    /// since every capsule of that radius ending there collides. Backends that check
     /// against their [`CollisionBackend::scene`] answer it from the scene
     /// ([`CollisionScene::ball_touches_obstacle`]) with their own kind filter; the default,
     /// `false`, skips nothing.
