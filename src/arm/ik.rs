@@ -60,7 +60,7 @@ use std::f64::consts::{PI, TAU};
 
 use bevy::math::{DMat3, DQuat, DVec3};
 
-use super::{ArmModel, ArmModelError, ArmPosture, JointLimit};
+use super::{ArmModel, ArmModelError, ArmPosture, JointLimit, trig};
 
 /// What the wrist must reach, in world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -414,7 +414,7 @@ struct LimitArc {
 impl LimitArc {
     fn new(limit: JointLimit) -> Self {
         let half = 0.5 * (limit.upper - limit.lower) + LIMIT_EPS;
-        let (sin_mid, cos_mid) = (0.5 * (limit.upper + limit.lower)).sin_cos();
+        let (sin_mid, cos_mid) = trig::sin_cos(0.5 * (limit.upper + limit.lower));
         Self {
             cos_mid,
             sin_mid,
@@ -501,7 +501,7 @@ fn shoulder_angles(
         // q1 = ±π/2: q0 and q2 turn about the same axis. Given q2, the first column of
         // R_sh·Rz(−q2) = (cos a, 0, −sin a) with a = −q0 gives q0.
         let q0_for = |q2: f64| {
-            let (s2, c2) = q2.sin_cos();
+            let (s2, c2) = trig::sin_cos(q2);
             let col0 = x * c2 - y * s2;
             -(-col0.z).atan2(col0.x)
         };
@@ -534,7 +534,7 @@ fn wrist_angles(
         // q5 = ±π/2: q4 and q6 turn about the same axis. Given q6, column 1 of
         // R_w·Rx(−q6) = Rz(q4)·Ry(−q5)·(0,1,0) = (−sin q4, cos q4, 0) gives q4.
         let q4_for = |q6: f64| {
-            let (s6, c6) = q6.sin_cos();
+            let (s6, c6) = trig::sin_cos(q6);
             let m01 = r0.y * c6 - r0.z * s6;
             let m11 = r1.y * c6 - r1.z * s6;
             (-m01).atan2(m11)
@@ -684,7 +684,7 @@ impl<'a> ReachIk<'a> {
             let m0 = xs.transform_transposed(&r_h);
             let m1 = ys.transform_transposed(&r_h);
             let m2 = zs.transform_transposed(&r_h);
-            let (s3, c3) = q3.sin_cos();
+            let (s3, c3) = trig::sin_cos(q3);
             [
                 TrigVec::scale_add(c3, &m0, s3, &m2),
                 m1,
@@ -761,7 +761,7 @@ impl<'a> ReachIk<'a> {
 
     /// The elbow centre at swivel `phi`, in world coordinates.
     pub fn elbow_position(&self, phi: f64) -> DVec3 {
-        let (s, c) = phi.sin_cos();
+        let (s, c) = trig::sin_cos(phi);
         let dir = c * self.u + s * self.v;
         let l1 = self.model.upper_arm;
         self.model
@@ -771,7 +771,7 @@ impl<'a> ReachIk<'a> {
     /// The posture at `phi` with the given shoulder/wrist branch preferences, and its total
     /// limit violation (0 within limits).
     fn evaluate(&self, phi: f64, hand: [f64; 3], prefer: Option<&ArmPosture>) -> (ArmPosture, f64) {
-        let (s, c) = phi.sin_cos();
+        let (s, c) = trig::sin_cos(phi);
         self.evaluate_at(s, c, hand, prefer)
     }
 
@@ -821,7 +821,7 @@ impl<'a> ReachIk<'a> {
     /// Whether the posture at `phi` is within limits; the same verdict as
     /// [`ReachIk::feasible_posture`] away from limit crossings, without computing angles.
     fn fits(&self, phi: f64, shoulder: &[LimitArc; 3], wrist: Option<&[LimitArc; 3]>) -> bool {
-        let (s, c) = phi.sin_cos();
+        let (s, c) = trig::sin_cos(phi);
         if !shoulder_fits(
             self.xs.at(c, s),
             self.ys.at(c, s),
@@ -847,11 +847,11 @@ impl<'a> ReachIk<'a> {
             Trig::combine(1.0, zy, 0.0, zy, -theta.sin()).push_roots(roots);
         }
         for theta in [limits[0].lower, limits[0].upper] {
-            let (s, c) = theta.sin_cos();
+            let (s, c) = trig::sin_cos(theta);
             Trig::combine(-c, zx, -s, zz, 0.0).push_roots(roots);
         }
         for theta in [limits[2].lower, limits[2].upper] {
-            let (s, c) = theta.sin_cos();
+            let (s, c) = trig::sin_cos(theta);
             Trig::combine(c, xy, -s, yy, 0.0).push_roots(roots);
         }
         zy.push_gimbal_points(roots, gimbal);
@@ -861,11 +861,11 @@ impl<'a> ReachIk<'a> {
                 Trig::combine(1.0, r20, 0.0, r20, -theta.sin()).push_roots(roots);
             }
             for theta in [limits[6].lower, limits[6].upper] {
-                let (s, c) = theta.sin_cos();
+                let (s, c) = trig::sin_cos(theta);
                 Trig::combine(c, r21, -s, r22, 0.0).push_roots(roots);
             }
             for theta in [limits[4].lower, limits[4].upper] {
-                let (s, c) = theta.sin_cos();
+                let (s, c) = trig::sin_cos(theta);
                 Trig::combine(c, r10, -s, r00, 0.0).push_roots(roots);
             }
             r20.push_gimbal_points(roots, gimbal);
@@ -1076,7 +1076,7 @@ impl<'a> ReachIk<'a> {
         };
         let previous = previous.filter(|p| p.is_finite());
         let (s, c) = match previous {
-            Some(p) => self.swivel_of(p).sin_cos(),
+            Some(p) => trig::sin_cos(self.swivel_of(p)),
             None => self.natural_sin_cos(),
         };
         let (q, violation) = self.evaluate_at(s, c, hand, previous);

@@ -2,7 +2,7 @@
 
 use bevy::math::{DQuat, DVec3};
 
-use super::{ArmModel, ArmPosture};
+use super::{ArmModel, ArmPosture, trig};
 
 /// Where the arm is for one posture, in world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,13 +65,13 @@ impl ArmModel {
     /// hand along `R_sh·Ry(−q3)·Rz(q4)·Ry(−q5)·Rx(q6)·(−z)`.
     pub fn joint_positions(&self, q: &ArmPosture) -> [DVec3; 4] {
         let [q0, q1, q2, q3, q4, q5, q6] = q.0;
-        let (s0, c0) = q0.sin_cos();
-        let (s1, c1) = q1.sin_cos();
-        let (s2, c2) = q2.sin_cos();
-        let (s3, c3) = q3.sin_cos();
-        let (s4, c4) = q4.sin_cos();
-        let (s5, c5) = q5.sin_cos();
-        let (s6, c6) = q6.sin_cos();
+        let (s0, c0) = trig::sin_cos(q0);
+        let (s1, c1) = trig::sin_cos(q1);
+        let (s2, c2) = trig::sin_cos(q2);
+        let (s3, c3) = trig::sin_cos(q3);
+        let (s4, c4) = trig::sin_cos(q4);
+        let (s5, c5) = trig::sin_cos(q5);
+        let (s6, c6) = trig::sin_cos(q6);
         // Columns of R_sh = Ry(−q0)·Rx(−q1)·Rz(q2).
         let z = DVec3::new(-s0 * c1, s1, c0 * c1);
         let x = DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2);

@@ -16,6 +16,7 @@
 pub mod ik;
 mod kinematics;
 mod model;
+mod trig;
 
 pub use ik::{ElbowCircle, IkError, IkGoal, ReachIk, SwivelInterval};
 pub use kinematics::ArmPose;

@@ -863,12 +863,12 @@ impl ReachPlanner {
         let mut checks = Vec::new();
         let rest = &plan.waypoints[from.min(plan.waypoints.len())..];
         if let Some(first) = rest.first() {
-            checks.push(MotionCheck::new(&ctx.bound, current, None, *first, motion));
+            checks.push(MotionCheck::new(current, None, *first, motion));
         } else {
             checks.push(MotionCheck::posture(current));
         }
         for w in rest.windows(2) {
-            checks.push(MotionCheck::new(&ctx.bound, w[0], None, w[1], motion));
+            checks.push(MotionCheck::new(w[0], None, w[1], motion));
         }
         checks
     }
@@ -1007,7 +1007,7 @@ impl ReachPlanner {
                 let mut waiting = false;
                 let mut blocked = false;
                 for check in &mut v.checks {
-                    match check.poll(&mut ctx.broker) {
+                    match check.poll(&mut ctx.broker, &ctx.bound) {
                         MotionState::Waiting => waiting = true,
                         MotionState::Blocked => {
                             blocked = true;

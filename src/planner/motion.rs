@@ -485,11 +485,10 @@ pub struct MotionCheck {
     pub from: ArmPosture,
     /// Motion end.
     pub to: ArmPosture,
-    /// Displacement bound of each link over the whole motion.
-    total: [f64; 3],
-    /// How far each link's axis strays from its chord over the whole motion
-    /// ([`MotionBound::chord_deviations`]).
-    deviation: [f64; 3],
+    /// Per link, the displacement bound over the whole motion and how far the link's axis
+    /// strays from its chord ([`MotionBound::chord_deviations`]); computed when the motion is
+    /// first certified, since most checks of a blocked cell end at its posture before.
+    bounds: Option<([f64; 3], [f64; 3])>,
     /// Samples in motion order: parameter and per-link covers once known (start included).
     samples: Vec<(f64, Option<[f64; 3]>)>,
     /// Shoulder, elbow, wrist and hand tip at each sample, once computed (for the chords).
@@ -515,7 +514,6 @@ impl MotionCheck {
     /// too). With `check_motion == false` only the end posture is checked (the paper's node
     /// checks).
     pub fn new(
-        bound: &MotionBound,
         from: ArmPosture,
         from_cover: Option<f64>,
         to: ArmPosture,
@@ -530,8 +528,7 @@ impl MotionCheck {
         Self {
             from,
             to,
-            total: bound.link_displacements(&from, &to),
-            deviation: bound.chord_deviations(&from, &to),
+            bounds: None,
             samples,
             points,
             check_motion,
@@ -544,8 +541,7 @@ impl MotionCheck {
         Self {
             from: q,
             to: q,
-            total: [0.0; 3],
-            deviation: [0.0; 3],
+            bounds: Some(([0.0; 3], [0.0; 3])),
             samples: vec![(1.0, None)],
             points: vec![None],
             check_motion: false,
@@ -567,7 +563,8 @@ impl MotionCheck {
     ///
     /// At most [`CheckBroker::request_batch`] unknown samples are asked for per call, the
     /// middle ones first (farthest from the known-free ends, so the likeliest to be blocked).
-    pub fn poll(&mut self, broker: &mut CheckBroker) -> MotionState {
+    /// `bound` is the arm's motion bound (the same for every poll of a check).
+    pub fn poll(&mut self, broker: &mut CheckBroker, bound: &MotionBound) -> MotionState {
         if !self.start_refined {
             self.start_refined = true;
             // A given start cover holds for every link; a link's own cover, where the broker
@@ -636,10 +633,21 @@ impl MotionCheck {
             let margin = broker.margin().max(1e-4);
             for i in 0..self.samples.len() {
                 if self.points[i].is_none() {
+                    // The start, known free with a given cover: its check, if the broker made
+                    // it, already has the joint positions.
                     let q = self.at(self.samples[i].0);
-                    self.points[i] = Some(broker.model.joint_positions(&q));
+                    self.points[i] = Some(match broker.known_with_links(&q) {
+                        Some((_, _, points)) => points,
+                        None => broker.model.joint_positions(&q),
+                    });
                 }
             }
+            let (total, deviation) = *self.bounds.get_or_insert_with(|| {
+                (
+                    bound.link_displacements(&self.from, &self.to),
+                    bound.chord_deviations(&self.from, &self.to),
+                )
+            });
             let mut next = Vec::with_capacity(self.samples.len() * 2);
             let mut next_points = Vec::with_capacity(self.samples.len() * 2);
             let mut refined = false;
@@ -662,7 +670,7 @@ impl MotionCheck {
                 let mut by_margin: f64 = 0.0;
                 for l in 0..3 {
                     let chord = p0[l].distance(p1[l]).max(p0[l + 1].distance(p1[l + 1]));
-                    let length = (self.total[l] * h).min(chord + 2.0 * self.deviation[l] * h * h);
+                    let length = (total[l] * h).min(chord + 2.0 * deviation[l] * h * h);
                     if c0[l] + c1[l] >= length {
                         continue;
                     }

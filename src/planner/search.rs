@@ -332,13 +332,7 @@ impl PaperSearch {
         // Step 5: IK nearest the previous posture (and, when configured, alternatives).
         let candidates = ctx.postures_for(&ik_goal, &from.posture, true);
         if let Some(q) = candidates.first().copied() {
-            let check = MotionCheck::new(
-                &ctx.bound,
-                from.posture,
-                Some(from.cover),
-                q,
-                ctx.checks_motion(),
-            );
+            let check = MotionCheck::new(from.posture, Some(from.cover), q, ctx.checks_motion());
             self.task = Some(PaperTask {
                 goal,
                 cell,
@@ -357,7 +351,7 @@ impl PaperSearch {
     pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
         if let Some(task) = &mut self.task {
             // Steps 6–7: FK and the three-link check (and the motion, when configured).
-            match task.check.poll(&mut ctx.broker) {
+            match task.check.poll(&mut ctx.broker, &ctx.bound) {
                 MotionState::Waiting => return Advance::Stalled,
                 MotionState::Free(cover) => {
                     let task = self.task.take().expect("task present");
@@ -389,7 +383,6 @@ impl PaperSearch {
                     if let Some(q) = task.candidates.get(task.next).copied() {
                         task.next += 1;
                         task.check = MotionCheck::new(
-                            &ctx.bound,
                             task.from.posture,
                             Some(task.from.cover),
                             q,
@@ -728,7 +721,6 @@ impl AStarSearch {
             return None;
         }
         let check = MotionCheck::new(
-            &ctx.bound,
             parent.posture,
             Some(parent.cover),
             candidates[0],
@@ -753,7 +745,7 @@ impl AStarSearch {
         task: &mut AStarTask,
     ) -> Option<Option<CoveredPosture>> {
         loop {
-            match task.check.poll(&mut ctx.broker) {
+            match task.check.poll(&mut ctx.broker, &ctx.bound) {
                 MotionState::Waiting => return None,
                 MotionState::Free(cover) => {
                     return Some(Some(CoveredPosture {
@@ -780,7 +772,6 @@ impl AStarSearch {
                     };
                     task.next += 1;
                     task.check = MotionCheck::new(
-                        &ctx.bound,
                         parent.posture,
                         Some(parent.cover),
                         q,

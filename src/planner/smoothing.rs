@@ -123,15 +123,9 @@ impl Shortcutter {
             };
             let check = self.check.get_or_insert_with(|| {
                 let from = self.path[self.i];
-                MotionCheck::new(
-                    bound,
-                    from.posture,
-                    Some(from.cover),
-                    self.path[j].posture,
-                    true,
-                )
+                MotionCheck::new(from.posture, Some(from.cover), self.path[j].posture, true)
             });
-            match check.poll(broker) {
+            match check.poll(broker, bound) {
                 MotionState::Waiting => return SmoothStep::Pending,
                 MotionState::Free(cover) => {
                     self.attempts += 1;

@@ -1,0 +1,112 @@
+//! `sin_cos` for joint angles without the libm call.
+//!
+//! Forward kinematics runs for every posture the planner checks (seven `sin_cos` each) and
+//! the IK for every swivel angle it tries; glibc's `sincos` is a general routine (huge
+//! arguments, errno, rounding modes) costing about 110 instructions a call, a sixth of a
+//! planning query's instructions on the shared desk. Joint and swivel angles are a few radians
+//! at most, so a Cody–Waite reduction by π/2 and the fdlibm minimax kernels on [−π/4, π/4]
+//! give the same values to within a few units in the last place for a third of the cost.
+//! Arguments beyond ±2²⁰ (never a joint angle) and non-finite ones go to the standard routine.
+
+use std::f64::consts::FRAC_2_PI;
+
+/// The first 33 bits of π/2, so that `n · PIO2_HI` is exact for `|n| < 2²⁰`.
+const PIO2_HI: f64 = 1.570_796_326_734_125_614_17e0;
+/// π/2 − `PIO2_HI`.
+const PIO2_LO: f64 = 6.077_100_506_506_192_249_32e-11;
+/// Adding and subtracting it rounds a double below 2⁵¹ to the nearest integer.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+/// Above this the reduction's product is no longer exact.
+const FAST_LIMIT: f64 = 1_048_576.0;
+
+/// fdlibm `__kernel_sin` coefficients.
+const S1: f64 = -1.666_666_666_666_663_243_48e-1;
+const S2: f64 = 8.333_333_333_322_489_461_24e-3;
+const S3: f64 = -1.984_126_982_985_794_931_34e-4;
+const S4: f64 = 2.755_731_370_707_006_767_89e-6;
+const S5: f64 = -2.505_076_025_340_686_341_95e-8;
+const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+
+/// fdlibm `__kernel_cos` coefficients.
+const C1: f64 = 4.166_666_666_666_660_190_37e-2;
+const C2: f64 = -1.388_888_888_887_410_957_49e-3;
+const C3: f64 = 2.480_158_728_947_672_941_78e-5;
+const C4: f64 = -2.755_731_435_139_066_330_35e-7;
+const C5: f64 = 2.087_572_321_298_174_827_90e-9;
+const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+
+/// `(x.sin(), x.cos())`, to within a few ulps of the standard routine.
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    // `!(a < b)` also sends NaN to the standard routine.
+    if !(x.abs() < FAST_LIMIT) {
+        return x.sin_cos();
+    }
+    let n = (x * FRAC_2_PI + ROUND_MAGIC) - ROUND_MAGIC;
+    let r = (x - n * PIO2_HI) - n * PIO2_LO;
+    let z = r * r;
+    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let c =
+        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+    match (n as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sin_cos_matches_the_standard_routine() {
+        let mut rng = crate::random::SplitMix64::new(11);
+        let quarter = std::f64::consts::FRAC_PI_4;
+        let specials = [
+            0.0,
+            -0.0,
+            1e-300,
+            quarter,
+            -quarter,
+            2.0 * quarter,
+            4.0 * quarter,
+            8.0 * quarter,
+            -6.0 * quarter,
+            3.1,
+            FAST_LIMIT * 0.999,
+        ];
+        let mut worst: f64 = 0.0;
+        let joints: Vec<f64> = (0..200_000).map(|_| rng.range(-8.0, 8.0)).collect();
+        let far: Vec<f64> = (0..20_000).map(|_| rng.range(-1e5, 1e5)).collect();
+        for x in specials.into_iter().chain(joints).chain(far) {
+            let (s, c) = sin_cos(x);
+            let (es, ec) = x.sin_cos();
+            let err = (s - es).abs().max((c - ec).abs());
+            // Absolute error: what forward kinematics sees; the reduction's is `|n|·2⁻⁸⁵`.
+            let allowed = 4.0 * f64::EPSILON * (1.0 + x.abs() * 1e-5);
+            assert!(err <= allowed, "{x}: ({s}, {c}) vs ({es}, {ec})");
+            worst = worst.max(err);
+        }
+        assert!(worst > 0.0, "the standard routine itself was called");
+    }
+
+    #[test]
+    fn sin_cos_passes_huge_and_non_finite_arguments_to_the_standard_routine() {
+        for x in [1e7, -3e12, f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            let (s, c) = sin_cos(x);
+            let (es, ec) = x.sin_cos();
+            assert!(
+                s.to_bits() == es.to_bits() || (s.is_nan() && es.is_nan()),
+                "{x}"
+            );
+            assert!(
+                c.to_bits() == ec.to_bits() || (c.is_nan() && ec.is_nan()),
+                "{x}"
+            );
+        }
+    }
+}
