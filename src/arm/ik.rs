@@ -991,7 +991,9 @@ impl<'a> ReachIk<'a> {
                 .collect();
         }
         // (|offset|, offset) candidates, offsets relative to the reference.
-        let mut found: Vec<(f64, f64)> = Vec::new();
+        // Each interval piece gives at most `max`; two pieces per interval, rarely more than two
+        // intervals: sized once instead of regrown.
+        let mut found: Vec<(f64, f64)> = Vec::with_capacity(2 * max.min(16) + 2);
         let kmax = (PI / spacing).floor();
         for iv in &intervals {
             // The interval in offsets from the reference, split where the offset wraps.

@@ -171,7 +171,8 @@ impl SearchContext {
         previous: &ArmPosture,
         first_only: bool,
     ) -> Vec<ArmPosture> {
-        let mut out = Vec::new();
+        // Room for the alternatives that `more_postures` may add later.
+        let mut out = Vec::with_capacity(self.config.postures_per_cell.clamp(1, 16));
         self.extend_postures(goal, previous, first_only, false, &mut out);
         out
     }
