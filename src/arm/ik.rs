@@ -933,22 +933,43 @@ impl<'a> ReachIk<'a> {
 
     /// The swivel of a posture's elbow on this goal's circle.
     pub fn swivel_of(&self, posture: &ArmPosture) -> f64 {
+        let (v, u) = self.swivel_direction(posture);
+        v.atan2(u)
+    }
+
+    /// Sine and cosine of [`ReachIk::swivel_of`], without the round trip through the angle
+    /// (the solve fast path).
+    fn swivel_sin_cos(&self, posture: &ArmPosture) -> (f64, f64) {
+        let (v, u) = self.swivel_direction(posture);
+        let r = (u * u + v * v).sqrt();
+        if r > 0.0 && r.is_finite() {
+            (v / r, u / r)
+        } else {
+            trig::sin_cos(v.atan2(u))
+        }
+    }
+
+    /// The elbow's direction off the shoulder–wrist axis in the circle's `(v, u)` basis,
+    /// unnormalised.
+    fn swivel_direction(&self, posture: &ArmPosture) -> (f64, f64) {
         let [q0, q1, q2, ..] = posture.0;
-        let r_sh = DMat3::from_quat(
-            DQuat::from_rotation_y(-q0) * DQuat::from_rotation_x(-q1) * DQuat::from_rotation_z(q2),
-        );
+        let (s0, c0) = trig::sin_cos(q0);
+        let (s1, c1) = trig::sin_cos(q1);
+        let (s2, c2) = trig::sin_cos(q2);
+        // The z and x columns of R_sh = Ry(−q0)·Rx(−q1)·Rz(q2), as in forward kinematics.
+        let z_axis = DVec3::new(-s0 * c1, s1, c0 * c1);
         // Elbow direction from the shoulder; off the axis it names the swivel directly.
-        let elbow = -r_sh.z_axis;
+        let elbow = -z_axis;
         let off = elbow - elbow.dot(self.axis) * self.axis;
         let dir = if off.length_squared() > 1e-18 {
             off
         } else {
             // A straight upper arm along the axis: the bending direction names the swivel
             // (the elbow is displaced opposite to where the forearm bends, −x_s).
-            let x = -r_sh.x_axis;
+            let x = -DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2);
             x - x.dot(self.axis) * self.axis
         };
-        dir.dot(self.v).atan2(dir.dot(self.u))
+        (dir.dot(self.v), dir.dot(self.u))
     }
 
     /// The natural swivel, documented in the module docs.
@@ -1078,7 +1099,7 @@ impl<'a> ReachIk<'a> {
         };
         let previous = previous.filter(|p| p.is_finite());
         let (s, c) = match previous {
-            Some(p) => trig::sin_cos(self.swivel_of(p)),
+            Some(p) => self.swivel_sin_cos(p),
             None => self.natural_sin_cos(),
         };
         let (q, violation) = self.evaluate_at(s, c, hand, previous);

@@ -41,6 +41,7 @@
 //! backend's epoch is unchanged, which lets a retargeted query reuse what was checked.
 
 use std::collections::VecDeque;
+use std::collections::hash_map::Entry;
 
 use bevy::math::DVec3;
 
@@ -252,12 +253,11 @@ pub struct CheckBroker {
     epoch: Option<u64>,
     /// Verdicts with each link's own cover (all the verdict's cover when the backend measured
     /// no per-link clearance; zero when blocked) and the joint positions the check was made
-    /// at (which motion checks reuse for their chords).
-    cache: FastMap<CacheKey, (Verdict, [f64; 3], [DVec3; 4])>,
+    /// at (which motion checks reuse for their chords); `None` while the check is queued or
+    /// in flight, so that nothing is submitted twice (one map, one hash per lookup).
+    cache: FastMap<CacheKey, Option<(Verdict, [f64; 3], [DVec3; 4])>>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
-    /// Keys queued or in flight, so that nothing is submitted twice.
-    requested: FastMap<CacheKey, ()>,
     in_flight: FastMap<CheckId, (CacheKey, [DVec3; 4])>,
     arrived: Vec<(CheckId, CollisionVerdict)>,
     /// Most unknown samples one [`MotionCheck::poll`] asks for at once (see
@@ -282,7 +282,6 @@ impl CheckBroker {
             epoch: None,
             cache: FastMap::with_capacity_and_hasher(256, Default::default()),
             queue: VecDeque::new(),
-            requested: FastMap::with_capacity_and_hasher(16, Default::default()),
             in_flight: FastMap::with_capacity_and_hasher(16, Default::default()),
             arrived: Vec::new(),
             request_batch: usize::MAX,
@@ -329,7 +328,6 @@ impl CheckBroker {
     pub fn invalidate(&mut self) {
         self.cache.clear();
         self.queue.clear();
-        self.requested.clear();
         self.in_flight.clear();
     }
 
@@ -369,13 +367,14 @@ impl CheckBroker {
         radius: CheckRadius,
     ) -> Option<(Verdict, [f64; 3])> {
         let key = (posture_key(q), radius);
-        if let Some((v, links, _)) = self.cache.get(&key) {
-            return Some((*v, *links));
+        match self.cache.entry(key) {
+            Entry::Occupied(known) => known.get().map(|(v, links, _)| (v, links)),
+            Entry::Vacant(slot) => {
+                slot.insert(None);
+                self.queue.push_back((key, *q));
+                None
+            }
         }
-        if self.requested.insert(key, ()).is_none() {
-            self.queue.push_back((key, *q));
-        }
-        None
     }
 
     /// The cached verdict on `q` at the inflated radius with each link's cover and the joint
@@ -384,13 +383,16 @@ impl CheckBroker {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
             .copied()
+            .flatten()
     }
 
     /// The cached verdict on `q` at the inflated radius, without queueing a check.
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
-            .map(|(v, _, _)| *v)
+            .copied()
+            .flatten()
+            .map(|(v, _, _)| v)
     }
 
     /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
@@ -398,7 +400,7 @@ impl CheckBroker {
     /// no per-link clearance.
     pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
         match self.cache.get(&(posture_key(q), CheckRadius::Inflated)) {
-            Some((Verdict::Free { .. }, links, _)) => Some(*links),
+            Some(Some((Verdict::Free { .. }, links, _))) => Some(*links),
             _ => None,
         }
     }
@@ -428,8 +430,8 @@ impl CheckBroker {
             };
             let points = self.model.joint_positions(&q);
             if self.cull_postures && backend.ball_blocked(points[3].as_vec3(), radius as f32) {
-                self.requested.remove(&key);
-                self.cache.insert(key, (Verdict::Blocked, [0.0; 3], points));
+                self.cache
+                    .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
                 self.culled += 1;
                 filed += 1;
                 continue;
@@ -450,7 +452,6 @@ impl CheckBroker {
             let Some((key, points)) = self.in_flight.remove(&id) else {
                 continue;
             };
-            self.requested.remove(&key);
             let (verdict, links) = if v.colliding {
                 (Verdict::Blocked, [0.0; 3])
             } else {
@@ -471,7 +472,7 @@ impl CheckBroker {
                     links,
                 )
             };
-            self.cache.insert(key, (verdict, links, points));
+            self.cache.insert(key, Some((verdict, links, points)));
             filed += 1;
         }
         filed
