@@ -53,12 +53,26 @@ const MAX_CLIPPED: usize = 3 + 6;
 
 /// Clips a convex polygon against `n·p + d ≥ 0` (Sutherland–Hodgman), in place.
 fn clip(poly: &mut [Vec3; MAX_CLIPPED], len: &mut usize, n: Vec3, d: f32) {
+    let mut dist = [0.0f32; MAX_CLIPPED];
+    let mut inside = 0;
+    for i in 0..*len {
+        dist[i] = n.dot(poly[i]) + d;
+        inside += (dist[i] >= 0.0) as usize;
+    }
+    // Most planes cut nothing (a scissor plane the triangle is well inside): no copy then.
+    if inside == *len {
+        return;
+    }
+    if inside == 0 {
+        *len = 0;
+        return;
+    }
     let mut out = [Vec3::ZERO; MAX_CLIPPED];
     let mut m = 0;
     for i in 0..*len {
-        let a = poly[i];
-        let b = poly[(i + 1) % *len];
-        let (da, db) = (n.dot(a) + d, n.dot(b) + d);
+        let j = if i + 1 == *len { 0 } else { i + 1 };
+        let (a, b) = (poly[i], poly[j]);
+        let (da, db) = (dist[i], dist[j]);
         if da >= 0.0 && m < MAX_CLIPPED {
             out[m] = a;
             m += 1;
