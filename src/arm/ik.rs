@@ -509,13 +509,18 @@ fn shoulder_angles(
         let q1 = z.y.atan2(0.0);
         return fit3([q0_for(q2), q1, q2], limits);
     }
-    let first = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
-    let first = fit3(first, limits);
+    let angles = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
+    let first = fit3(angles, limits);
     if first.1 <= LIMIT_EPS && prefer.is_none() {
         // The common case: the principal branch fits and nothing asks for another.
         return first;
     }
-    let second = [z.x.atan2(-z.z), z.y.atan2(-c1), (-x.y).atan2(-y.y)];
+    // [z.x.atan2(−z.z), z.y.atan2(−c1), (−x.y).atan2(−y.y)], from the first branch.
+    let second = [
+        opposite(angles[0]),
+        supplement(angles[1], z.y),
+        opposite(angles[2]),
+    ];
     pick(first, fit3(second, limits), prefer)
 }
 
@@ -543,14 +548,35 @@ fn wrist_angles(
         let q5 = r2.x.atan2(0.0);
         return fit3([q4_for(q6), q5, q6], limits);
     }
-    let first = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
-    let first = fit3(first, limits);
+    let angles = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
+    let first = fit3(angles, limits);
     if first.1 <= LIMIT_EPS && prefer.is_none() {
         // The common case: the principal branch fits and nothing asks for another.
         return first;
     }
-    let second = [(-r1.x).atan2(-r0.x), r2.x.atan2(-c5), (-r2.y).atan2(-r2.z)];
+    // [(−r1.x).atan2(−r0.x), r2.x.atan2(−c5), (−r2.y).atan2(−r2.z)], from the first branch.
+    let second = [
+        opposite(angles[0]),
+        supplement(angles[1], r2.x),
+        opposite(angles[2]),
+    ];
     pick(first, fit3(second, limits), prefer)
+}
+
+/// `(−y).atan2(−x)` given `a = y.atan2(x)`: the opposite direction, half a turn away, in
+/// `[−π, π]`. The Euler decompositions' second branch is the first's mirror, so it needs no
+/// more `atan2` calls (three of the IK's dearest instructions per branch).
+fn opposite(a: f64) -> f64 {
+    if a > 0.0 { a - PI } else { a + PI }
+}
+
+/// `y.atan2(−x)` given `a = y.atan2(x)` for `x ≥ 0`: the mirror through the vertical axis.
+fn supplement(a: f64, y: f64) -> f64 {
+    if y.is_sign_negative() {
+        -PI - a
+    } else {
+        PI - a
+    }
 }
 
 /// Twice the area of the triangle with sides `a`, `b`, `c`, accurate for the needle-like
@@ -1170,6 +1196,35 @@ impl ArmModel {
 mod tests {
     use super::*;
     use crate::arm::ArmSide;
+
+    #[test]
+    fn second_euler_branch_angles_match_their_own_atan2() {
+        let mut rng = crate::random::SplitMix64::new(17);
+        let same = |a: f64, b: f64| angle_diff(a, b).abs() < 1e-12;
+        for _ in 0..10_000 {
+            let (y, x) = (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
+            let a = y.atan2(x);
+            assert!(same(opposite(a), (-y).atan2(-x)), "{y} {x}");
+            let c = x.abs();
+            assert!(same(supplement(y.atan2(c), y), y.atan2(-c)), "{y} {c}");
+        }
+        for (y, x) in [
+            (0.0, 1.0),
+            (-0.0, 1.0),
+            (0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+        ] {
+            assert!(
+                same(opposite(f64::atan2(y, x)), f64::atan2(-y, -x)),
+                "{y} {x}"
+            );
+        }
+        assert!(same(
+            supplement(f64::atan2(-0.0, 1.0), -0.0),
+            f64::atan2(-0.0, -1.0)
+        ));
+    }
 
     #[test]
     fn wrap_angle_maps_into_the_half_open_circle() {
