@@ -220,7 +220,7 @@ impl Trig {
     /// taken as the extremes of the curve (`atan2(b, a)` and opposite) when those reach ±1.
     fn push_gimbal_points(&self, cuts: &mut Roots, gimbal: &mut Roots) {
         let r = (self.a * self.a + self.b * self.b).sqrt();
-        let top = self.b.atan2(self.a);
+        let top = trig::atan2(self.b, self.a);
         for (phi, extreme, target) in [(top, self.c + r, 1.0), (top + PI, self.c - r, -1.0)] {
             if (extreme - target).abs() <= 1e-9 {
                 let phi = wrap_angle(phi);
@@ -240,7 +240,7 @@ impl Trig {
         if !(-1.0..=1.0).contains(&x) {
             return;
         }
-        let centre = self.b.atan2(self.a);
+        let centre = trig::atan2(self.b, self.a);
         let spread = x.acos();
         out.push(wrap_angle(centre + spread));
         if spread > 0.0 {
@@ -503,13 +503,17 @@ fn shoulder_angles(
         let q0_for = |q2: f64| {
             let (s2, c2) = trig::sin_cos(q2);
             let col0 = x * c2 - y * s2;
-            -(-col0.z).atan2(col0.x)
+            -trig::atan2(-col0.z, col0.x)
         };
         let q2 = gimbal_free_angle(q0_for, limits[0], limits[2]);
-        let q1 = z.y.atan2(0.0);
+        let q1 = trig::atan2(z.y, 0.0);
         return fit3([q0_for(q2), q1, q2], limits);
     }
-    let angles = [(-z.x).atan2(z.z), z.y.atan2(c1), x.y.atan2(y.y)];
+    let angles = [
+        trig::atan2(-z.x, z.z),
+        trig::atan2(z.y, c1),
+        trig::atan2(x.y, y.y),
+    ];
     let first = fit3(angles, limits);
     if first.1 <= LIMIT_EPS && prefer.is_none() {
         // The common case: the principal branch fits and nothing asks for another.
@@ -542,13 +546,17 @@ fn wrist_angles(
             let (s6, c6) = trig::sin_cos(q6);
             let m01 = r0.y * c6 - r0.z * s6;
             let m11 = r1.y * c6 - r1.z * s6;
-            (-m01).atan2(m11)
+            trig::atan2(-m01, m11)
         };
         let q6 = gimbal_free_angle(q4_for, limits[0], limits[2]);
-        let q5 = r2.x.atan2(0.0);
+        let q5 = trig::atan2(r2.x, 0.0);
         return fit3([q4_for(q6), q5, q6], limits);
     }
-    let angles = [r1.x.atan2(r0.x), r2.x.atan2(c5), r2.y.atan2(r2.z)];
+    let angles = [
+        trig::atan2(r1.x, r0.x),
+        trig::atan2(r2.x, c5),
+        trig::atan2(r2.y, r2.z),
+    ];
     let first = fit3(angles, limits);
     if first.1 <= LIMIT_EPS && prefer.is_none() {
         // The common case: the principal branch fits and nothing asks for another.
@@ -661,7 +669,7 @@ impl<'a> ReachIk<'a> {
         // Elbow flexion: the forearm's angle from the upper arm's line.
         let cos_q3 = ((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
         let sin_q3 = (area2 / (l1 * l2)).min(1.0);
-        let flex = sin_q3.atan2(cos_q3);
+        let flex = trig::atan2(sin_q3, cos_q3);
         let lim3 = model.limits[3];
         let q3 = if lim3.contains(flex, LIMIT_EPS) {
             flex
@@ -960,7 +968,7 @@ impl<'a> ReachIk<'a> {
     /// The swivel of a posture's elbow on this goal's circle.
     pub fn swivel_of(&self, posture: &ArmPosture) -> f64 {
         let (v, u) = self.swivel_direction(posture);
-        v.atan2(u)
+        trig::atan2(v, u)
     }
 
     /// Sine and cosine of [`ReachIk::swivel_of`], without the round trip through the angle
@@ -971,7 +979,7 @@ impl<'a> ReachIk<'a> {
         if r > 0.0 && r.is_finite() {
             (v / r, u / r)
         } else {
-            trig::sin_cos(v.atan2(u))
+            trig::sin_cos(trig::atan2(v, u))
         }
     }
 
@@ -1001,7 +1009,7 @@ impl<'a> ReachIk<'a> {
     /// The natural swivel, documented in the module docs.
     pub fn natural_swivel(&self) -> f64 {
         let (s, c) = self.natural_sin_cos();
-        s.atan2(c)
+        trig::atan2(s, c)
     }
 
     /// Sine and cosine of the natural swivel, without trigonometry (the solve fast path).
@@ -1132,7 +1140,7 @@ impl<'a> ReachIk<'a> {
         if violation <= LIMIT_EPS {
             return Ok(self.model.clamp(&q));
         }
-        let phi = s.atan2(c);
+        let phi = trig::atan2(s, c);
         // The preferred swivel breaks a limit: go to the nearest feasible one.
         let intervals = self.feasible_intervals();
         let target = nearest_feasible(&intervals, phi).ok_or(IkError::NoFeasibleSwivel)?;

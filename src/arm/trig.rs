@@ -1,4 +1,4 @@
-//! `sin_cos` for joint angles without the libm call.
+//! `sin_cos` and `atan2` for joint angles without the libm calls.
 //!
 //! Forward kinematics runs for every posture the planner checks (seven `sin_cos` each) and
 //! the IK for every swivel angle it tries; glibc's `sincos` is a general routine (huge
@@ -7,6 +7,9 @@
 //! at most, so a Cody–Waite reduction by π/2 and the fdlibm minimax kernels on [−π/4, π/4]
 //! give the same values to within a few units in the last place for a third of the cost.
 //! Arguments beyond ±2²⁰ (never a joint angle) and non-finite ones go to the standard routine.
+//! `atan2` (six to nine per IK posture, plus the swivel intervals' roots) is likewise the
+//! fdlibm reduction and polynomial, on the quotient; zeros and non-finite arguments go to the
+//! standard routine, which defines their signed results.
 
 use std::f64::consts::FRAC_2_PI;
 
@@ -34,6 +37,76 @@ const C3: f64 = 2.480_158_728_947_672_941_78e-5;
 const C4: f64 = -2.755_731_435_139_066_330_35e-7;
 const C5: f64 = 2.087_572_321_298_174_827_90e-9;
 const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+
+/// fdlibm `atan` breakpoints: `atan(0.5)`, `atan(1)`, `atan(1.5)`, `atan(∞)`, high and low parts.
+const ATAN_HI: [f64; 4] = [
+    4.636_476_090_008_060_935_15e-1,
+    7.853_981_633_974_482_789_99e-1,
+    9.827_937_232_473_290_540_82e-1,
+    1.570_796_326_794_896_558_00e0,
+];
+const ATAN_LO: [f64; 4] = [
+    2.269_877_745_296_168_709_24e-17,
+    3.061_616_997_868_383_017_93e-17,
+    1.390_331_103_123_099_845_16e-17,
+    6.123_233_995_736_766_035_87e-17,
+];
+/// fdlibm `atan` polynomial.
+const AT: [f64; 11] = [
+    3.333_333_333_333_293_180_27e-1,
+    -1.999_999_999_987_648_324_76e-1,
+    1.428_571_427_250_346_637_11e-1,
+    -1.111_111_040_546_235_578_80e-1,
+    9.090_887_133_436_506_561_96e-2,
+    -7.691_876_205_044_829_994_95e-2,
+    6.661_073_137_387_531_206_69e-2,
+    -5.833_570_133_790_573_486_45e-2,
+    4.976_877_994_615_932_360_17e-2,
+    -3.653_157_274_421_691_552_70e-2,
+    1.628_582_011_536_578_236_23e-2,
+];
+/// π − the double nearest π.
+const PI_LO: f64 = 1.224_646_799_147_353_177_2e-16;
+
+/// `atan(x)` for `x ≥ 0` (fdlibm's reduction to `|x| < 7/16`).
+fn atan_non_negative(x: f64) -> f64 {
+    let (id, x) = if x < 0.4375 {
+        (None, x)
+    } else if x < 0.6875 {
+        (Some(0), (2.0 * x - 1.0) / (2.0 + x))
+    } else if x < 1.1875 {
+        (Some(1), (x - 1.0) / (x + 1.0))
+    } else if x < 2.4375 {
+        (Some(2), (x - 1.5) / (1.0 + 1.5 * x))
+    } else {
+        (Some(3), -1.0 / x)
+    };
+    let z = x * x;
+    let w = z * z;
+    let s1 = z * (AT[0] + w * (AT[2] + w * (AT[4] + w * (AT[6] + w * (AT[8] + w * AT[10])))));
+    let s2 = w * (AT[1] + w * (AT[3] + w * (AT[5] + w * (AT[7] + w * AT[9]))));
+    match id {
+        None => x - x * (s1 + s2),
+        Some(i) => ATAN_HI[i] - ((x * (s1 + s2) - ATAN_LO[i]) - x),
+    }
+}
+
+/// `y.atan2(x)`, to within a few ulps of the standard routine.
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    if !(x.is_finite() && y.is_finite()) || x == 0.0 || y == 0.0 {
+        return y.atan2(x);
+    }
+    // The quotient may overflow to ∞ (atan: π/2) or underflow to 0: both still right to an ulp
+    // of the angle.
+    let a = atan_non_negative(y.abs() / x.abs());
+    match (x > 0.0, y > 0.0) {
+        (true, true) => a,
+        (true, false) => -a,
+        (false, true) => (std::f64::consts::PI - a) + PI_LO,
+        (false, false) => (a - PI_LO) - std::f64::consts::PI,
+    }
+}
 
 /// `(x.sin(), x.cos())`, to within a few ulps of the standard routine.
 #[inline]
@@ -92,6 +165,61 @@ mod tests {
             worst = worst.max(err);
         }
         assert!(worst > 0.0, "the standard routine itself was called");
+    }
+
+    #[test]
+    fn atan2_matches_the_standard_routine() {
+        let mut rng = crate::random::SplitMix64::new(12);
+        let mut args: Vec<(f64, f64)> = (0..200_000)
+            .map(|_| (rng.range(-3.0, 3.0), rng.range(-3.0, 3.0)))
+            .collect();
+        // Wide ratios, every breakpoint of the reduction, and what the IK meets at the poles.
+        args.extend((0..20_000).map(|_| {
+            let e = rng.range(-30.0, 30.0);
+            (rng.range(-1.0, 1.0) * 10f64.powf(e), rng.range(-1.0, 1.0))
+        }));
+        for r in [0.4375, 0.6875, 1.1875, 2.4375, 1.0, 0.5, 1.5] {
+            for (sy, sx) in [(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)] {
+                args.push((sy * r, sx));
+                args.push((sy * r * (1.0 + f64::EPSILON), sx));
+                args.push((sy * r * (1.0 - f64::EPSILON), sx));
+            }
+        }
+        args.extend([
+            (1e-300, 1.0),
+            (1.0, 1e-300),
+            (1e300, -1e-300),
+            (-5e-324, -1.0),
+        ]);
+        for (y, x) in args {
+            let (a, e) = (atan2(y, x), y.atan2(x));
+            assert!(
+                (a - e).abs() <= 3.0 * f64::EPSILON * e.abs().max(1e-300) + 1e-320,
+                "atan2({y}, {x}): {a} vs {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn atan2_passes_zeros_and_non_finite_arguments_to_the_standard_routine() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for y in specials {
+            for x in specials {
+                let (a, e) = (atan2(y, x), y.atan2(x));
+                assert!(
+                    a.to_bits() == e.to_bits() || (a.is_nan() && e.is_nan()),
+                    "{y} {x}"
+                );
+            }
+        }
     }
 
     #[test]
