@@ -479,6 +479,17 @@ impl CheckBroker {
     }
 }
 
+/// Whether a motion sample's verdict has been looked for in the broker's cache.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lookup {
+    /// Not yet: it may be there already (another motion's sample, a cached end posture).
+    Fresh,
+    /// Looked up, absent, and not asked for: nothing this check waits on can have filed it.
+    Unasked,
+    /// Asked for: look again at every poll until its verdict is filed.
+    Asked,
+}
+
 /// The state of one motion check from a known-free posture to another.
 #[derive(Clone, Debug)]
 pub struct MotionCheck {
@@ -491,7 +502,7 @@ pub struct MotionCheck {
     /// first certified, since most checks of a blocked cell end at its posture before.
     bounds: Option<([f64; 3], [f64; 3])>,
     /// Samples in motion order: parameter and per-link covers once known (start included).
-    samples: Vec<(f64, Option<[f64; 3]>)>,
+    samples: Vec<(f64, Option<[f64; 3]>, Lookup)>,
     /// Shoulder, elbow, wrist and hand tip at each sample, once computed (for the chords).
     points: Vec<Option<[DVec3; 4]>>,
     check_motion: bool,
@@ -521,9 +532,12 @@ impl MotionCheck {
         check_motion: bool,
     ) -> Self {
         let samples = if check_motion || from_cover.is_none() {
-            vec![(0.0, from_cover.map(|c| [c; 3])), (1.0, None)]
+            vec![
+                (0.0, from_cover.map(|c| [c; 3]), Lookup::Fresh),
+                (1.0, None, Lookup::Fresh),
+            ]
         } else {
-            vec![(1.0, None)]
+            vec![(1.0, None, Lookup::Fresh)]
         };
         let points = vec![None; samples.len()];
         Self {
@@ -543,7 +557,7 @@ impl MotionCheck {
             from: q,
             to: q,
             bounds: Some(([0.0; 3], [0.0; 3])),
-            samples: vec![(1.0, None)],
+            samples: vec![(1.0, None, Lookup::Fresh)],
             points: vec![None],
             check_motion: false,
             start_refined: true,
@@ -570,7 +584,7 @@ impl MotionCheck {
             self.start_refined = true;
             // A given start cover holds for every link; a link's own cover, where the broker
             // knows it, may be larger.
-            if let (Some((0.0, Some(given))), Some(links)) =
+            if let (Some((0.0, Some(given), _)), Some(links)) =
                 (self.samples.first_mut(), broker.link_covers(&self.from))
             {
                 for (g, l) in given.iter_mut().zip(links) {
@@ -586,6 +600,13 @@ impl MotionCheck {
                 if self.samples[i].1.is_some() {
                     continue;
                 }
+                if self.samples[i].2 == Lookup::Unasked {
+                    // Looked up before and not asked for since: only another motion's check
+                    // of the very same posture could have filed it, which the request below
+                    // notices.
+                    unknown += 1;
+                    continue;
+                }
                 let q = self.at(self.samples[i].0);
                 match broker.known_with_links(&q) {
                     Some((Verdict::Blocked, _, _)) => {
@@ -596,7 +617,12 @@ impl MotionCheck {
                         self.samples[i].1 = Some(links);
                         self.points[i] = Some(points);
                     }
-                    None => unknown += 1,
+                    None => {
+                        if self.samples[i].2 == Lookup::Fresh {
+                            self.samples[i].2 = Lookup::Unasked;
+                        }
+                        unknown += 1;
+                    }
                 }
             }
             if blocked {
@@ -607,15 +633,23 @@ impl MotionCheck {
                 let batch = broker.request_batch.min(unknown);
                 let skip = (unknown - batch) / 2;
                 let mut seen = 0usize;
+                let mut known_already = false;
                 for i in 0..self.samples.len() {
                     if self.samples[i].1.is_some() {
                         continue;
                     }
                     if seen >= skip && seen < skip + batch {
                         let q = self.at(self.samples[i].0);
-                        broker.request_with_links(&q, CheckRadius::Inflated);
+                        self.samples[i].2 = Lookup::Asked;
+                        // Filed meanwhile by another check: look again before choosing.
+                        known_already |= broker
+                            .request_with_links(&q, CheckRadius::Inflated)
+                            .is_some();
                     }
                     seen += 1;
+                }
+                if known_already {
+                    continue;
                 }
                 waiting = true;
             }
@@ -689,7 +723,7 @@ impl MotionCheck {
                     return MotionState::Blocked;
                 }
                 for j in 1..pieces as usize {
-                    next.push((t0 + (t1 - t0) * j as f64 / pieces, None));
+                    next.push((t0 + (t1 - t0) * j as f64 / pieces, None, Lookup::Fresh));
                     next_points.push(None);
                 }
                 refined = true;
