@@ -11,6 +11,10 @@
 //! fdlibm reduction and polynomial, on the quotient; zeros and non-finite arguments go to the
 //! standard routine, which defines their signed results.
 
+// The fdlibm constants are written as fdlibm publishes them, so they can be checked against
+// it digit for digit; the digits beyond a double's precision round to the same value.
+#![allow(clippy::excessive_precision)]
+
 use std::f64::consts::FRAC_2_PI;
 
 /// The first 33 bits of π/2, so that `n · PIO2_HI` is exact for `|n| < 2²⁰`.
@@ -41,9 +45,9 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 /// fdlibm `atan` breakpoints: `atan(0.5)`, `atan(1)`, `atan(1.5)`, `atan(∞)`, high and low parts.
 const ATAN_HI: [f64; 4] = [
     4.636_476_090_008_060_935_15e-1,
-    7.853_981_633_974_482_789_99e-1,
+    std::f64::consts::FRAC_PI_4,
     9.827_937_232_473_290_540_82e-1,
-    1.570_796_326_794_896_558_00e0,
+    std::f64::consts::FRAC_PI_2,
 ];
 const ATAN_LO: [f64; 4] = [
     2.269_877_745_296_168_709_24e-17,
@@ -111,8 +115,7 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 /// `(x.sin(), x.cos())`, to within a few ulps of the standard routine.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    // `!(a < b)` also sends NaN to the standard routine.
-    if !(x.abs() < FAST_LIMIT) {
+    if x.is_nan() || x.abs() >= FAST_LIMIT {
         return x.sin_cos();
     }
     let n = (x * FRAC_2_PI + ROUND_MAGIC) - ROUND_MAGIC;

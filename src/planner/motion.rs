@@ -244,6 +244,9 @@ pub enum CheckRadius {
 
 type CacheKey = (PostureKey, CheckRadius);
 
+/// A filed verdict with each link's own cover and the joint positions it was checked at.
+type CachedVerdict = (Verdict, [f64; 3], [DVec3; 4]);
+
 /// Turns backend verdicts into [`Verdict`]s, queues and submits checks, caches results.
 #[derive(Clone, Debug)]
 pub struct CheckBroker {
@@ -255,7 +258,7 @@ pub struct CheckBroker {
     /// no per-link clearance; zero when blocked) and the joint positions the check was made
     /// at (which motion checks reuse for their chords); `None` while the check is queued or
     /// in flight, so that nothing is submitted twice (one map, one hash per lookup).
-    cache: FastMap<CacheKey, Option<(Verdict, [f64; 3], [DVec3; 4])>>,
+    cache: FastMap<CacheKey, Option<CachedVerdict>>,
     /// Postures asked for and not yet submitted.
     queue: VecDeque<(CacheKey, ArmPosture)>,
     in_flight: FastMap<CheckId, (CacheKey, [DVec3; 4])>,
