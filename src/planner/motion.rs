@@ -760,6 +760,86 @@ mod tests {
         ]
     }
 
+    /// A hanging right arm with a box behind it (−x): every posture raising the arm forward
+    /// is free, with covers of a few centimetres, so long motions need many samples.
+    fn arm_with_a_box_behind() -> (ArmModel, crate::collision::CollisionScene) {
+        use crate::collision::{CollisionScene, Obstacle, ObstacleKind, ObstacleShape};
+        use bevy::math::{Quat, Vec3};
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let mut scene = CollisionScene::new();
+        scene.insert(Obstacle {
+            name: "behind".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::new(0.05, 0.3, 0.3),
+            },
+            translation: Vec3::new(-0.08, -0.2, 1.0),
+            rotation: Quat::IDENTITY,
+        });
+        (model, scene)
+    }
+
+    #[test]
+    fn a_posture_asked_for_again_before_its_verdict_is_filed_is_submitted_once() {
+        let (model, scene) = arm_with_a_box_behind();
+        let mut backend = crate::collision::ExactBackend::new(scene);
+        let mut broker = CheckBroker::new(model, 0.01, 8);
+        let q = ArmPosture([0.3, 0.2, 0.0, 0.5, 0.0, 0.0, 0.0]);
+        assert!(broker.request(&q).is_none());
+        assert!(broker.request(&q).is_none());
+        assert_eq!(broker.outstanding(), 1);
+        broker.flush(&mut backend);
+        assert!(broker.request(&q).is_none(), "in flight, not filed yet");
+        broker.flush(&mut backend);
+        assert_eq!(broker.submitted, 1);
+        broker.collect(&mut backend);
+        assert!(broker.request(&q).is_some_and(|v| v.is_free()));
+        assert_eq!(broker.submitted, 1);
+    }
+
+    #[test]
+    fn a_motion_check_takes_a_sample_another_check_filed_meanwhile() {
+        let (model, scene) = arm_with_a_box_behind();
+        let bound = MotionBound::new(&model);
+        let from = ArmPosture::ZERO;
+        let to = ArmPosture([0.9, 0.3, 0.2, 0.8, 0.2, 0.1, 0.0]);
+        let run = |meddle: bool| {
+            let mut backend = crate::collision::ExactBackend::new(scene.clone());
+            let mut broker = CheckBroker::new(model.clone(), 0.01, 8);
+            broker.set_request_batch(1);
+            // The start's cover, as the search would know it.
+            broker.request(&from);
+            broker.flush(&mut backend);
+            broker.collect(&mut backend);
+            let cover = broker.known(&from).expect("checked").cover();
+            let mut check = MotionCheck::new(from, Some(cover), to, true);
+            let mut meddled = false;
+            for _ in 0..10_000 {
+                match check.poll(&mut broker, &bound) {
+                    MotionState::Waiting => {
+                        let unasked = check.samples.iter().find(|s| s.2 == Lookup::Unasked);
+                        if let (true, false, Some(&(t, _, _))) = (meddle, meddled, unasked) {
+                            // Another check asks for the very same posture.
+                            broker.request(&check.at(t));
+                            meddled = true;
+                        }
+                        broker.flush(&mut backend);
+                        broker.collect(&mut backend);
+                    }
+                    state => return (state, broker.submitted, meddled),
+                }
+            }
+            panic!("the motion check never finished");
+        };
+        let (plain, plain_checks, _) = run(false);
+        let (meddled, meddled_checks, did) = run(true);
+        assert!(did, "no sample was ever left unasked: nothing was tested");
+        assert!(matches!(plain, MotionState::Free(_)), "{plain:?}");
+        assert_eq!(meddled, plain);
+        // The posture the other check filed is taken, not checked again.
+        assert_eq!(meddled_checks, plain_checks);
+    }
+
     #[test]
     fn link_axes_stay_within_the_chord_deviation_bound_along_random_motions() {
         let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
