@@ -491,6 +491,29 @@ impl Ord for OpenEntry {
     }
 }
 
+/// What an A* search knows of a cell.
+#[derive(Clone, Copy, Debug)]
+struct CellState {
+    /// The node accepted there, once accepted (the cell is closed).
+    closed: Option<u32>,
+    /// The smallest `g` an open entry for it was pushed with (∞: none that counts, so that
+    /// any parent may push it again).
+    best_g: f64,
+    /// Blocked from every parent (its wrist ball overlaps an obstacle, or no posture reaches
+    /// it): never pushed again.
+    dead: bool,
+}
+
+impl Default for CellState {
+    fn default() -> Self {
+        Self {
+            closed: None,
+            best_g: f64::INFINITY,
+            dead: false,
+        }
+    }
+}
+
 /// One open entry being evaluated: its candidate postures and the motion check of the one
 /// being tried.
 #[derive(Clone, Debug)]
@@ -525,9 +548,9 @@ const CLEARANCE_PENALTY: f64 = 2.0;
 #[derive(Clone, Debug)]
 pub struct AStarSearch {
     nodes: Vec<AStarNode>,
-    closed: FastMap<IVec3, u32>,
-    best_g: FastMap<IVec3, f64>,
-    dead: FastMap<IVec3, ()>,
+    /// What the search knows of each cell it has pushed: one map, so that each of the 26
+    /// neighbours of an expansion costs one hash.
+    cells: FastMap<IVec3, CellState>,
     open: BinaryHeap<OpenEntry>,
     tasks: Vec<AStarTask>,
     best_node: u32,
@@ -563,9 +586,7 @@ impl AStarSearch {
         let mut search = Self {
             // Room for a typical query's cells, so the maps are not regrown while it runs.
             nodes: Vec::with_capacity(64),
-            closed: FastMap::with_capacity_and_hasher(64, Default::default()),
-            best_g: FastMap::with_capacity_and_hasher(512, Default::default()),
-            dead: FastMap::default(),
+            cells: FastMap::with_capacity_and_hasher(512, Default::default()),
             open: BinaryHeap::with_capacity(512),
             tasks: Vec::new(),
             best_node: 0,
@@ -581,9 +602,26 @@ impl AStarSearch {
             g: 0.0,
             h,
         });
-        search.closed.insert(cell, 0);
+        search.cells.insert(
+            cell,
+            CellState {
+                closed: Some(0),
+                ..CellState::default()
+            },
+        );
         search.expand(ctx, 0, cell);
         search
+    }
+
+    fn is_closed(&self, cell: IVec3) -> bool {
+        self.cells.get(&cell).is_some_and(|c| c.closed.is_some())
+    }
+
+    /// Lets any parent push `cell` again.
+    fn forget_best_g(&mut self, cell: IVec3) {
+        if let Some(c) = self.cells.get_mut(&cell) {
+            c.best_g = f64::INFINITY;
+        }
     }
 
     /// Changes how many evaluations are kept going at once.
@@ -633,25 +671,28 @@ impl AStarSearch {
         let w = ctx.config.heuristic_weight.max(0.0);
         for off in WorkspaceGrid::offsets(ctx.config.neighbourhood) {
             let n = cell + *off;
-            if self.closed.contains_key(&n) || self.dead.contains_key(&n) {
-                continue;
-            }
-            if !ctx.grid.within_reach(n) {
-                continue;
-            }
-            if self.lazy && ctx.blocked_moves.contains_key(&(cell, n)) {
-                continue;
-            }
             let g2 = g + ctx.grid.centre(n).distance(wrist);
-            match self.best_g.entry(n) {
-                Entry::Occupied(mut best) => {
-                    if *best.get() <= g2 {
+            let lazily_blocked = || self.lazy && ctx.blocked_moves.contains_key(&(cell, n));
+            match self.cells.entry(n) {
+                Entry::Occupied(mut known) => {
+                    let state = known.get_mut();
+                    // Every known cell passed the reach test when it was first pushed.
+                    if state.closed.is_some() || state.dead || lazily_blocked() {
                         continue;
                     }
-                    best.insert(g2);
+                    if state.best_g <= g2 {
+                        continue;
+                    }
+                    state.best_g = g2;
                 }
                 Entry::Vacant(slot) => {
-                    slot.insert(g2);
+                    if !ctx.grid.within_reach(n) || lazily_blocked() {
+                        continue;
+                    }
+                    slot.insert(CellState {
+                        best_g: g2,
+                        ..CellState::default()
+                    });
                 }
             }
             let h = self.heuristic(ctx, n, cover);
@@ -702,7 +743,7 @@ impl AStarSearch {
             ctx.note_visit(entry.cell);
             if ctx.wrist_blocked(backend, goal.position()) {
                 // Blocked from every parent: never evaluated again.
-                self.dead.insert(entry.cell, ());
+                self.cells.entry(entry.cell).or_default().dead = true;
                 ctx.note_obstacle_cell(entry.cell);
                 return None;
             }
@@ -715,9 +756,9 @@ impl AStarSearch {
         if candidates.is_empty() {
             if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
                 // No posture reaches this cell at all, from any parent.
-                self.dead.insert(entry.cell, ());
+                self.cells.entry(entry.cell).or_default().dead = true;
             } else if !entry.goal {
-                self.best_g.remove(&entry.cell);
+                self.forget_best_g(entry.cell);
             }
             return None;
         }
@@ -798,7 +839,7 @@ impl AStarSearch {
                 Some(path)
             }
             Some(at) => {
-                if self.closed.contains_key(&entry.cell) {
+                if self.is_closed(entry.cell) {
                     return None;
                 }
                 let wrist = ctx.grid.centre(entry.cell);
@@ -814,14 +855,14 @@ impl AStarSearch {
                 if h < self.nodes[self.best_node as usize].h {
                     self.best_node = index;
                 }
-                self.closed.insert(entry.cell, index);
+                self.cells.entry(entry.cell).or_default().closed = Some(index);
                 self.expand(ctx, index, entry.cell);
                 None
             }
             None => {
                 if !entry.goal {
                     // Another parent may still reach it; let it be pushed again.
-                    self.best_g.remove(&entry.cell);
+                    self.forget_best_g(entry.cell);
                     if !task.any_node_free {
                         ctx.note_obstacle_cell(entry.cell);
                     }
@@ -861,10 +902,11 @@ impl AStarSearch {
                 break;
             };
             if !entry.goal {
-                if self.closed.contains_key(&entry.cell) {
+                let state = self.cells.get(&entry.cell).copied().unwrap_or_default();
+                if state.closed.is_some() {
                     continue;
                 }
-                if self.best_g.get(&entry.cell).is_some_and(|b| *b < entry.g) {
+                if state.best_g < entry.g {
                     continue; // a better entry for this cell is (or was) open
                 }
                 if self
