@@ -986,12 +986,7 @@ impl<'a> ReachIk<'a> {
     /// The elbow's direction off the shoulder–wrist axis in the circle's `(v, u)` basis,
     /// unnormalised.
     fn swivel_direction(&self, posture: &ArmPosture) -> (f64, f64) {
-        let [q0, q1, q2, ..] = posture.0;
-        let (s0, c0) = trig::sin_cos(q0);
-        let (s1, c1) = trig::sin_cos(q1);
-        let (s2, c2) = trig::sin_cos(q2);
-        // The z and x columns of R_sh = Ry(−q0)·Rx(−q1)·Rz(q2), as in forward kinematics.
-        let z_axis = DVec3::new(-s0 * c1, s1, c0 * c1);
+        let (x_axis, z_axis) = super::kinematics::shoulder_x_z(posture);
         // Elbow direction from the shoulder; off the axis it names the swivel directly.
         let elbow = -z_axis;
         let off = elbow - elbow.dot(self.axis) * self.axis;
@@ -1000,7 +995,7 @@ impl<'a> ReachIk<'a> {
         } else {
             // A straight upper arm along the axis: the bending direction names the swivel
             // (the elbow is displaced opposite to where the forearm bends, −x_s).
-            let x = -DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2);
+            let x = -x_axis;
             x - x.dot(self.axis) * self.axis
         };
         (dir.dot(self.v), dir.dot(self.u))

@@ -64,17 +64,12 @@ impl ArmModel {
     /// of `R_sh`, the upper arm runs along `−Z`, the forearm along `R_sh·Ry(−q3)·(−z)` and the
     /// hand along `R_sh·Ry(−q3)·Rz(q4)·Ry(−q5)·Rx(q6)·(−z)`.
     pub fn joint_positions(&self, q: &ArmPosture) -> [DVec3; 4] {
-        let [q0, q1, q2, q3, q4, q5, q6] = q.0;
-        let (s0, c0) = trig::sin_cos(q0);
-        let (s1, c1) = trig::sin_cos(q1);
-        let (s2, c2) = trig::sin_cos(q2);
+        let [_, _, _, q3, q4, q5, q6] = q.0;
         let (s3, c3) = trig::sin_cos(q3);
         let (s4, c4) = trig::sin_cos(q4);
         let (s5, c5) = trig::sin_cos(q5);
         let (s6, c6) = trig::sin_cos(q6);
-        // Columns of R_sh = Ry(−q0)·Rx(−q1)·Rz(q2).
-        let z = DVec3::new(-s0 * c1, s1, c0 * c1);
-        let x = DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2);
+        let (x, z) = shoulder_x_z(q);
         let y = z.cross(x);
         let in_shoulder = |v: DVec3| x * v.x + y * v.y + z * v.z;
         // Forearm direction: Ry(−q3)·(−z) in the upper-arm frame.
@@ -92,6 +87,20 @@ impl ArmModel {
             self.from_anatomical(hand_tip),
         ]
     }
+}
+
+/// The x and z columns of the upper-arm frame `R_sh = Ry(−q0)·Rx(−q1)·Rz(q2)` of `q`,
+/// written out (the upper arm runs along −z); for the forward kinematics of checked postures
+/// and the IK's swivel of a posture, which run too often for quaternion products.
+pub(super) fn shoulder_x_z(q: &ArmPosture) -> (DVec3, DVec3) {
+    let [q0, q1, q2, ..] = q.0;
+    let (s0, c0) = trig::sin_cos(q0);
+    let (s1, c1) = trig::sin_cos(q1);
+    let (s2, c2) = trig::sin_cos(q2);
+    (
+        DVec3::new(c0 * c2 + s0 * s1 * s2, s2 * c1, s0 * c2 - c0 * s1 * s2),
+        DVec3::new(-s0 * c1, s1, c0 * c1),
+    )
 }
 
 #[cfg(test)]

@@ -382,7 +382,7 @@ impl CheckBroker {
 
     /// The cached verdict on `q` at the inflated radius with each link's cover and the joint
     /// positions, without queueing a check.
-    fn known_with_links(&self, q: &ArmPosture) -> Option<(Verdict, [f64; 3], [DVec3; 4])> {
+    fn known_with_links(&self, q: &ArmPosture) -> Option<CachedVerdict> {
         self.cache
             .get(&(posture_key(q), CheckRadius::Inflated))
             .copied()

@@ -494,8 +494,8 @@ impl Ord for OpenEntry {
 /// What an A* search knows of a cell.
 #[derive(Clone, Copy, Debug)]
 struct CellState {
-    /// The node accepted there, once accepted (the cell is closed).
-    closed: Option<u32>,
+    /// A node was accepted there: the cell is closed.
+    closed: bool,
     /// The smallest `g` an open entry for it was pushed with (∞: none that counts, so that
     /// any parent may push it again).
     best_g: f64,
@@ -507,7 +507,7 @@ struct CellState {
 impl Default for CellState {
     fn default() -> Self {
         Self {
-            closed: None,
+            closed: false,
             best_g: f64::INFINITY,
             dead: false,
         }
@@ -605,7 +605,7 @@ impl AStarSearch {
         search.cells.insert(
             cell,
             CellState {
-                closed: Some(0),
+                closed: true,
                 ..CellState::default()
             },
         );
@@ -614,7 +614,7 @@ impl AStarSearch {
     }
 
     fn is_closed(&self, cell: IVec3) -> bool {
-        self.cells.get(&cell).is_some_and(|c| c.closed.is_some())
+        self.cells.get(&cell).is_some_and(|c| c.closed)
     }
 
     /// Lets any parent push `cell` again.
@@ -677,7 +677,7 @@ impl AStarSearch {
                 Entry::Occupied(mut known) => {
                     let state = known.get_mut();
                     // Every known cell passed the reach test when it was first pushed.
-                    if state.closed.is_some() || state.dead || lazily_blocked() {
+                    if state.closed || state.dead || lazily_blocked() {
                         continue;
                     }
                     if state.best_g <= g2 {
@@ -855,7 +855,7 @@ impl AStarSearch {
                 if h < self.nodes[self.best_node as usize].h {
                     self.best_node = index;
                 }
-                self.cells.entry(entry.cell).or_default().closed = Some(index);
+                self.cells.entry(entry.cell).or_default().closed = true;
                 self.expand(ctx, index, entry.cell);
                 None
             }
@@ -903,7 +903,7 @@ impl AStarSearch {
             };
             if !entry.goal {
                 let state = self.cells.get(&entry.cell).copied().unwrap_or_default();
-                if state.closed.is_some() {
+                if state.closed {
                     continue;
                 }
                 if state.best_g < entry.g {
