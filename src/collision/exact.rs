@@ -271,24 +271,40 @@ fn lower_bound(e: &SceneEntry, axis: &Axis, center_distance_squared: f32) -> f32
 }
 
 /// The lower bound on one capsule's clearance over a scene's entries: the smallest
-/// [`lower_bound`] less the radius (`f32::INFINITY` with nothing to hit), calling
-/// `touching(index)` for every entry whose bound minus the radius is not positive. The one
-/// link culling of the CPU and GPU depth backends, so their verdicts and clearances agree.
+/// [`lower_bound`] less the radius (`f32::INFINITY` with nothing to hit), and the entry that
+/// has it, calling `touching(index)` for every entry whose bound minus the radius is not
+/// positive. The one link culling of the CPU and GPU depth backends, so their verdicts and
+/// clearances agree.
 ///
-/// An entry is skipped without its full bound when the cheap part of it (the larger of the
-/// bounding-sphere gap and the world-box gap, each at most [`lower_bound`]) already shows that
-/// its bound is positive and not below the smallest so far: the result is the same as with
-/// every bound computed.
+/// A box's bound is its exact signed distance, as in the exact backend: the same as
+/// [`lower_bound`] where the axis misses the box, and where it enters, a penetration, which is
+/// just as non-positive (what `touching` and a clamped clearance see is unchanged) but costs
+/// no sphere test. Entry `first` (the one that was nearest last time) is measured first, so
+/// that the others are mostly skipped: an entry is skipped without its full bound when the
+/// cheap part of it (the larger of the bounding-sphere gap and the world-box gap, each at
+/// most [`lower_bound`]) already shows that its bound is positive and not below the smallest
+/// so far: the result is the same as with every bound computed, in any order.
 pub(crate) fn link_lower_bound(
     entries: &[SceneEntry],
     filter: KindFilter,
     seg: LinkSegment,
     r: f32,
+    first: usize,
     mut touching: impl FnMut(usize),
-) -> f32 {
+) -> (f32, Option<usize>) {
     let axis = Axis::new(seg, r);
     let mut best = f32::INFINITY;
-    for (i, e) in entries.iter().enumerate() {
+    let mut nearest = None;
+    let n = entries.len();
+    let first = if first < n { first } else { 0 };
+    for k in 0..n {
+        // `first`, then the others in order, as in [`ExactBackend::check`].
+        let i = match k {
+            0 => first,
+            k if k <= first => k - 1,
+            k => k,
+        };
+        let e = &entries[i];
         if !e.passes(filter) {
             continue;
         }
@@ -300,6 +316,20 @@ pub(crate) fn link_lower_bound(
         if gap > r * r && (need <= 0.0 || gap >= need * need) {
             continue;
         }
+        // A box's own signed distance is its bound: no sphere test first (see the exact
+        // backend's `clearance_below`).
+        if let ObstacleShape::Box { half_extents } = &e.obstacle.shape {
+            let (o, d) = e.local_segment(axis.start, axis.direction);
+            let lb = segment_box_signed(o, d, Vec3A::from(*half_extents)) - r;
+            if lb < best {
+                best = lb;
+                nearest = Some(i);
+            }
+            if lb <= 0.0 {
+                touching(i);
+            }
+            continue;
+        }
         let sq = axis.center_distance_squared(q);
         let big = e.geometry.sphere_radius;
         let reach = need + big;
@@ -307,12 +337,15 @@ pub(crate) fn link_lower_bound(
             continue;
         }
         let lb = lower_bound(e, &axis, sq) - r;
-        best = best.min(lb);
+        if lb < best {
+            best = lb;
+            nearest = Some(i);
+        }
         if lb <= 0.0 {
             touching(i);
         }
     }
-    best
+    (best, nearest)
 }
 
 /// [`lower_bound`] for a segment already in the entry's local frame, given the distance from
@@ -667,6 +700,68 @@ mod tests {
         assert!(
             inside > 150 && apart_boxes > 150,
             "{inside} inside, {apart_boxes} apart"
+        );
+    }
+
+    #[test]
+    fn link_bound_is_the_same_from_any_first_entry_and_a_boxs_signed_clearance() {
+        let mut rng = SplitMix64::new(91);
+        let (mut touching_cases, mut box_cases) = (0, 0);
+        for case in 0..300 {
+            let obstacles: Vec<Obstacle> = (0..6)
+                .map(|k| {
+                    let shape = match (case + k) % 3 {
+                        0 => ObstacleShape::Box {
+                            half_extents: rv(&mut rng, 0.2).abs() + Vec3::splat(0.01),
+                        },
+                        1 => ObstacleShape::Sphere {
+                            radius: rng.range(0.02, 0.2) as f32,
+                        },
+                        _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.2))),
+                    };
+                    obstacle(shape, rv(&mut rng, 0.6), random_rotation(&mut rng))
+                })
+                .collect();
+            let scene = CollisionScene::from_obstacles(obstacles);
+            let c = rv(&mut rng, 0.5);
+            let d = rv(&mut rng, 0.2);
+            let seg = LinkSegment {
+                start: c - d,
+                end: c + d,
+            };
+            let r = 0.04;
+            let run = |first: usize| {
+                let mut touching = Vec::new();
+                let (bound, nearest) =
+                    link_lower_bound(scene.entries(), KindFilter::All, seg, r, first, |i| {
+                        touching.push(i)
+                    });
+                touching.sort_unstable();
+                (bound, nearest, touching)
+            };
+            let (bound, nearest, touching) = run(0);
+            for first in 1..8 {
+                let (b, _, t) = run(first);
+                assert_eq!(b, bound, "case {case}, first {first}");
+                assert_eq!(t, touching, "case {case}, first {first}");
+            }
+            touching_cases += !touching.is_empty() as u32;
+            // The nearest entry is a box: its bound is the exact backend's signed clearance.
+            if let Some(i) = nearest
+                && matches!(scene.entries()[i].obstacle.shape, ObstacleShape::Box { .. })
+            {
+                box_cases += 1;
+                let one = CollisionScene::from_obstacles([scene.entries()[i].obstacle.clone()]);
+                let exact = ExactBackend::new(one).link_clearance(seg, r);
+                assert!(
+                    (bound - exact).abs() < 1e-5,
+                    "case {case}: {bound} vs {exact}"
+                );
+            }
+        }
+        assert!(
+            touching_cases > 30 && box_cases > 30,
+            "{touching_cases} touching, {box_cases} boxes nearest"
         );
     }
 }

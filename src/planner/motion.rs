@@ -273,6 +273,8 @@ pub struct CheckBroker {
     cull_postures: bool,
     /// Postures filed as blocked by that test so far.
     pub culled: usize,
+    /// The vector [`MotionCheck::poll`] refines samples into (kept to save allocations).
+    scratch: Vec<Sample>,
 }
 
 impl CheckBroker {
@@ -291,6 +293,7 @@ impl CheckBroker {
             submitted: 0,
             cull_postures: false,
             culled: 0,
+            scratch: Vec::new(),
         }
     }
 
@@ -504,13 +507,35 @@ pub struct MotionCheck {
     /// strays from its chord ([`MotionBound::chord_deviations`]); computed when the motion is
     /// first certified, since most checks of a blocked cell end at its posture before.
     bounds: Option<([f64; 3], [f64; 3])>,
-    /// Samples in motion order: parameter and per-link covers once known (start included).
-    samples: Vec<(f64, Option<[f64; 3]>, Lookup)>,
-    /// Shoulder, elbow, wrist and hand tip at each sample, once computed (for the chords).
-    points: Vec<Option<[DVec3; 4]>>,
+    /// Samples in motion order (start included): one vector, so that a check costs one
+    /// allocation, and refined through the broker's scratch vector.
+    samples: Vec<Sample>,
     check_motion: bool,
     /// Whether the start's given cover has been refined with the broker's per-link covers.
     start_refined: bool,
+}
+
+/// One sample of a [`MotionCheck`].
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    /// Motion parameter, 0 at the start and 1 at the end.
+    t: f64,
+    /// Per-link covers once known.
+    covers: Option<[f64; 3]>,
+    lookup: Lookup,
+    /// Shoulder, elbow, wrist and hand tip, once computed (for the chords).
+    points: Option<[DVec3; 4]>,
+}
+
+impl Sample {
+    fn new(t: f64, covers: Option<[f64; 3]>) -> Self {
+        Self {
+            t,
+            covers,
+            lookup: Lookup::Fresh,
+            points: None,
+        }
+    }
 }
 
 /// Where a [`MotionCheck`] stands.
@@ -534,21 +559,19 @@ impl MotionCheck {
         to: ArmPosture,
         check_motion: bool,
     ) -> Self {
+        let end = Sample::new(1.0, None);
         let samples = if check_motion || from_cover.is_none() {
-            vec![
-                (0.0, from_cover.map(|c| [c; 3]), Lookup::Fresh),
-                (1.0, None, Lookup::Fresh),
-            ]
+            let mut samples = Vec::with_capacity(4);
+            samples.extend([Sample::new(0.0, from_cover.map(|c| [c; 3])), end]);
+            samples
         } else {
-            vec![(1.0, None, Lookup::Fresh)]
+            vec![end]
         };
-        let points = vec![None; samples.len()];
         Self {
             from,
             to,
             bounds: None,
             samples,
-            points,
             check_motion,
             start_refined: false,
         }
@@ -560,8 +583,7 @@ impl MotionCheck {
             from: q,
             to: q,
             bounds: Some(([0.0; 3], [0.0; 3])),
-            samples: vec![(1.0, None, Lookup::Fresh)],
-            points: vec![None],
+            samples: vec![Sample::new(1.0, None)],
             check_motion: false,
             start_refined: true,
         }
@@ -587,8 +609,9 @@ impl MotionCheck {
             self.start_refined = true;
             // A given start cover holds for every link; a link's own cover, where the broker
             // knows it, may be larger.
-            if let (Some((0.0, Some(given), _)), Some(links)) =
+            if let (Some(first), Some(links)) =
                 (self.samples.first_mut(), broker.link_covers(&self.from))
+                && let (0.0, Some(given)) = (first.t, first.covers.as_mut())
             {
                 for (g, l) in given.iter_mut().zip(links) {
                     *g = g.max(l);
@@ -600,29 +623,31 @@ impl MotionCheck {
             let mut unknown = 0usize;
             let mut blocked = false;
             for i in 0..self.samples.len() {
-                if self.samples[i].1.is_some() {
+                let s = self.samples[i];
+                if s.covers.is_some() {
                     continue;
                 }
-                if self.samples[i].2 == Lookup::Unasked {
+                if s.lookup == Lookup::Unasked {
                     // Looked up before and not asked for since: only another motion's check
                     // of the very same posture could have filed it, which the request below
                     // notices.
                     unknown += 1;
                     continue;
                 }
-                let q = self.at(self.samples[i].0);
+                let q = self.at(s.t);
                 match broker.known_with_links(&q) {
                     Some((Verdict::Blocked, _, _)) => {
                         blocked = true;
                         break;
                     }
                     Some((Verdict::Free { .. }, links, points)) => {
-                        self.samples[i].1 = Some(links);
-                        self.points[i] = Some(points);
+                        let s = &mut self.samples[i];
+                        s.covers = Some(links);
+                        s.points = Some(points);
                     }
                     None => {
-                        if self.samples[i].2 == Lookup::Fresh {
-                            self.samples[i].2 = Lookup::Unasked;
+                        if s.lookup == Lookup::Fresh {
+                            self.samples[i].lookup = Lookup::Unasked;
                         }
                         unknown += 1;
                     }
@@ -638,12 +663,12 @@ impl MotionCheck {
                 let mut seen = 0usize;
                 let mut known_already = false;
                 for i in 0..self.samples.len() {
-                    if self.samples[i].1.is_some() {
+                    if self.samples[i].covers.is_some() {
                         continue;
                     }
                     if seen >= skip && seen < skip + batch {
-                        let q = self.at(self.samples[i].0);
-                        self.samples[i].2 = Lookup::Asked;
+                        let q = self.at(self.samples[i].t);
+                        self.samples[i].lookup = Lookup::Asked;
                         // Filed meanwhile by another check: look again before choosing.
                         known_already |= broker
                             .request_with_links(&q, CheckRadius::Inflated)
@@ -662,7 +687,7 @@ impl MotionCheck {
             let end_cover = self
                 .samples
                 .last()
-                .and_then(|s| s.1)
+                .and_then(|s| s.covers)
                 .map_or(0.0, |c| c[0].min(c[1]).min(c[2]));
             if !self.check_motion {
                 return MotionState::Free(end_cover);
@@ -670,11 +695,11 @@ impl MotionCheck {
             // Every sample known: certify each interval or subdivide it.
             let margin = broker.margin().max(1e-4);
             for i in 0..self.samples.len() {
-                if self.points[i].is_none() {
+                if self.samples[i].points.is_none() {
                     // The start, known free with a given cover: its check, if the broker made
                     // it, already has the joint positions.
-                    let q = self.at(self.samples[i].0);
-                    self.points[i] = Some(match broker.known_with_links(&q) {
+                    let q = self.at(self.samples[i].t);
+                    self.samples[i].points = Some(match broker.known_with_links(&q) {
                         Some((_, _, points)) => points,
                         None => broker.model.joint_positions(&q),
                     });
@@ -686,18 +711,19 @@ impl MotionCheck {
                     bound.chord_deviations(&self.from, &self.to),
                 )
             });
-            let mut next = Vec::with_capacity(self.samples.len() * 2);
-            let mut next_points = Vec::with_capacity(self.samples.len() * 2);
+            // Refined into the broker's scratch vector, which then trades places with this
+            // check's: no allocation per refinement once the scratch has grown.
+            let mut next = std::mem::take(&mut broker.scratch);
+            next.clear();
             let mut refined = false;
-            for (k, pair) in self.samples.windows(2).enumerate() {
-                let (t0, c0) = (pair[0].0, pair[0].1.unwrap_or([0.0; 3]));
-                let (t1, c1) = (pair[1].0, pair[1].1.unwrap_or([0.0; 3]));
+            for pair in self.samples.windows(2) {
+                let (t0, c0) = (pair[0].t, pair[0].covers.unwrap_or([0.0; 3]));
+                let (t1, c1) = (pair[1].t, pair[1].covers.unwrap_or([0.0; 3]));
                 let (p0, p1) = (
-                    self.points[k].unwrap_or_default(),
-                    self.points[k + 1].unwrap_or_default(),
+                    pair[0].points.unwrap_or_default(),
+                    pair[1].points.unwrap_or_default(),
                 );
                 next.push(pair[0]);
-                next_points.push(self.points[k]);
                 // Each link must be covered by its own ends' covers over its own displacement:
                 // the smaller of the joint-rate bound and the chord-and-deviation bound (every
                 // point of the axis stays within `chord·s + dev` of where it was at `t0` and
@@ -723,18 +749,17 @@ impl MotionCheck {
                 let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9 {
                     // Cannot refine further: a posture with no cover next to the motion.
+                    broker.scratch = next;
                     return MotionState::Blocked;
                 }
                 for j in 1..pieces as usize {
-                    next.push((t0 + (t1 - t0) * j as f64 / pieces, None, Lookup::Fresh));
-                    next_points.push(None);
+                    next.push(Sample::new(t0 + (t1 - t0) * j as f64 / pieces, None));
                 }
                 refined = true;
             }
             next.extend(self.samples.last().copied());
-            next_points.extend(self.points.last().copied());
-            self.samples = next;
-            self.points = next_points;
+            std::mem::swap(&mut self.samples, &mut next);
+            broker.scratch = next;
             if !refined {
                 return MotionState::Free(end_cover);
             }
@@ -817,8 +842,8 @@ mod tests {
             for _ in 0..10_000 {
                 match check.poll(&mut broker, &bound) {
                     MotionState::Waiting => {
-                        let unasked = check.samples.iter().find(|s| s.2 == Lookup::Unasked);
-                        if let (true, false, Some(&(t, _, _))) = (meddle, meddled, unasked) {
+                        let unasked = check.samples.iter().find(|s| s.lookup == Lookup::Unasked);
+                        if let (true, false, Some(&Sample { t, .. })) = (meddle, meddled, unasked) {
                             // Another check asks for the very same posture.
                             broker.request(&check.at(t));
                             meddled = true;

@@ -201,7 +201,8 @@ impl CulledPosture {
         for (i, seg) in capsules.links.iter().enumerate() {
             // The CPU backend's link culling, with the same bound: obstacles that may touch it.
             touching.clear();
-            let bound = link_lower_bound(entries, filter, *seg, r, |slot| touching.push(slot));
+            let (bound, _) =
+                link_lower_bound(entries, filter, *seg, r, 0, |slot| touching.push(slot));
             out.link_clearance[i] = bound.max(0.0);
             let length = (seg.end - seg.start).length();
             if !(length > 1e-6 && r > 0.0) || touching.is_empty() {

@@ -202,6 +202,8 @@ pub struct DepthBackend {
     settings: DepthSettings,
     filter: KindFilter,
     maps: HashMap<MapKey, Arc<LinkDepthMap>>,
+    /// Per link, the entry nearest it at the last check: measured first next time.
+    nearest_hint: [usize; 3],
     verdicts: ImmediateVerdicts,
     stats: CheckStats,
 }
@@ -214,6 +216,7 @@ impl DepthBackend {
             settings,
             filter: KindFilter::All,
             maps: HashMap::new(),
+            nearest_hint: [0; 3],
             verdicts: ImmediateVerdicts::default(),
             stats: CheckStats::default(),
         }
@@ -270,11 +273,17 @@ impl DepthBackend {
         // Per link, the obstacles (of the first 64; later ones always) that may touch it.
         let mut near = [0u64; 3];
         for (li, seg) in capsules.links.iter().enumerate() {
-            bounds[li] = link_lower_bound(self.scene.entries(), self.filter, *seg, r, |ei| {
-                if ei < 64 {
-                    near[li] |= 1u64 << ei;
-                }
-            });
+            let hint = self.nearest_hint[li];
+            let (bound, nearest) =
+                link_lower_bound(self.scene.entries(), self.filter, *seg, r, hint, |ei| {
+                    if ei < 64 {
+                        near[li] |= 1u64 << ei;
+                    }
+                });
+            bounds[li] = bound;
+            if let Some(i) = nearest {
+                self.nearest_hint[li] = i;
+            }
         }
         for (link, seg) in ArmLink::ALL.into_iter().zip(capsules.links) {
             let length = (seg.end - seg.start).length();
