@@ -242,7 +242,47 @@ pub enum CheckRadius {
     Real,
 }
 
-type CacheKey = (PostureKey, CheckRadius);
+/// The verdict cache's key: a posture's bits and the radius it is checked at.
+///
+/// Hashed word by word and compared without a library call: the derived impls of a
+/// `([u64; 7], CheckRadius)` hash the 56 bytes through the byte-slice path and compare them
+/// with `memcmp`, which was half the cost of a lookup, and motion checks look up every sample
+/// at least once per poll.
+#[derive(Clone, Copy, Debug)]
+struct CacheKey {
+    bits: PostureKey,
+    radius: CheckRadius,
+}
+
+impl CacheKey {
+    fn new(q: &ArmPosture, radius: CheckRadius) -> Self {
+        Self {
+            bits: posture_key(q),
+            radius,
+        }
+    }
+}
+
+impl PartialEq for CacheKey {
+    fn eq(&self, other: &Self) -> bool {
+        let mut differ = 0;
+        for (a, b) in self.bits.iter().zip(&other.bits) {
+            differ |= a ^ b;
+        }
+        differ == 0 && self.radius == other.radius
+    }
+}
+
+impl Eq for CacheKey {}
+
+impl std::hash::Hash for CacheKey {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        for word in self.bits {
+            state.write_u64(word);
+        }
+        state.write_u64(self.radius as u64);
+    }
+}
 
 /// A filed verdict with each link's own cover and the joint positions it was checked at.
 type CachedVerdict = (Verdict, [f64; 3], [DVec3; 4]);
@@ -372,7 +412,7 @@ impl CheckBroker {
         q: &ArmPosture,
         radius: CheckRadius,
     ) -> Option<(Verdict, [f64; 3])> {
-        let key = (posture_key(q), radius);
+        let key = CacheKey::new(q, radius);
         match self.cache.entry(key) {
             Entry::Occupied(known) => known.get().map(|(v, links, _)| (v, links)),
             Entry::Vacant(slot) => {
@@ -387,7 +427,7 @@ impl CheckBroker {
     /// positions, without queueing a check.
     fn known_with_links(&self, q: &ArmPosture) -> Option<CachedVerdict> {
         self.cache
-            .get(&(posture_key(q), CheckRadius::Inflated))
+            .get(&CacheKey::new(q, CheckRadius::Inflated))
             .copied()
             .flatten()
     }
@@ -395,7 +435,7 @@ impl CheckBroker {
     /// The cached verdict on `q` at the inflated radius, without queueing a check.
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
-            .get(&(posture_key(q), CheckRadius::Inflated))
+            .get(&CacheKey::new(q, CheckRadius::Inflated))
             .copied()
             .flatten()
             .map(|(v, _, _)| v)
@@ -405,7 +445,7 @@ impl CheckBroker {
     /// hand): the cover every link may move by, the verdict's cover, when the backend measured
     /// no per-link clearance.
     pub fn link_covers(&self, q: &ArmPosture) -> Option<[f64; 3]> {
-        match self.cache.get(&(posture_key(q), CheckRadius::Inflated)) {
+        match self.cache.get(&CacheKey::new(q, CheckRadius::Inflated)) {
             Some(Some((Verdict::Free { .. }, links, _))) => Some(*links),
             _ => None,
         }
@@ -430,7 +470,7 @@ impl CheckBroker {
             let Some((key, q)) = self.queue.pop_front() else {
                 break;
             };
-            let radius = match key.1 {
+            let radius = match key.radius {
                 CheckRadius::Inflated => self.model.link_radius + self.margin,
                 CheckRadius::Real => self.model.link_radius,
             };
@@ -463,7 +503,7 @@ impl CheckBroker {
             } else {
                 let covered = |c: f32| (c as f64 - CLEARANCE_SLACK).max(0.0);
                 let clearance = v.clearance.map_or(0.0, covered);
-                let base = match key.1 {
+                let base = match key.radius {
                     CheckRadius::Inflated => self.margin,
                     CheckRadius::Real => 0.0,
                 };
@@ -802,6 +842,30 @@ mod tests {
             rotation: Quat::IDENTITY,
         });
         (model, scene)
+    }
+
+    #[test]
+    fn cache_keys_tell_postures_and_radii_apart_and_fold_negative_zero() {
+        use std::hash::BuildHasher;
+        let hasher = std::hash::BuildHasherDefault::<super::super::grid::FastHasher>::default();
+        let q = ArmPosture([0.0, 0.3, -0.2, 1.1, 0.0, 0.4, -0.1]);
+        let mut negative_zero = q;
+        negative_zero.0[0] = -0.0;
+        negative_zero.0[4] = -0.0;
+        let a = CacheKey::new(&q, CheckRadius::Inflated);
+        let b = CacheKey::new(&negative_zero, CheckRadius::Inflated);
+        assert_eq!(a, b);
+        assert_eq!(hasher.hash_one(a), hasher.hash_one(b));
+        assert_ne!(a, CacheKey::new(&q, CheckRadius::Real));
+        for joint in 0..7 {
+            let mut moved = q;
+            moved.0[joint] = f64::from_bits(q.0[joint].to_bits() + 1);
+            assert_ne!(
+                a,
+                CacheKey::new(&moved, CheckRadius::Inflated),
+                "joint {joint}"
+            );
+        }
     }
 
     #[test]
