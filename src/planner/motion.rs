@@ -175,24 +175,46 @@ impl MotionBound {
     /// the straight joint-space motion from `a` to `b`; over a part of the motion a fraction
     /// `h` long, the bound shrinks with `h²`.
     ///
-    /// Why it holds: with the joints moving at constant rates `Δq_i`, a point `p` of the chain
-    /// has `p'' = Σ_ij Δq_i Δq_j ∂²p/∂q_i∂q_j`, and each second partial of a revolute chain is
-    /// at most twice the distance `ρ` from `p` to the joint centres, so `|p''| ≤ 2ρ(Σ|Δq_i|)²`;
-    /// a curve with `|p''| ≤ M` strays at most `M/8` from its chord. Only the joints that move
-    /// the link's axis count: the upper arm's axis turns with `q0`, `q1` alone (`q2` spins it
-    /// about itself), the forearm's with `q0..q3` (pronation spins it about itself), the hand
-    /// with all seven. A point of the axis is a blend of its two ends, so it strays no more
-    /// than they do.
+    /// Why it holds: with the joints moving at constant rates `d_i = |Δq_i|`, a point `p` of
+    /// the chain has `p'' = Σ_ij Δq_i Δq_j ∂²p/∂q_i∂q_j`, and a curve with `|p''| ≤ M` strays
+    /// at most `M/8` from its chord. With `ω_k` joint `k`'s unit axis through its centre `c_k`,
+    /// `∂p/∂q_k = ω_k × (p − c_k)`; turning a proximal joint `i < j` turns `ω_j`, `c_j` and `p`
+    /// together, so `∂²p/∂q_i∂q_j = (ω_i × ω_j) × (p − c_j) + ω_j × (ω_i × (p − c_j))`, at most
+    /// `2ρ_j`, and `∂²p/∂q_j² = ω_j × (ω_j × (p − c_j))`, at most `ρ_j`, where `ρ_j` is the
+    /// farthest the link's axis gets from `c_j`. Hence
+    /// `M ≤ Σ_j d_j² ρ_j + 4 Σ_{i<j} d_i d_j ρ_j`, at most half the `2ρ_max(Σ d_i)²` of bounding
+    /// every term by the farthest joint, since the distal joints' centres (elbow, wrist) are
+    /// near the links they move. Only the joints that move the link's axis count: the upper
+    /// arm's axis turns with `q0`, `q1` alone (`q2` spins it about itself), the forearm's with
+    /// `q0..q3` (pronation spins it about itself), the hand with all seven; the shoulder's three
+    /// axes meet at the shoulder, the elbow's is at the elbow, and pronation's axis and the two
+    /// wrist axes pass through the wrist. A point of the axis is a blend of its two ends, so
+    /// its distance from any centre is at most the larger of theirs.
     pub fn chord_deviations(&self, a: &ArmPosture, b: &ArmPosture) -> [f64; 3] {
         let [u, f, h, _] = self.lengths;
-        let rate = |joints: std::ops::Range<usize>| -> f64 {
-            joints.map(|i| (a.0[i] - b.0[i]).abs()).sum()
+        let d: [f64; 7] = std::array::from_fn(|i| (a.0[i] - b.0[i]).abs());
+        // `joints`: proximal first, each with its lever `ρ_j` on the link's axis.
+        let bound = |joints: &[(usize, f64)]| {
+            let (mut m, mut before) = (0.0, 0.0);
+            for &(j, rho) in joints {
+                m += d[j] * (d[j] + 4.0 * before) * rho;
+                before += d[j];
+            }
+            m / 8.0
         };
-        let (upper, fore, hand) = (rate(0..2), rate(0..4), rate(0..7));
+        let (fore, whole) = (u + f, u + f + h);
         [
-            u * upper * upper / 4.0,
-            (u + f) * fore * fore / 4.0,
-            (u + f + h) * hand * hand / 4.0,
+            bound(&[(0, u), (1, u)]),
+            bound(&[(0, fore), (1, fore), (2, fore), (3, f)]),
+            bound(&[
+                (0, whole),
+                (1, whole),
+                (2, whole),
+                (3, f + h),
+                (4, h),
+                (5, h),
+                (6, h),
+            ]),
         ]
     }
 
@@ -956,8 +978,9 @@ mod tests {
                 }
             }
         }
-        // Not vacuous: some motions come within a factor of ten of the bound.
-        assert!(worst_ratio > 0.1, "{worst_ratio}");
+        // Not vacuous, and tight: some motions come within 10 % of the bound (which a turn of
+        // one joint alone attains to second order: its arc strays by `ρθ²/8`).
+        assert!(worst_ratio > 0.9, "{worst_ratio}");
     }
 
     #[test]
