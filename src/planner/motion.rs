@@ -203,7 +203,7 @@ impl MotionBound {
             m / 8.0
         };
         let (fore, whole) = (u + f, u + f + h);
-        [
+        let each = [
             bound(&[(0, u), (1, u)]),
             bound(&[(0, fore), (1, fore), (2, fore), (3, f)]),
             bound(&[
@@ -215,7 +215,25 @@ impl MotionBound {
                 (5, h),
                 (6, h),
             ]),
-        ]
+        ];
+        // The shoulder as one ball joint: `p = R·x` with `x` the point in the upper-arm frame,
+        // so `p'' = Ω'×p + Ω×(Ω×p) + 2Ω×(R·x') + R·x''`. `|Ω|` is the shoulder rate (coupled
+        // when so configured), and `Ω' = Σ_{i<j} q̇_i q̇_j ω_i×ω_j` has `|Ω'| ≤ d0·d1 + d0·d2
+        // + d1·d2`; `x'` and `x''` are the distal joints' alone, bounded as above.
+        let omega = self.shoulder_rate(a, b);
+        let omega_dot = d[0] * d[1] + d[0] * d[2] + d[1] * d[2];
+        let ball = |rho: f64, x1: f64, x2: f64| {
+            (rho * (omega * omega + omega_dot) + 2.0 * omega * x1 + x2) / 8.0
+        };
+        let hand_x1 = d[3] * (f + h) + (d[4] + d[5] + d[6]) * h;
+        let hand_x2 = bound(&[(3, f + h), (4, h), (5, h), (6, h)]) * 8.0;
+        let together = [
+            ball(u, 0.0, 0.0),
+            ball(fore, d[3] * f, d[3] * d[3] * f),
+            ball(whole, hand_x1, hand_x2),
+        ];
+        // Both bounds hold; the smaller is used.
+        std::array::from_fn(|l| each[l].min(together[l]))
     }
 
     /// Upper bound on the displacement of any point of the arm along the straight joint-space
@@ -954,33 +972,45 @@ mod tests {
     #[test]
     fn link_axes_stay_within_the_chord_deviation_bound_along_random_motions() {
         let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
-        let bound = MotionBound::new(&model);
-        let mut rng = SplitMix64::new(17);
-        let mut worst_ratio: f64 = 0.0;
-        for _ in 0..400 {
-            let a = ArmPosture(std::array::from_fn(|_| rng.range(-3.0, 3.0)));
-            let step = [0.02, 0.1, 0.5, 1.5][(rng.next_f64() * 4.0) as usize % 4];
-            let b = ArmPosture(std::array::from_fn(|i| a.0[i] + rng.range(-step, step)));
-            let dev = bound.chord_deviations(&a, &b);
-            let (pa, pb) = (link_points(&model, &a), link_points(&model, &b));
-            for k in 1..40 {
-                let s = k as f64 / 40.0;
-                let now = link_points(&model, &a.lerp(&b, s));
-                for l in 0..3 {
-                    for p in 0..3 {
-                        let chord_point = pa[l][p].lerp(pb[l][p], s);
-                        let off = now[l][p].distance(chord_point);
-                        assert!(off <= dev[l] + 1e-12, "link {l}: {off} > {}", dev[l]);
-                        if dev[l] > 1e-6 {
-                            worst_ratio = worst_ratio.max(off / dev[l]);
+        for coupled in [false, true] {
+            let bound = MotionBound::new(&model).with_coupled_shoulder(coupled);
+            let mut rng = SplitMix64::new(17);
+            let mut worst_ratio: f64 = 0.0;
+            for _ in 0..400 {
+                let a = ArmPosture(std::array::from_fn(|_| rng.range(-3.0, 3.0)));
+                let step = [0.02, 0.1, 0.5, 1.5][(rng.next_f64() * 4.0) as usize % 4];
+                // A quarter turn the shoulder alone, where its one-ball-joint bound is the
+                // smaller one.
+                let moving = if rng.next_f64() < 0.25 { 3 } else { 7 };
+                let b = ArmPosture(std::array::from_fn(|i| {
+                    a.0[i]
+                        + if i < moving {
+                            rng.range(-step, step)
+                        } else {
+                            0.0
+                        }
+                }));
+                let dev = bound.chord_deviations(&a, &b);
+                let (pa, pb) = (link_points(&model, &a), link_points(&model, &b));
+                for k in 1..40 {
+                    let s = k as f64 / 40.0;
+                    let now = link_points(&model, &a.lerp(&b, s));
+                    for l in 0..3 {
+                        for p in 0..3 {
+                            let chord_point = pa[l][p].lerp(pb[l][p], s);
+                            let off = now[l][p].distance(chord_point);
+                            assert!(off <= dev[l] + 1e-12, "link {l}: {off} > {}", dev[l]);
+                            if dev[l] > 1e-6 {
+                                worst_ratio = worst_ratio.max(off / dev[l]);
+                            }
                         }
                     }
                 }
             }
+            // Not vacuous, and tight: some motions come within 10 % of the bound (which a turn of
+            // one joint alone attains to second order: its arc strays by `ρθ²/8`).
+            assert!(worst_ratio > 0.9, "coupled {coupled}: {worst_ratio}");
         }
-        // Not vacuous, and tight: some motions come within 10 % of the bound (which a turn of
-        // one joint alone attains to second order: its arc strays by `ρθ²/8`).
-        assert!(worst_ratio > 0.9, "{worst_ratio}");
     }
 
     #[test]
