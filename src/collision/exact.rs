@@ -130,15 +130,7 @@ impl ExactBackend {
         let axis = Axis::new(seg, r);
         let mut best = cutoff;
         let mut nearest = None;
-        let n = entries.len();
-        let first = if first < n { first } else { 0 };
-        for k in 0..n {
-            // `first`, then the others in order.
-            let i = match k {
-                0 => first,
-                k if k <= first => k - 1,
-                k => k,
-            };
+        for i in nearest_first(entries.len(), first) {
             let e = &entries[i];
             if !e.passes(self.filter) {
                 continue;
@@ -153,6 +145,17 @@ impl ExactBackend {
         }
         (best, nearest)
     }
+}
+
+/// Entry indices `0..n`, `first` first (the entry nearest last time, so that its clearance
+/// prunes the others), then the rest in order; `first` out of range counts as 0.
+fn nearest_first(n: usize, first: usize) -> impl Iterator<Item = usize> {
+    let first = if first < n { first } else { 0 };
+    (0..n).map(move |k| match k {
+        0 => first,
+        k if k <= first => k - 1,
+        k => k,
+    })
 }
 
 /// One capsule prepared for many obstacles: its axis in SIMD form and the axis's world box.
@@ -295,15 +298,7 @@ pub(crate) fn link_lower_bound(
     let axis = Axis::new(seg, r);
     let mut best = f32::INFINITY;
     let mut nearest = None;
-    let n = entries.len();
-    let first = if first < n { first } else { 0 };
-    for k in 0..n {
-        // `first`, then the others in order, as in [`ExactBackend::check`].
-        let i = match k {
-            0 => first,
-            k if k <= first => k - 1,
-            k => k,
-        };
+    for i in nearest_first(entries.len(), first) {
         let e = &entries[i];
         if !e.passes(filter) {
             continue;
