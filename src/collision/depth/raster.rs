@@ -201,24 +201,38 @@ fn draw_screen_triangle(
     let wa = (e[0].0 * v[0].w + e[1].0 * v[1].w + e[2].0 * v[2].w) * inv_area;
     let wb = (e[0].1 * v[0].w + e[1].1 * v[1].w + e[2].1 * v[2].w) * inv_area;
     let wc = (e[0].2 * v[0].w + e[1].2 * v[1].w + e[2].2 * v[2].w) * inv_area;
+    let cone = disc.and_then(|(_, scale)| CapsuleCone::new(scale as f64, wa, wb, wc, center));
+    // Where each edge crosses a row, as `x = slope·y + offset` (one division per edge, not
+    // one per edge and row); the span keeps a pixel of padding either side, and every pixel
+    // in it is tested exactly below, so the rounding of the quotient changes no fragment.
+    let crossings = e.map(|(ea, eb, ec)| (-eb / ea, -ec / ea));
     for y in y0..=y1 {
         let py = y as f64 + 0.5;
         let (mut xs, mut xe) = (x0, x1);
+        if let Some(cone) = &cone {
+            let Some((lo, hi)) = cone.row(py) else {
+                continue;
+            };
+            xs = xs.max(ceil_i64(lo - 0.5));
+            xe = xe.min(floor_i64(hi - 0.5));
+            if xs > xe {
+                continue;
+            }
+        }
         // Narrow the span to where every edge function is non-negative on this row.
-        for (ea, eb, ec) in e {
-            let base = eb * py + ec;
-            if ea > 0.0 {
-                xs = xs.max(ceil_i64(-base / ea - 0.5) - 1);
-            } else if ea < 0.0 {
-                xe = xe.min(floor_i64(-base / ea - 0.5) + 1);
-            } else if base < 0.0 {
+        for ((ea, eb, ec), (slope, offset)) in e.iter().zip(&crossings) {
+            if *ea > 0.0 {
+                xs = xs.max(ceil_i64(slope * py + offset - 0.5) - 1);
+            } else if *ea < 0.0 {
+                xe = xe.min(floor_i64(slope * py + offset - 0.5) + 1);
+            } else if eb * py + ec < 0.0 {
                 xe = xs - 1;
             }
         }
         if xs > xe {
             continue;
         }
-        if let Some((_, scale)) = disc {
+        if let (None, Some((_, scale))) = (&cone, disc) {
             // Inside the capsule a fragment's lateral distance z·ρ is at most r, so its pixel
             // lies within r·scale·(1/z) of the centre; 1/z is linear along the row, so its
             // larger end value bounds the whole span.
@@ -249,6 +263,69 @@ fn draw_screen_triangle(
     false
 }
 
+/// The pixels of one triangle's plane whose fragment can lie inside the capsule, row by row.
+///
+/// With `u` a pixel's offset from the image centre, `k = radius·scale` and `w(u)` the
+/// plane's `1/z` (linear in screen space), a fragment within `radius` of the axis has
+/// `|u| ≤ k·w(u)`; half a pixel of slack, for where the link map's rays and the pixel centres
+/// part in rounding, makes it `|u| ≤ k·(w(u) + 0.5/k)`. Squared, that is a conic, and on a row
+/// a quadratic in `x` whose roots bound the span exactly. The fallback disc bounds a row by
+/// its largest `1/z` instead, after the edge tests: the cone rejects a row for one square root
+/// before them, and keeps fewer pixels (on the shared desk scene 89 compared per query
+/// instead of 189, with the same verdicts). It needs the quadratic to open upward
+/// (`k·|∂w/∂x| < 1`: a plane not too steep along `x` for its distance from the camera);
+/// otherwise the fallback bounds the row.
+struct CapsuleCone {
+    /// `k²`.
+    k2: f64,
+    /// `∂w/∂x`, `∂w/∂y`.
+    wa: f64,
+    wb: f64,
+    /// `w + 0.5/k` at the image centre.
+    w0: f64,
+    /// `1 − k²·wa²`, the row quadratic's leading coefficient, and its inverse.
+    a: f64,
+    inv_a: f64,
+    /// Image centre (pixels).
+    center: f64,
+}
+
+impl CapsuleCone {
+    /// Smallest leading coefficient the roots are taken for: below it they run to ~10⁶ pixels
+    /// and beyond, where the fallback's bound is as good and better conditioned.
+    const MIN_LEADING: f64 = 1e-6;
+
+    fn new(k: f64, wa: f64, wb: f64, wc: f64, center: f64) -> Option<Self> {
+        let a = 1.0 - k * k * wa * wa;
+        (a > Self::MIN_LEADING && k > 0.0).then(|| Self {
+            k2: k * k,
+            wa,
+            wb,
+            w0: (wa + wb) * center + wc + 0.5 / k,
+            a,
+            inv_a: 1.0 / a,
+            center,
+        })
+    }
+
+    /// The pixel-centre `x` interval of row `py` inside the conic, `None` when the row misses
+    /// it. (Both nappes of the squared cone: where `w < 0` no fragment is drawn anyway.)
+    fn row(&self, py: f64) -> Option<(f64, f64)> {
+        let dy = py - self.center;
+        let l = self.wb * dy + self.w0;
+        let d = self.k2 * l * l - self.a * dy * dy;
+        if d.is_nan() || d < 0.0 {
+            return None;
+        }
+        let h = d.sqrt();
+        let mid = self.k2 * self.wa * l;
+        Some((
+            self.center + (mid - h) * self.inv_a,
+            self.center + (mid + h) * self.inv_a,
+        ))
+    }
+}
+
 /// `x.floor() as i64` without the libm call that `floor` is on x86-64 without SSE4.1 (the
 /// rasteriser calls it for every row span). Exact within ±1e15, beyond which it saturates
 /// there (pixel bounds are clamped to the image anyway); NaN gives 0, as the cast does.
@@ -266,6 +343,103 @@ fn ceil_i64(x: f64) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A random view-space triangle near a capsule on the `z` axis: some far from the camera,
+    /// some through the camera's neighbourhood (where the cone gives way to the fallback).
+    fn random_triangle(rng: &mut crate::random::SplitMix64) -> [Vec3; 3] {
+        let centre = Vec3::new(
+            rng.range(-0.1, 0.1) as f32,
+            rng.range(-0.1, 0.1) as f32,
+            rng.range(-0.02, 0.45) as f32,
+        );
+        let size = rng.range(0.01, 0.4) as f32;
+        std::array::from_fn(|_| {
+            centre
+                + size
+                    * Vec3::new(
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                    )
+        })
+    }
+
+    #[test]
+    fn capsule_cone_rows_hold_every_pixel_whose_fragment_lies_inside_the_cylinder() {
+        let mut rng = crate::random::SplitMix64::new(11);
+        let (n, radius) = (64usize, 0.05f64);
+        let proj = Projection::new(n as u32, (0.4f32).tan(), 1e-3);
+        let (c, scale) = (proj.center as f64, proj.scale as f64);
+        let k = radius * scale;
+        let (mut planes, mut inside, mut rejected) = (0, 0, 0);
+        while planes < 400 {
+            let t = random_triangle(&mut rng).map(|p| p.as_dvec3());
+            let nrm = (t[1] - t[0]).cross(t[2] - t[0]);
+            let d = nrm.dot(t[0]);
+            if nrm.length() < 1e-9 || d.abs() < 1e-6 {
+                continue;
+            }
+            // 1/z on the plane through the pixel at (px, py): n·(x', y', 1) / d.
+            let (wa, wb) = (nrm.x / (d * scale), nrm.y / (d * scale));
+            let wc = nrm.z / d - (wa + wb) * c;
+            let Some(cone) = CapsuleCone::new(k, wa, wb, wc, c) else {
+                continue;
+            };
+            planes += 1;
+            for j in 0..n {
+                let py = j as f64 + 0.5;
+                let row = cone.row(py);
+                for i in 0..n {
+                    let px = i as f64 + 0.5;
+                    let w = wa * px + wb * py + wc;
+                    if w <= 0.0 {
+                        continue;
+                    }
+                    let lateral = ((px - c).hypot(py - c) / scale) / w;
+                    if lateral <= radius {
+                        inside += 1;
+                        let (lo, hi) = row.expect("a row with a pixel inside has an interval");
+                        assert!(lo <= px && px <= hi, "{px} outside {lo}..{hi}");
+                    } else if row.is_none_or(|(lo, hi)| px < lo || px > hi) {
+                        rejected += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            inside > 10_000 && rejected > 100_000,
+            "{inside} / {rejected}"
+        );
+    }
+
+    #[test]
+    fn scissored_drawing_finds_a_hit_exactly_when_drawing_the_whole_view_does() {
+        let mut rng = crate::random::SplitMix64::new(12);
+        let (length, radius, setback, fov) = (0.3f32, 0.05f32, 0.04f32, 0.8f32);
+        let map = super::super::view::LinkDepthMap::new(length, radius, 64, fov, setback);
+        let inv = map.inverse_depths();
+        let proj = Projection::new(64, (fov * 0.5).tan(), 1e-3);
+        let scissor = Scissor {
+            radius,
+            far: setback + length + radius + 1e-3,
+        };
+        let (mut hits, mut misses, mut fragments) = (0, 0, 0u64);
+        for _ in 0..3000 {
+            let tri = random_triangle(&mut rng);
+            let scissored =
+                draw_triangle(&tri, &proj, Some(scissor), &mut fragments, &mut |p, w| {
+                    w > inv[p]
+                });
+            let whole = draw_triangle(&tri, &proj, None, &mut fragments, &mut |p, w| w > inv[p]);
+            assert_eq!(scissored, whole, "{tri:?}");
+            if whole {
+                hits += 1;
+            } else {
+                misses += 1;
+            }
+        }
+        assert!(hits > 300 && misses > 300, "{hits} hits, {misses} misses");
+    }
 
     #[test]
     fn fast_floor_and_ceil_agree_with_the_standard_ones() {
