@@ -3,7 +3,7 @@
 #![allow(dead_code, reason = "each test file uses a different subset")]
 
 use bevy::math::{DVec3, Quat, Vec3};
-use bevy_reach::arm::{ArmModel, ArmPosture};
+use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
@@ -246,14 +246,23 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
         }
     };
     let start = pick(&mut rng, &scene);
+    // The goal is a point, so what must stay free is a posture the planner itself tries there:
+    // its IK's natural solution from the start (the first of its goal postures). A random
+    // posture's own hand angles, kept free instead, left one seed in 400 whose every tried
+    // goal posture collided (`GoalInCollision`, a correct report, not a search failure).
     let goal_posture = loop {
         let q = pick(&mut rng, &scene);
-        if model
-            .wrist_position(&q)
-            .distance(model.wrist_position(&start))
-            > 0.3
+        let wrist = model.wrist_position(&q);
+        if wrist.distance(model.wrist_position(&start)) <= 0.3 {
+            continue;
+        }
+        let natural =
+            ReachIk::new(&model, &IkGoal::Position(wrist)).and_then(|ik| ik.solve(Some(&start)));
+        if let Ok(natural) = natural
+            && free(&scene, &natural, 0.03)
+            && model.wrist_position(&natural).distance(wrist) < 1e-6
         {
-            break q;
+            break natural;
         }
     };
     let (a, b) = (
