@@ -342,6 +342,7 @@ fn ceil_i64(x: f64) -> i64 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::view::{FAR_MARGIN, LinkDepthMap, NEAR_OFFSET};
     use super::*;
 
     /// A random view-space triangle near a capsule on the `z` axis: some far from the camera,
@@ -368,7 +369,7 @@ mod tests {
     fn capsule_cone_rows_hold_every_pixel_whose_fragment_lies_inside_the_cylinder() {
         let mut rng = crate::random::SplitMix64::new(11);
         let (n, radius) = (64usize, 0.05f64);
-        let proj = Projection::new(n as u32, (0.4f32).tan(), 1e-3);
+        let proj = Projection::new(n as u32, (0.4f32).tan(), NEAR_OFFSET);
         let (c, scale) = (proj.center as f64, proj.scale as f64);
         let k = radius * scale;
         let (mut planes, mut inside, mut rejected) = (0, 0, 0);
@@ -416,12 +417,13 @@ mod tests {
     fn scissored_drawing_finds_a_hit_exactly_when_drawing_the_whole_view_does() {
         let mut rng = crate::random::SplitMix64::new(12);
         let (length, radius, setback, fov) = (0.3f32, 0.05f32, 0.04f32, 0.8f32);
-        let map = super::super::view::LinkDepthMap::new(length, radius, 64, fov, setback);
+        let map = LinkDepthMap::new(length, radius, 64, fov, setback);
         let inv = map.inverse_depths();
-        let proj = Projection::new(64, (fov * 0.5).tan(), 1e-3);
+        // The camera and planes of `LinkView::looking` for this capsule.
+        let proj = Projection::new(64, (fov * 0.5).tan(), NEAR_OFFSET);
         let scissor = Scissor {
             radius,
-            far: setback + length + radius + 1e-3,
+            far: setback + length + radius + FAR_MARGIN,
         };
         let (mut hits, mut misses, mut fragments) = (0, 0, 0u64);
         for _ in 0..3000 {
