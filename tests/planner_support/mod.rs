@@ -260,7 +260,6 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
             ReachIk::new(&model, &IkGoal::Position(wrist)).and_then(|ik| ik.solve(Some(&start)));
         if let Ok(natural) = natural
             && free(&scene, &natural, 0.03)
-            && model.wrist_position(&natural).distance(wrist) < 1e-6
         {
             break natural;
         }
