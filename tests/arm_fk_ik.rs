@@ -5,7 +5,9 @@
 use std::f64::consts::{PI, TAU};
 
 use bevy::math::{DQuat, DVec3};
-use bevy_reach::arm::{ArmModel, ArmPosture, ArmSide, FILE_TO_BEVY, IkError, IkGoal, ReachIk};
+use bevy_reach::arm::{
+    ArmModel, ArmPosture, ArmSide, FILE_TO_BEVY, IkError, IkGoal, MIN_WALK_SPACING, ReachIk,
+};
 use bevy_reach::random::SplitMix64;
 
 fn random_posture(arm: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
@@ -454,6 +456,87 @@ fn alternatives_are_feasible_spaced_and_nearest_the_reference_first() {
     }
     assert!(ik.alternatives(reference, 0.2, 0).is_empty());
     assert_eq!(ik.alternatives(reference, 0.0, 5).len(), 1);
+}
+
+/// What [`ReachIk::alternative_postures`] promises: the feasible postures at
+/// `alternatives`'s angles, grid angles first in its order, then the narrow intervals' points.
+fn expected_alternative_postures(
+    ik: &ReachIk,
+    reference: f64,
+    spacing: f64,
+    max: usize,
+) -> (Vec<ArmPosture>, usize, bool) {
+    let (mut narrow_points, mut grid_cut) = (0, false);
+    let angles = if spacing.is_finite() && spacing >= MIN_WALK_SPACING {
+        let all = ik.alternatives(reference, spacing, 10_000);
+        let on_grid = |phi: f64| {
+            let offset = (phi - reference + PI).rem_euclid(TAU) - PI;
+            (offset - (offset / spacing).round() * spacing).abs() < 1e-9
+        };
+        let (grid, narrow): (Vec<f64>, Vec<f64>) = all.into_iter().partition(|p| on_grid(*p));
+        narrow_points = max.saturating_sub(grid.len()).min(narrow.len());
+        let whole_grid = 2.0 * (PI / spacing).floor() + 1.0;
+        grid_cut = (grid.len() as f64) < whole_grid - 1.0;
+        grid.into_iter().chain(narrow).collect::<Vec<_>>()
+    } else {
+        ik.alternatives(reference, spacing, max)
+    };
+    let postures = angles
+        .into_iter()
+        .filter_map(|phi| ik.feasible_posture(phi))
+        .take(max)
+        .collect();
+    (postures, narrow_points, grid_cut)
+}
+
+#[test]
+fn alternative_postures_are_the_feasible_postures_of_the_alternatives_grid_first() {
+    let arm = scene_arm();
+    let mut rng = SplitMix64::new(17);
+    let spacings = [0.25, 0.4, 0.7, PI / 8.0, MIN_WALK_SPACING, 0.01, 0.0];
+    let (mut compared, mut cut, mut narrow) = (0, 0, 0);
+    for i in 0..3000 {
+        let q = random_posture(&arm, &mut rng);
+        let pose = arm.forward(&q);
+        let goal = if i % 3 == 0 {
+            IkGoal::Pose {
+                position: pose.wrist,
+                orientation: pose.hand_rotation,
+            }
+        } else {
+            IkGoal::Position(pose.wrist)
+        };
+        let Ok(ik) = ReachIk::new(&arm, &goal) else {
+            continue;
+        };
+        let reference = rng.range(-PI, PI);
+        let spacing = spacings[i % spacings.len()];
+        let max = [1, 3, 7, 40][(i / spacings.len()) % 4];
+        let got: Vec<ArmPosture> = ik.alternative_postures(reference, spacing, max).collect();
+        let (want, narrow_points, grid_cut) =
+            expected_alternative_postures(&ik, reference, spacing, max);
+        narrow += narrow_points;
+        cut += usize::from(grid_cut);
+        assert_eq!(
+            got.len(),
+            want.len(),
+            "goal {i}, spacing {spacing}, max {max}: {got:?} against {want:?}"
+        );
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                g.max_abs_diff(w) < 1e-12,
+                "goal {i}, spacing {spacing}, max {max}: {g:?} against {w:?}"
+            );
+        }
+        compared += 1;
+    }
+    // The comparison covers grids cut by joint limits and narrow intervals' points.
+    assert!(compared > 2000, "only {compared} goals compared");
+    assert!(cut > 500, "only {cut} goals had limits across the grid");
+    assert!(
+        narrow > 50,
+        "only {narrow} narrow intervals' points were taken"
+    );
 }
 
 #[test]

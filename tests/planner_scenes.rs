@@ -3,8 +3,16 @@
 
 mod planner_support;
 
-use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
-use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner};
+use bevy_reach::arm::IkGoal;
+use bevy_reach::collision::{
+    CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend,
+};
+use bevy_reach::planner::grid::WorkspaceGrid;
+use bevy_reach::planner::motion::CheckBroker;
+use bevy_reach::planner::search::SearchContext;
+use bevy_reach::planner::{
+    PlanFailure, PlanStats, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner,
+};
 use planner_support::{Task, assert_plan_valid, shared_task, untimed};
 
 fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBackend) {
@@ -234,15 +242,75 @@ fn posture_culling_finds_the_same_path_with_fewer_checks() {
 }
 
 #[test]
-fn goal_connection_attempts_find_valid_paths_on_shared_scenes() {
+fn planning_without_goal_connection_finds_valid_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);
-        let config = PlannerConfig::improved().with_goal_connect(true);
+        let config = PlannerConfig::improved().with_goal_connect(false);
         let mut backend = ExactBackend::new(task.scene.clone());
         plan_with(&task, config, &mut backend);
         let mut backend = DepthBackend::new(task.scene.clone(), DepthSettings::default());
         plan_with(&task, config, &mut backend);
     }
+}
+
+/// Plans `task` with the exact backend, checks the plan with the oracle, returns the stats.
+fn exact_plan_stats(task: &Task, config: PlannerConfig) -> PlanStats {
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+    planner.begin(task.start, task.target);
+    let plan = match planner.run_to_end(&mut backend) {
+        Ok(plan) => plan.clone(),
+        Err(e) => panic!(
+            "{}: planning failed: {e} ({:?})",
+            task.name,
+            planner.stats()
+        ),
+    };
+    assert_plan_valid(
+        &task.name,
+        &task.model,
+        &task.scene,
+        &task.start,
+        &task.target,
+        &plan,
+        config.max_joint_step,
+    );
+    *planner.stats()
+}
+
+#[test]
+fn goal_connection_crosses_open_space_in_one_motion() {
+    // The cube reach without the cube and the table.
+    let mut task = shared_task("cube");
+    task.scene = CollisionScene::new();
+    let connected = exact_plan_stats(&task, PlannerConfig::improved());
+    let stepped = exact_plan_stats(&task, PlannerConfig::improved().with_goal_connect(false));
+    assert_eq!(connected.visited_nodes, 0, "{connected:?}");
+    assert_eq!(connected.solution_nodes, 2, "{connected:?}");
+    assert!(stepped.visited_nodes > 3, "{stepped:?}");
+}
+
+#[test]
+fn the_wrist_line_test_sees_the_cube_between_the_start_and_the_goal() {
+    let task = shared_task("cube");
+    let config = PlannerConfig::improved();
+    let wrist = task.model.wrist_position(&task.start);
+    let ctx = SearchContext::new(
+        task.model.clone(),
+        config,
+        WorkspaceGrid::new(&task.model, wrist, config.step_size),
+        task.target,
+        CheckBroker::new(task.model.clone(), config.safety_margin, 1),
+    );
+    let scene = ExactBackend::new(task.scene.clone());
+    let empty = ExactBackend::new(CollisionScene::new());
+    let goal = task.target.position;
+    assert!(ctx.wrist_line_blocked(&scene, task.start, goal));
+    assert!(!ctx.wrist_line_blocked(&empty, task.start, goal));
+    // The last stretch onto the goal, from the start's side, is clear of the cube.
+    let near = goal + (wrist - goal).normalize() * 0.02;
+    let q = task.model.solve_ik(&IkGoal::Position(near), None).unwrap();
+    assert!(!ctx.wrist_line_blocked(&scene, q, goal));
 }
 
 #[test]

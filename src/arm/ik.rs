@@ -1046,15 +1046,7 @@ impl<'a> ReachIk<'a> {
         let mut found: Vec<(f64, f64)> = Vec::with_capacity(2 * max.min(16) + 2);
         let kmax = (PI / spacing).floor();
         for iv in &intervals {
-            // The interval in offsets from the reference, split where the offset wraps.
-            let start = angle_diff(iv.start, reference);
-            let end = start + iv.width();
-            let pieces = if end > PI {
-                [(start, PI), (-PI, end - TAU)]
-            } else {
-                [(start, end), (1.0, 0.0)]
-            };
-            for (lo, hi) in pieces {
+            for (lo, hi) in offset_pieces(iv, reference) {
                 if lo > hi {
                     continue;
                 }
@@ -1113,6 +1105,57 @@ impl<'a> ReachIk<'a> {
         out
     }
 
+    /// The feasible postures at [`ReachIk::alternatives`]'s angles, found lazily: the grid
+    /// angles `reference + k·spacing` in `|k|` order (positive `k` first on ties) that keep
+    /// every joint within limits, then, only once the grid is exhausted, the points of the
+    /// feasible intervals too narrow to hold a grid angle, nearest `reference` first; at most
+    /// `max` in all.
+    ///
+    /// The planner wants the first few alternatives of a cell whose first posture is blocked:
+    /// a grid angle costs a limit test without angles (a third of an evaluation) plus the
+    /// evaluation when it fits, where the feasible intervals cost about ten evaluations.
+    /// A spacing finer than [`MIN_WALK_SPACING`] (many grid angles) or not positive takes
+    /// `alternatives`'s angles directly. The postures are those of
+    /// [`ReachIk::feasible_posture`] at `alternatives(reference, spacing, max)`, in its order,
+    /// except that a narrow interval's point comes after every grid angle instead of in order
+    /// of its distance from `reference`.
+    pub fn alternative_postures(
+        &self,
+        reference: f64,
+        spacing: f64,
+        max: usize,
+    ) -> AlternativePostures<'_, 'a> {
+        let walk = spacing.is_finite() && spacing >= MIN_WALK_SPACING && reference.is_finite();
+        let kmax = if walk { (PI / spacing).floor() } else { 0.0 };
+        let rest = (!walk).then(|| {
+            let mut rest = self.alternatives(reference, spacing, max);
+            rest.reverse();
+            rest
+        });
+        let limits = &self.model.limits;
+        AlternativePostures {
+            ik: self,
+            reference: wrap_angle(reference),
+            spacing,
+            max,
+            // With a spacing that divides π, `+kmax` and `−kmax` name the same angle.
+            kmax_negative: if walk && (TAU - 2.0 * kmax * spacing).abs() <= 1e-12 {
+                kmax - 1.0
+            } else {
+                kmax
+            },
+            kmax,
+            k: 0.0,
+            shoulder_arcs: [0, 1, 2].map(|i| LimitArc::new(limits[i])),
+            wrist_arcs: self
+                .wrist_rows
+                .is_some()
+                .then(|| [4, 5, 6].map(|i| LimitArc::new(limits[i]))),
+            taken: Vec::with_capacity(max.min(16)),
+            rest,
+        }
+    }
+
     /// The default solution: nearest `previous`'s swivel when given, else the natural swivel;
     /// moved to the nearest feasible swivel when that one breaks a limit.
     ///
@@ -1163,6 +1206,98 @@ impl<'a> ReachIk<'a> {
             }
         }
         Err(IkError::NoFeasibleSwivel)
+    }
+}
+
+/// The finest spacing at which [`ReachIk::alternative_postures`] walks the grid (at most 125
+/// angles) before computing the feasible intervals.
+pub const MIN_WALK_SPACING: f64 = 0.05;
+
+/// The iterator of [`ReachIk::alternative_postures`].
+#[derive(Clone, Debug)]
+pub struct AlternativePostures<'r, 'a> {
+    ik: &'r ReachIk<'a>,
+    reference: f64,
+    spacing: f64,
+    max: usize,
+    kmax: f64,
+    kmax_negative: f64,
+    /// The next grid offset in the order 0, 1, −1, 2, −2, …
+    k: f64,
+    shoulder_arcs: [LimitArc; 3],
+    wrist_arcs: Option<[LimitArc; 3]>,
+    /// The swivel angles yielded so far.
+    taken: Vec<f64>,
+    /// Once the grid is exhausted: `alternatives`'s angles not yet tried, reversed.
+    rest: Option<Vec<f64>>,
+}
+
+impl AlternativePostures<'_, '_> {
+    fn next_grid_angle(&mut self) -> Option<f64> {
+        while self.k.abs() <= self.kmax {
+            let k = self.k;
+            self.k = if k > 0.0 { -k } else { 1.0 - k };
+            if k >= 0.0 || -k <= self.kmax_negative {
+                return Some(wrap_angle(self.reference + k * self.spacing));
+            }
+        }
+        None
+    }
+}
+
+impl Iterator for AlternativePostures<'_, '_> {
+    type Item = ArmPosture;
+
+    fn next(&mut self) -> Option<ArmPosture> {
+        while self.taken.len() < self.max {
+            let phi = match &mut self.rest {
+                None => match self.next_grid_angle() {
+                    Some(phi) => {
+                        if !self
+                            .ik
+                            .fits(phi, &self.shoulder_arcs, self.wrist_arcs.as_ref())
+                        {
+                            continue;
+                        }
+                        phi
+                    }
+                    None => {
+                        let mut rest = self.ik.alternatives(self.reference, self.spacing, self.max);
+                        rest.reverse();
+                        self.rest = Some(rest);
+                        continue;
+                    }
+                },
+                Some(rest) => {
+                    let phi = rest.pop()?;
+                    if self
+                        .taken
+                        .iter()
+                        .any(|t| angle_diff(*t, phi).abs() <= 1e-12)
+                    {
+                        continue;
+                    }
+                    phi
+                }
+            };
+            if let Some(q) = self.ik.feasible_posture(phi) {
+                self.taken.push(phi);
+                return Some(q);
+            }
+        }
+        None
+    }
+}
+
+/// An interval in offsets from `reference`, split where the offset wraps past π (the second
+/// piece empty, `lo > hi`, when it does not).
+fn offset_pieces(iv: &SwivelInterval, reference: f64) -> [(f64, f64); 2] {
+    let start = angle_diff(iv.start, reference);
+    let end = start + iv.width();
+    if end > PI {
+        [(start, PI), (-PI, end - TAU)]
+    } else {
+        [(start, end), (1.0, 0.0)]
     }
 }
 

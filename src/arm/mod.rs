@@ -18,7 +18,9 @@ mod kinematics;
 mod model;
 mod trig;
 
-pub use ik::{ElbowCircle, IkError, IkGoal, ReachIk, SwivelInterval};
+pub use ik::{
+    AlternativePostures, ElbowCircle, IkError, IkGoal, MIN_WALK_SPACING, ReachIk, SwivelInterval,
+};
 pub use kinematics::ArmPose;
 pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JOINT_NAMES, JointLimit};
 

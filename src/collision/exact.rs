@@ -402,6 +402,11 @@ impl CollisionBackend for ExactBackend {
         self.scene
             .ball_touches_obstacle(centre, radius, self.filter)
     }
+
+    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        self.scene
+            .capsule_touches_obstacle(a, b, radius, self.filter)
+    }
 }
 
 #[cfg(test)]

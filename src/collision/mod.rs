@@ -247,6 +247,20 @@ pub trait CollisionBackend: Send + Sync {
         false
     }
 
+    /// Whether the capsule of `radius` around the segment `a`–`b` surely overlaps an
+    /// obstacle this backend checks against, by exact geometry: the swept
+    /// [`CollisionBackend::ball_blocked`], with the same use (a cheap sufficient condition, not
+    /// a verdict). A planner asks it of the wrist's straight line before trying a long
+    /// motion that moves the wrist near that line.
+    ///
+    /// The default tests balls along the segment at most `radius` apart, so a backend that
+    /// answers `ball_blocked` answers this too; backends with a scene answer it in one query
+    /// per obstacle ([`CollisionScene::capsule_touches_obstacle`]).
+    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        let n = (a.distance(b) / radius.max(1e-3)).ceil().max(1.0) as usize;
+        (0..=n).any(|i| self.ball_blocked(a.lerp(b, i as f32 / n as f32), radius))
+    }
+
     /// Submits one check and returns its verdict if the backend answers at once.
     ///
     /// The default collects every verdict that has arrived and keeps only this one, so

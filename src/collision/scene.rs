@@ -397,6 +397,45 @@ impl CollisionScene {
     }
 }
 
+impl CollisionScene {
+    /// Whether the capsule of `radius` around the segment `a`–`b` overlaps an obstacle that
+    /// `filter` admits, by exact geometry: [`CollisionScene::ball_touches_obstacle`] swept
+    /// along a segment, in one query per obstacle instead of one per sampled ball.
+    pub fn capsule_touches_obstacle(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: f32,
+        filter: KindFilter,
+    ) -> bool {
+        let (mid, half) = (0.5 * (a + b), 0.5 * a.distance(b));
+        self.entries.iter().any(|e| {
+            if !e.passes(filter)
+                || e.world_center.distance(mid) > e.geometry.sphere_radius + radius + half
+            {
+                return false;
+            }
+            let (la, lb) = (e.to_local(a), e.to_local(b));
+            match &e.obstacle.shape {
+                ObstacleShape::Box { half_extents } => {
+                    super::distance::segment_box_distance_squared(la, lb - la, *half_extents)
+                        < radius * radius
+                }
+                ObstacleShape::Sphere { radius: r } => {
+                    super::distance::point_segment_distance_squared(Vec3::ZERO, la, lb - la)
+                        < (r + radius) * (r + radius)
+                }
+                ObstacleShape::Mesh(_) => {
+                    let bvh = &e.geometry.bvh;
+                    super::distance::mesh_segment_distance_squared(bvh, la, lb, radius * radius)
+                        < radius * radius
+                        || super::distance::mesh_contains(bvh, la)
+                }
+            }
+        })
+    }
+}
+
 /// A box's 12 outward-facing triangles.
 pub fn box_mesh(half_extents: Vec3) -> TriangleMesh {
     let h = half_extents;
@@ -599,6 +638,88 @@ mod tests {
             }
         }
         assert!(touching > 100 && apart > 100, "{touching} / {apart}");
+    }
+
+    #[test]
+    fn capsule_test_is_the_ball_test_swept_along_the_segment() {
+        let half = Vec3::new(0.2, 0.1, 0.05);
+        let rotation = Quat::from_rotation_z(0.4) * Quat::from_rotation_x(0.3);
+        let placed = |shape: ObstacleShape, translation: Vec3, kind: ObstacleKind| Obstacle {
+            name: "o".into(),
+            kind,
+            shape,
+            translation,
+            rotation,
+        };
+        let solid_box = placed(
+            ObstacleShape::Box { half_extents: half },
+            Vec3::new(0.5, 0.0, 0.0),
+            ObstacleKind::Environment,
+        );
+        let mesh_box = placed(
+            ObstacleShape::Mesh(Arc::new(box_mesh(half))),
+            Vec3::new(0.0, 0.3, 0.0),
+            ObstacleKind::Environment,
+        );
+        let ball = placed(
+            ObstacleShape::Sphere { radius: 0.1 },
+            Vec3::new(-0.5, 0.0, 0.0),
+            ObstacleKind::Body,
+        );
+        let scene = CollisionScene::from_obstacles([solid_box, mesh_box, ball]);
+        let mut rng = crate::random::SplitMix64::new(12);
+        let mut point = || {
+            Vec3::new(
+                rng.range(-0.8, 0.8) as f32,
+                rng.range(-0.3, 0.6) as f32,
+                rng.range(-0.3, 0.3) as f32,
+            )
+        };
+        let (mut touching, mut apart) = (0, 0);
+        for _ in 0..1500 {
+            let a = point();
+            let b = a + (point() - a) * 0.4;
+            let r = 0.05;
+            const SAMPLES: usize = 300;
+            let sampled = |radius: f32, filter: KindFilter| {
+                (0..=SAMPLES).any(|i| {
+                    let p = a.lerp(b, i as f32 / SAMPLES as f32);
+                    scene.ball_touches_obstacle(p, radius, filter)
+                })
+            };
+            // A point of the axis within `r` of an obstacle is within half a sample step of
+            // a sample (slack for the mesh's boundary rounding).
+            let slack = 0.5 * a.distance(b) / SAMPLES as f32 + 1e-4;
+            for filter in [KindFilter::All, KindFilter::EnvironmentOnly] {
+                let swept = scene.capsule_touches_obstacle(a, b, r, filter);
+                if sampled(r - 1e-4, filter) {
+                    assert!(swept, "{a} {b} {filter:?}: a sampled ball touches");
+                }
+                if swept {
+                    assert!(
+                        sampled(r + slack, filter),
+                        "{a} {b} {filter:?}: no ball touches"
+                    );
+                }
+                if filter == KindFilter::All {
+                    if swept {
+                        touching += 1;
+                    } else {
+                        apart += 1;
+                    }
+                }
+            }
+        }
+        assert!(touching > 100 && apart > 100, "{touching} / {apart}");
+        // A capsule wholly inside the mesh's solid, far from its surface.
+        let centre = Vec3::new(0.0, 0.3, 0.0);
+        let along = rotation * Vec3::new(0.02, 0.0, 0.0);
+        assert!(scene.capsule_touches_obstacle(
+            centre - along,
+            centre + along,
+            0.01,
+            KindFilter::All
+        ));
     }
 
     #[test]

@@ -108,7 +108,9 @@ pub struct PlannerConfig {
     pub fail_fast: bool,
     /// From every node nearer the goal than any before, try the straight motion to a goal
     /// posture before expanding further (the "connect" of RRT-Connect): open space is crossed
-    /// in one motion instead of cell by cell.
+    /// in one motion instead of cell by cell. An attempt is skipped, without an IK solve or a
+    /// check, when the wrist's straight line to the goal is blocked
+    /// ([`CollisionBackend::capsule_blocked`]).
     pub goal_connect: bool,
     /// Lazy edges: the A* search checks only the postures it visits, not the motions between
     /// them; the found path is then certified motion by motion while it is shortcut, and if a
@@ -159,8 +161,10 @@ impl PlannerConfig {
         }
     }
 
-    /// The improved planner with the improvements that pay on the shared scenes on; goal
-    /// connection attempts and lazy edges are off (both measured slower or longer there, see
+    /// The improved planner with the improvements that pay on the shared scenes on, and goal
+    /// connection, which pays on cluttered random scenes (a fifth fewer checks and cells over
+    /// 200 of them, the slowest tenth visiting half as many cells) for 1–2 % on the shared
+    /// ones; lazy edges are off (slower on the exact cube, with a longer path there, see
     /// docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
@@ -189,7 +193,7 @@ impl PlannerConfig {
             smoothing: true,
             max_in_flight: 64,
             fail_fast: true,
-            goal_connect: false,
+            goal_connect: true,
             lazy_edges: false,
             coupled_shoulder_bound: true,
             wrist_culling: true,

@@ -153,6 +153,23 @@ impl SearchContext {
             )
     }
 
+    /// Whether the wrist's straight line from `from`'s wrist to `to` passes through an
+    /// obstacle, by the backend's capsule test at the checking radius
+    /// ([`CollisionBackend::capsule_blocked`]): a goal connection's motion moves the wrist near
+    /// that line, so where it is blocked the attempt would only cost an IK solve and the
+    /// checks that find the motion blocked. (A filter, not a verdict: an attempt it lets
+    /// through is checked as any motion is.)
+    pub fn wrist_line_blocked(
+        &self,
+        backend: &dyn CollisionBackend,
+        from: ArmPosture,
+        to: DVec3,
+    ) -> bool {
+        let start = self.model.wrist_position(&from);
+        let radius = self.model.link_radius + self.broker.margin();
+        backend.capsule_blocked(start.as_vec3(), to.as_vec3(), radius as f32)
+    }
+
     /// Whether every motion between postures is checked (needs a margin, see
     /// [`super::motion`]).
     pub fn checks_motion(&self) -> bool {
@@ -204,13 +221,10 @@ impl SearchContext {
         if wanted > 1 && (!first_only || out.is_empty()) {
             let phi = ik.swivel_of(previous);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
-            for alt in ik.alternatives(phi, self.config.swivel_spacing, wanted + 1) {
+            for q in ik.alternative_postures(phi, self.config.swivel_spacing, wanted + 1) {
                 if out.len() >= wanted {
                     break;
                 }
-                let Some(q) = ik.feasible_posture(alt) else {
-                    continue;
-                };
                 self.ik_solves += 1;
                 if continuous(&q) && out.iter().all(|o| o.max_abs_diff(&q) > 1e-9) {
                     out.push(q);
@@ -747,6 +761,9 @@ impl AStarSearch {
                 ctx.note_obstacle_cell(entry.cell);
                 return None;
             }
+        }
+        if entry.connect && ctx.wrist_line_blocked(backend, parent.posture, goal.position()) {
+            return None;
         }
         let candidates = if entry.connect {
             ctx.connect_posture(&goal, &parent.posture)

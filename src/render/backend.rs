@@ -260,6 +260,11 @@ impl CollisionBackend for GpuDepthBackend {
         self.scene()
             .ball_touches_obstacle(centre, radius, self.filter)
     }
+
+    fn capsule_blocked(&self, a: bevy::math::Vec3, b: bevy::math::Vec3, radius: f32) -> bool {
+        self.scene()
+            .capsule_touches_obstacle(a, b, radius, self.filter)
+    }
 }
 
 impl std::fmt::Debug for GpuDepthBackend {
