@@ -18,7 +18,9 @@ use bevy_reach::planner::{PlannerConfig, ReachPlanner};
 const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
-    let now = PlannerConfig::improved();
+    let improved = PlannerConfig::improved();
+    // The switches are added one by one from here; goal connection comes last.
+    let now = improved.with_goal_connect(false);
     // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
     // wrist and posture culling.
     let before = now
@@ -42,9 +44,9 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
             now.with_wrist_culling(false).with_posture_culling(false),
         ),
         ("... + wrist culling", now.with_posture_culling(false)),
-        ("improved (+ posture culling)", now),
-        ("improved + goal connect", now.with_goal_connect(true)),
-        ("improved + lazy edges", now.with_lazy_edges(true)),
+        ("... + posture culling", now),
+        ("improved (+ goal connection)", improved),
+        ("improved + lazy edges", improved.with_lazy_edges(true)),
     ]
 }
 
