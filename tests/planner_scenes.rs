@@ -15,7 +15,12 @@ use bevy_reach::planner::{
 };
 use planner_support::{Task, assert_plan_valid, shared_task, untimed};
 
-fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBackend) {
+/// Plans `task`, checks the found plan with the exact oracle, returns the statistics.
+fn plan_checked(
+    task: &Task,
+    config: PlannerConfig,
+    backend: &mut dyn CollisionBackend,
+) -> PlanStats {
     let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
     let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
     planner.begin(task.start, task.target);
@@ -24,15 +29,6 @@ fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBack
         Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
     };
     assert_eq!(planner.status(), &PlanStatus::Found);
-    let stats = planner.stats();
-    assert!(
-        stats.visited_nodes > 0 && stats.solution_nodes >= 2,
-        "{what}: {stats:?}"
-    );
-    assert!(
-        stats.collision_checks > 0 && stats.ik_solves > 0,
-        "{what}: {stats:?}"
-    );
     assert_plan_valid(
         &what,
         &task.model,
@@ -41,6 +37,21 @@ fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBack
         &task.target,
         &plan,
         config.max_joint_step,
+    );
+    *planner.stats()
+}
+
+/// [`plan_checked`] where the search must have worked: cells visited, checks made.
+fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBackend) {
+    let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
+    let stats = plan_checked(task, config, backend);
+    assert!(
+        stats.visited_nodes > 0 && stats.solution_nodes >= 2,
+        "{what}: {stats:?}"
+    );
+    assert!(
+        stats.collision_checks > 0 && stats.ik_solves > 0,
+        "{what}: {stats:?}"
     );
 }
 
@@ -253,38 +264,15 @@ fn planning_without_goal_connection_finds_valid_paths_on_shared_scenes() {
     }
 }
 
-/// Plans `task` with the exact backend, checks the plan with the oracle, returns the stats.
-fn exact_plan_stats(task: &Task, config: PlannerConfig) -> PlanStats {
-    let mut backend = ExactBackend::new(task.scene.clone());
-    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-    planner.begin(task.start, task.target);
-    let plan = match planner.run_to_end(&mut backend) {
-        Ok(plan) => plan.clone(),
-        Err(e) => panic!(
-            "{}: planning failed: {e} ({:?})",
-            task.name,
-            planner.stats()
-        ),
-    };
-    assert_plan_valid(
-        &task.name,
-        &task.model,
-        &task.scene,
-        &task.start,
-        &task.target,
-        &plan,
-        config.max_joint_step,
-    );
-    *planner.stats()
-}
-
 #[test]
 fn goal_connection_crosses_open_space_in_one_motion() {
     // The cube reach without the cube and the table.
     let mut task = shared_task("cube");
     task.scene = CollisionScene::new();
-    let connected = exact_plan_stats(&task, PlannerConfig::improved());
-    let stepped = exact_plan_stats(&task, PlannerConfig::improved().with_goal_connect(false));
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let connected = plan_checked(&task, PlannerConfig::improved(), &mut backend);
+    let without = PlannerConfig::improved().with_goal_connect(false);
+    let stepped = plan_checked(&task, without, &mut backend);
     assert_eq!(connected.visited_nodes, 0, "{connected:?}");
     assert_eq!(connected.solution_nodes, 2, "{connected:?}");
     assert!(stepped.visited_nodes > 3, "{stepped:?}");

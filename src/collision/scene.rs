@@ -571,32 +571,50 @@ mod tests {
         }
     }
 
-    #[test]
-    fn ball_test_agrees_with_exact_distances_and_honours_the_filter() {
-        let half = Vec3::new(0.2, 0.1, 0.05);
-        let rotation = Quat::from_rotation_z(0.4) * Quat::from_rotation_x(0.3);
-        let placed = |shape: ObstacleShape, translation: Vec3, kind: ObstacleKind| Obstacle {
+    /// The tilted box's half extents and the rotation of every obstacle of [`placed`].
+    const HALF: Vec3 = Vec3::new(0.2, 0.1, 0.05);
+
+    fn tilt() -> Quat {
+        Quat::from_rotation_z(0.4) * Quat::from_rotation_x(0.3)
+    }
+
+    /// An obstacle at `translation`, rotated by [`tilt`].
+    fn placed(shape: ObstacleShape, translation: Vec3, kind: ObstacleKind) -> Obstacle {
+        Obstacle {
             name: "o".into(),
             kind,
             shape,
             translation,
-            rotation,
-        };
-        let solid_box = placed(
-            ObstacleShape::Box { half_extents: half },
-            Vec3::new(0.5, 0.0, 0.0),
-            ObstacleKind::Environment,
-        );
-        let mesh_box = placed(
-            ObstacleShape::Mesh(Arc::new(box_mesh(half))),
-            Vec3::new(0.5, 0.0, 0.0),
-            ObstacleKind::Environment,
-        );
-        let ball = placed(
-            ObstacleShape::Sphere { radius: 0.1 },
-            Vec3::new(-0.5, 0.0, 0.0),
-            ObstacleKind::Body,
-        );
+            rotation: tilt(),
+        }
+    }
+
+    /// A solid box at x = 0.5, the same box as a mesh at `mesh_at` and a body ball at
+    /// x = −0.5: one obstacle of each shape.
+    fn three_shapes(mesh_at: Vec3) -> [Obstacle; 3] {
+        [
+            placed(
+                ObstacleShape::Box { half_extents: HALF },
+                Vec3::new(0.5, 0.0, 0.0),
+                ObstacleKind::Environment,
+            ),
+            placed(
+                ObstacleShape::Mesh(Arc::new(box_mesh(HALF))),
+                mesh_at,
+                ObstacleKind::Environment,
+            ),
+            placed(
+                ObstacleShape::Sphere { radius: 0.1 },
+                Vec3::new(-0.5, 0.0, 0.0),
+                ObstacleKind::Body,
+            ),
+        ]
+    }
+
+    #[test]
+    fn ball_test_agrees_with_exact_distances_and_honours_the_filter() {
+        let (half, rotation) = (HALF, tilt());
+        let [solid_box, mesh_box, ball] = three_shapes(Vec3::new(0.5, 0.0, 0.0));
         let boxes = CollisionScene::from_obstacles([solid_box]);
         let meshes = CollisionScene::from_obstacles([mesh_box]);
         let body = CollisionScene::from_obstacles([ball]);
@@ -642,30 +660,8 @@ mod tests {
 
     #[test]
     fn capsule_test_is_the_ball_test_swept_along_the_segment() {
-        let half = Vec3::new(0.2, 0.1, 0.05);
-        let rotation = Quat::from_rotation_z(0.4) * Quat::from_rotation_x(0.3);
-        let placed = |shape: ObstacleShape, translation: Vec3, kind: ObstacleKind| Obstacle {
-            name: "o".into(),
-            kind,
-            shape,
-            translation,
-            rotation,
-        };
-        let solid_box = placed(
-            ObstacleShape::Box { half_extents: half },
-            Vec3::new(0.5, 0.0, 0.0),
-            ObstacleKind::Environment,
-        );
-        let mesh_box = placed(
-            ObstacleShape::Mesh(Arc::new(box_mesh(half))),
-            Vec3::new(0.0, 0.3, 0.0),
-            ObstacleKind::Environment,
-        );
-        let ball = placed(
-            ObstacleShape::Sphere { radius: 0.1 },
-            Vec3::new(-0.5, 0.0, 0.0),
-            ObstacleKind::Body,
-        );
+        let rotation = tilt();
+        let [solid_box, mesh_box, ball] = three_shapes(Vec3::new(0.0, 0.3, 0.0));
         let scene = CollisionScene::from_obstacles([solid_box, mesh_box, ball]);
         let mut rng = crate::random::SplitMix64::new(12);
         let mut point = || {
