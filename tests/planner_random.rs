@@ -86,3 +86,35 @@ fn paper_search_with_motion_checks_gives_valid_paths_on_random_scenes() {
         );
     }
 }
+
+#[test]
+fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filling_the_workspace() {
+    // Seed 1153: the arm starts raised overhead and the goal's posture lies across abduction
+    // π/2, where a 5 cm wrist step turns shoulder flexion or rotation by more than 0.6 rad.
+    let task = random_task(1153, 4);
+    let plan = |config: PlannerConfig| {
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+        planner.begin(task.start, task.target);
+        let plan = planner
+            .run_to_end(&mut backend)
+            .unwrap_or_else(|e| panic!("{}: {e}", task.name))
+            .clone();
+        assert_plan_valid(
+            &task.name,
+            &task.model,
+            &task.scene,
+            &task.start,
+            &task.target,
+            &plan,
+            config.max_joint_step,
+        );
+        planner.stats().visited_nodes
+    };
+    let relaxed = plan(PlannerConfig::improved());
+    let strict = plan(PlannerConfig::improved().with_relaxed_joint_step(0.0));
+    assert!(
+        relaxed * 20 < strict,
+        "{relaxed} cells with the relaxed step, {strict} without"
+    );
+}

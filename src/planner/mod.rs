@@ -91,6 +91,14 @@ pub struct PlannerConfig {
     pub swivel_spacing: f64,
     /// Largest joint change allowed between consecutive postures (rad).
     pub max_joint_step: f64,
+    /// Largest joint change (rad) allowed from one posture to the next when no posture of a
+    /// cell is within `max_joint_step`: the one that changes least is tried then. Where the
+    /// shoulder's first and third axes near alignment (abduction near π/2, reached from an
+    /// arm raised overhead) a 5 cm wrist step turns shoulder flexion and rotation by more
+    /// than `max_joint_step`, and without this the search must fill every cell around before
+    /// it finds a way across. The motion is checked as any other, and the plan's waypoints are
+    /// still cut to `max_joint_step`. Not above `max_joint_step` (0, say): off.
+    pub relaxed_joint_step: f64,
     /// Check the interpolated motion between postures, not only the postures.
     pub motion_checks: bool,
     /// Extra capsule radius (m) checked around the arm, which also bounds how far apart motion
@@ -148,6 +156,7 @@ impl PlannerConfig {
             mode: PlannerMode::Paper,
             neighbourhood: Neighbourhood::Six,
             postures_per_cell: 1,
+            relaxed_joint_step: 0.0,
             motion_checks: false,
             safety_margin: 0.0,
             smoothing: false,
@@ -161,11 +170,12 @@ impl PlannerConfig {
         }
     }
 
-    /// The improved planner with the improvements that pay on the shared scenes on, and goal
-    /// connection, which pays on cluttered random scenes (a fifth fewer checks and cells over
-    /// 200 of them, the slowest tenth visiting half as many cells) for 1–2 % on the shared
-    /// ones; lazy edges are off (slower on the exact cube, with a longer path there, see
-    /// docs/performance.md).
+    /// The improved planner with the improvements that pay on the shared scenes on, plus two
+    /// that pay on cluttered random scenes: goal connection (a fifth fewer checks and cells
+    /// over 200 of them, the slowest tenth visiting half as many cells, for 1–2 % on the
+    /// shared ones) and the relaxed joint step of 1.2 rad where no posture is within 0.6 (every
+    /// one of those 200 solved instead of 194, the shared scenes unchanged); lazy edges are off
+    /// (slower on the exact cube, with a longer path there, see docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
     /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
@@ -187,6 +197,7 @@ impl PlannerConfig {
             postures_per_cell: 6,
             swivel_spacing: 0.25,
             max_joint_step: 0.6,
+            relaxed_joint_step: 1.2,
             motion_checks: true,
             safety_margin: 0.01,
             heuristic_weight: 6.0,
@@ -246,6 +257,13 @@ impl PlannerConfig {
     /// Builder: safety margin.
     pub fn with_safety_margin(mut self, margin: f64) -> Self {
         self.safety_margin = margin;
+        self
+    }
+
+    /// Builder: largest joint change when no posture is within `max_joint_step`
+    /// ([`PlannerConfig::relaxed_joint_step`]; 0 turns the fallback off).
+    pub fn with_relaxed_joint_step(mut self, step: f64) -> Self {
+        self.relaxed_joint_step = step;
         self
     }
 
@@ -1185,6 +1203,9 @@ fn sanitized(mut config: PlannerConfig) -> PlannerConfig {
     }
     if !(config.max_joint_step.is_finite() && config.max_joint_step > 1e-3) {
         config.max_joint_step = defaults.max_joint_step;
+    }
+    if config.relaxed_joint_step.is_nan() {
+        config.relaxed_joint_step = 0.0;
     }
     if !(config.safety_margin.is_finite() && config.safety_margin >= 0.0) {
         config.safety_margin = defaults.safety_margin;

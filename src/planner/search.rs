@@ -178,7 +178,8 @@ impl SearchContext {
 
     /// Candidate postures for the wrist at `goal`, continuing from `previous`: the IK solution
     /// nearest `previous` first, then feasible swivel angles alternately farther on either side,
-    /// at most `postures_per_cell`, each within `max_joint_step` of `previous`.
+    /// at most `postures_per_cell`, each within `max_joint_step` of `previous`; when none is,
+    /// the one that jumps least, if within [`PlannerConfig::relaxed_joint_step`].
     ///
     /// With `first_only`, just the first: alternatives cost IK solves and are only needed when
     /// the first posture is blocked.
@@ -209,13 +210,21 @@ impl SearchContext {
         };
         let wanted = self.config.postures_per_cell.max(1);
         let max_step = self.config.max_joint_step;
-        let continuous = |q: &ArmPosture| branch_jump(q, previous) <= max_step;
+        let relaxed_step = self.config.relaxed_joint_step;
+        // The least jumping posture within the relaxed step, for when none is continuous.
+        let mut fallback: Option<(f64, ArmPosture)> = None;
+        let mut keep_as_fallback = |q: ArmPosture, jump: f64| {
+            if jump <= relaxed_step && fallback.is_none_or(|(best, _)| jump < best) {
+                fallback = Some((jump, q));
+            }
+        };
         if !nearest_known {
             self.ik_solves += 1;
-            if let Ok(q) = ik.solve(Some(previous))
-                && continuous(&q)
-            {
-                out.push(q);
+            if let Ok(q) = ik.solve(Some(previous)) {
+                match branch_jump(&q, previous) {
+                    jump if jump <= max_step => out.push(q),
+                    jump => keep_as_fallback(q, jump),
+                }
             }
         }
         if wanted > 1 && (!first_only || out.is_empty()) {
@@ -226,13 +235,21 @@ impl SearchContext {
                     break;
                 }
                 self.ik_solves += 1;
-                if continuous(&q) && out.iter().all(|o| o.max_abs_diff(&q) > 1e-9) {
+                let jump = branch_jump(&q, previous);
+                if jump > max_step {
+                    keep_as_fallback(q, jump);
+                } else if out.iter().all(|o| o.max_abs_diff(&q) > 1e-9) {
                     out.push(q);
                     if first_only {
                         break;
                     }
                 }
             }
+        }
+        if out.is_empty()
+            && let Some((_, q)) = fallback
+        {
+            out.push(q);
         }
     }
 
