@@ -5,7 +5,7 @@ mod planner_support;
 
 use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
-use planner_support::{assert_plan_valid, random_task, untimed};
+use planner_support::{assert_plan_valid, assert_task_plan_valid, random_task, untimed};
 
 const SEEDS: u64 = 40;
 
@@ -100,15 +100,7 @@ fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filli
             .run_to_end(&mut backend)
             .unwrap_or_else(|e| panic!("{}: {e}", task.name))
             .clone();
-        assert_plan_valid(
-            &task.name,
-            &task.model,
-            &task.scene,
-            &task.start,
-            &task.target,
-            &plan,
-            config.max_joint_step,
-        );
+        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
         planner.stats().visited_nodes
     };
     let relaxed = plan(PlannerConfig::improved());

@@ -13,7 +13,7 @@ use bevy_reach::planner::search::SearchContext;
 use bevy_reach::planner::{
     PlanFailure, PlanStats, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner,
 };
-use planner_support::{Task, assert_plan_valid, shared_task, untimed};
+use planner_support::{Task, assert_task_plan_valid, shared_task, untimed};
 
 /// Plans `task`, checks the found plan with the exact oracle, returns the statistics.
 fn plan_checked(
@@ -29,15 +29,7 @@ fn plan_checked(
         Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
     };
     assert_eq!(planner.status(), &PlanStatus::Found);
-    assert_plan_valid(
-        &what,
-        &task.model,
-        &task.scene,
-        &task.start,
-        &task.target,
-        &plan,
-        config.max_joint_step,
-    );
+    assert_task_plan_valid(&what, task, &plan, config.max_joint_step);
     *planner.stats()
 }
 

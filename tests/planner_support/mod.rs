@@ -105,6 +105,19 @@ pub fn assert_plan_valid(
     );
 }
 
+/// [`assert_plan_valid`] for `task`'s own arm, scene, start and target.
+pub fn assert_task_plan_valid(what: &str, task: &Task, plan: &Plan, max_joint_step: f64) {
+    assert_plan_valid(
+        what,
+        &task.model,
+        &task.scene,
+        &task.start,
+        &task.target,
+        plan,
+        max_joint_step,
+    );
+}
+
 /// Worst exact clearance (real radius) of the executed motion.
 pub fn worst_clearance(model: &ArmModel, scene: &CollisionScene, plan: &Plan) -> f32 {
     let oracle = ExactBackend::new(scene.clone());
