@@ -3,7 +3,6 @@
 
 mod planner_support;
 
-use bevy_reach::arm::IkGoal;
 use bevy_reach::collision::{
     CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend,
 };
@@ -285,12 +284,11 @@ fn the_wrist_line_test_sees_the_cube_between_the_start_and_the_goal() {
     let scene = ExactBackend::new(task.scene.clone());
     let empty = ExactBackend::new(CollisionScene::new());
     let goal = task.target.position;
-    assert!(ctx.wrist_line_blocked(&scene, task.start, goal));
-    assert!(!ctx.wrist_line_blocked(&empty, task.start, goal));
+    assert!(ctx.wrist_line_blocked(&scene, wrist, goal));
+    assert!(!ctx.wrist_line_blocked(&empty, wrist, goal));
     // The last stretch onto the goal, from the start's side, is clear of the cube.
     let near = goal + (wrist - goal).normalize() * 0.02;
-    let q = task.model.solve_ik(&IkGoal::Position(near), None).unwrap();
-    assert!(!ctx.wrist_line_blocked(&scene, q, goal));
+    assert!(!ctx.wrist_line_blocked(&scene, near, goal));
 }
 
 #[test]

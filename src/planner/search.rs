@@ -153,8 +153,8 @@ impl SearchContext {
             )
     }
 
-    /// Whether the wrist's straight line from `from`'s wrist to `to` passes through an
-    /// obstacle, by the backend's capsule test at the checking radius
+    /// Whether the wrist's straight line from `from` to `to` passes through an obstacle, by
+    /// the backend's capsule test at the checking radius
     /// ([`CollisionBackend::capsule_blocked`]): a goal connection's motion moves the wrist near
     /// that line, so where it is blocked the attempt would only cost an IK solve and the
     /// checks that find the motion blocked. (A filter, not a verdict: an attempt it lets
@@ -162,12 +162,11 @@ impl SearchContext {
     pub fn wrist_line_blocked(
         &self,
         backend: &dyn CollisionBackend,
-        from: ArmPosture,
+        from: DVec3,
         to: DVec3,
     ) -> bool {
-        let start = self.model.wrist_position(&from);
         let radius = self.model.link_radius + self.broker.margin();
-        backend.capsule_blocked(start.as_vec3(), to.as_vec3(), radius as f32)
+        backend.capsule_blocked(from.as_vec3(), to.as_vec3(), radius as f32)
     }
 
     /// Whether every motion between postures is checked (needs a margin, see
@@ -779,7 +778,8 @@ impl AStarSearch {
                 return None;
             }
         }
-        if entry.connect && ctx.wrist_line_blocked(backend, parent.posture, goal.position()) {
+        let from = self.nodes[entry.parent as usize].wrist;
+        if entry.connect && ctx.wrist_line_blocked(backend, from, goal.position()) {
             return None;
         }
         let candidates = if entry.connect {
