@@ -395,9 +395,7 @@ impl CollisionScene {
             }
         })
     }
-}
 
-impl CollisionScene {
     /// Whether the capsule of `radius` around the segment `a`–`b` overlaps an obstacle that
     /// `filter` admits, by exact geometry: [`CollisionScene::ball_touches_obstacle`] swept
     /// along a segment, in one query per obstacle instead of one per sampled ball.

@@ -3,7 +3,7 @@
 #![allow(dead_code, reason = "each test file uses a different subset")]
 
 use bevy::math::{DVec3, Quat, Vec3};
-use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
+use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
@@ -269,9 +269,7 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
         if wrist.distance(model.wrist_position(&start)) <= 0.3 {
             continue;
         }
-        let natural =
-            ReachIk::new(&model, &IkGoal::Position(wrist)).and_then(|ik| ik.solve(Some(&start)));
-        if let Ok(natural) = natural
+        if let Ok(natural) = model.solve_ik(&IkGoal::Position(wrist), Some(&start))
             && free(&scene, &natural, 0.03)
         {
             break natural;
