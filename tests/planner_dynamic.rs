@@ -10,7 +10,10 @@ use bevy_reach::collision::{
 use bevy_reach::planner::{
     PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, ReachTarget, StepBudget,
 };
-use planner_support::{Delayed, assert_plan_valid, shared_task, untimed, worst_clearance};
+use planner_support::{
+    Delayed, assert_plan_valid, assert_task_plan_valid, shared_task, shelf_task, untimed,
+    worst_clearance,
+};
 
 #[test]
 fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
@@ -255,4 +258,26 @@ fn revalidation_keeps_a_path_the_moved_obstacle_does_not_touch() {
     assert!(planner.revalidate(plan.waypoints[0], 1, &mut backend));
     assert_eq!(planner.status(), &PlanStatus::Found);
     assert_eq!(planner.plan(), Some(&plan));
+}
+
+#[test]
+fn a_shelf_goal_is_reached_with_the_hand_turned_when_verdicts_arrive_late() {
+    // Every goal posture with the start's hand collides; the ones with the hand turned are
+    // asked for in batches once the natural one is known blocked.
+    let task = shelf_task();
+    let config = untimed(PlannerConfig::improved());
+    let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let mut steps = 0;
+    while planner.step(&mut backend, StepBudget::default()) == &PlanStatus::Searching {
+        assert!(backend.in_flight() <= config.max_in_flight);
+        backend.tick();
+        steps += 1;
+        assert!(steps < 20_000, "never finishes");
+    }
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    let plan = planner.plan().unwrap().clone();
+    assert_task_plan_valid("shelf / late verdicts", &task, &plan, config.max_joint_step);
+    assert_ne!(plan.waypoints.last().unwrap().0[4..], task.start.0[4..]);
 }

@@ -3,6 +3,7 @@
 
 mod planner_support;
 
+use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
     CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend,
 };
@@ -12,7 +13,9 @@ use bevy_reach::planner::search::SearchContext;
 use bevy_reach::planner::{
     PlanFailure, PlanStats, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner,
 };
-use planner_support::{Task, assert_task_plan_valid, shared_task, untimed};
+use planner_support::{
+    Task, assert_task_plan_valid, clearance, overhead_board_task, shared_task, shelf_task, untimed,
+};
 
 /// Plans `task`, checks the found plan with the exact oracle, returns the statistics.
 fn plan_checked(
@@ -322,4 +325,83 @@ fn planner_leaves_a_fully_stretched_start() {
             plan_with(&task, config, &mut backend);
         }
     }
+}
+
+#[test]
+fn a_goal_in_a_shelf_is_reached_with_the_hand_turned() {
+    let task = shelf_task();
+    let config = PlannerConfig::improved();
+    let start_hand = &task.start.0[4..];
+    // With the start's hand no goal posture keeps the checking margin: the hand tip meets the
+    // back board or the boards above and below.
+    let oracle = ExactBackend::new(task.scene.clone());
+    let ik = ReachIk::new(&task.model, &IkGoal::Position(task.target.position))
+        .unwrap()
+        .with_hand_angles([start_hand[0], start_hand[1], start_hand[2]]);
+    let straight_free = (0..360)
+        .filter_map(|k| ik.feasible_posture(k as f64 / 360.0 * std::f64::consts::TAU))
+        .filter(|q| f64::from(clearance(&oracle, &task.model, q)) >= config.safety_margin)
+        .count();
+    assert_eq!(straight_free, 0);
+    let backends: [Box<dyn CollisionBackend>; 2] = [
+        Box::new(ExactBackend::new(task.scene.clone())),
+        Box::new(DepthBackend::new(
+            task.scene.clone(),
+            DepthSettings::default(),
+        )),
+    ];
+    for mut backend in backends {
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+        planner.begin(task.start, task.target);
+        let plan = planner
+            .run_to_end(backend.as_mut())
+            .unwrap_or_else(|e| panic!("shelf / {}: {e}", backend.name()))
+            .clone();
+        assert_task_plan_valid(&format!("shelf / {}", backend.name()), &task, &plan, 0.6);
+        let end = plan.waypoints.last().unwrap();
+        assert_ne!(
+            &end.0[4..],
+            start_hand,
+            "{}: the hand never turned",
+            backend.name()
+        );
+        // Without hand turning the goal is (wrongly) reported inside an obstacle.
+        let mut planner =
+            ReachPlanner::new(task.model.clone(), untimed(config.with_hand_turning(false)));
+        planner.begin(task.start, task.target);
+        assert_eq!(
+            planner.run_to_end(backend.as_mut()).err(),
+            Some(PlanFailure::GoalInCollision)
+        );
+    }
+}
+
+#[test]
+fn hand_turning_changes_nothing_where_the_straight_hand_reaches_the_goal() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let on = plan_checked(&task, PlannerConfig::improved(), &mut backend);
+        let off_config = PlannerConfig::improved().with_hand_turning(false);
+        let off = plan_checked(&task, off_config, &mut backend);
+        assert_eq!(
+            (on.visited_nodes, on.collision_checks, on.ik_solves),
+            (off.visited_nodes, off.collision_checks, off.ik_solves),
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn a_goal_under_an_overhead_board_is_reached_after_giving_up_a_hand_that_finds_no_way() {
+    // The first free goal posture's hand (the least turned) leads nowhere: its search is
+    // given up after a tenth of the node budget and the next hand is tried.
+    let task = overhead_board_task();
+    let config = PlannerConfig::improved();
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let stats = plan_checked(&task, config, &mut backend);
+    assert!(
+        stats.visited_nodes > config.node_budget / 10,
+        "no hand was given up: {stats:?}"
+    );
 }

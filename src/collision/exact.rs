@@ -11,7 +11,7 @@
 //! planner are neighbouring postures), so the best is small from the start. Boxes and spheres
 //! are then measured exactly in closed form (no search, no sorting: see
 //! [`segment_box_signed_distance`](super::distance::segment_box_signed_distance)); a mesh
-//! first gets the exact distance to its local bounding box ([`lower_bound`]), and its BVH
+//! first gets the exact distance to its local bounding box (`lower_bound`), and its BVH
 //! prunes triangles.
 
 use bevy::math::{Vec3, Vec3A};

@@ -38,6 +38,7 @@ pub mod motion;
 pub mod search;
 pub mod smoothing;
 
+use std::sync::LazyLock;
 use std::time::{Duration, Instant};
 
 use bevy::math::{DQuat, DVec3};
@@ -141,7 +142,63 @@ pub struct PlannerConfig {
     /// its hand tip overlaps an obstacle ([`motion::CheckBroker::set_posture_culling`]); every
     /// posture the planner checks, motion samples included.
     pub posture_culling: bool,
+    /// For a position goal whose every posture collides with the hand as it starts (the hand
+    /// keeps the start's wrist angles, `q4..q6`, all the way), look for a free goal posture
+    /// with the wrist turned as well ([`goal_hand_angles`]), and when one is needed, turn the
+    /// hand towards it along the way, by at most `max_joint_step` per cell. A goal in front of
+    /// a wall or inside a shelf, where the straight hand would go through the back, is then
+    /// reached instead of reported inside an obstacle. Where a goal posture with the start's
+    /// hand is free, as on both shared scenes, nothing changes.
+    pub hand_turning: bool,
 }
+
+/// How many wrist-angle sets [`goal_hand_angles`] gives.
+pub const GOAL_HAND_VARIANTS: usize = 75;
+
+/// The `k`-th wrist-angle set (`q4`, `q5`, `q6`: pronation, flexion, deviation) that
+/// [`PlannerConfig::hand_turning`] tries at the goal after the start's, for
+/// `k < GOAL_HAND_VARIANTS` (each is clamped to the arm's limits when used): the combinations
+/// of pronation 0, ±0.7, ±1.4, flexion 0, ±0.6, ±1.2 and deviation 0, 0.6, −0.35, the least
+/// turned first (by the largest of the three angles, then their sum), since a hand turned
+/// less is more natural and less in the way on the way there.
+pub fn goal_hand_angles(k: usize) -> [f64; 3] {
+    static TABLE: LazyLock<Vec<[f64; 3]>> = LazyLock::new(|| {
+        const PRONATION: [f64; 5] = [0.0, 0.7, -0.7, 1.4, -1.4];
+        const FLEXION: [f64; 5] = [0.0, 0.6, -0.6, 1.2, -1.2];
+        const DEVIATION: [f64; 3] = [0.0, 0.6, -0.35];
+        let mut table: Vec<[f64; 3]> = FLEXION
+            .iter()
+            .flat_map(|&f| {
+                PRONATION
+                    .iter()
+                    .flat_map(move |&p| DEVIATION.iter().map(move |&d| [p, f, d]))
+            })
+            .collect();
+        let turn = |h: &[f64; 3]| {
+            let largest = h.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+            (largest, h.iter().map(|a| a.abs()).sum::<f64>())
+        };
+        // Stable: ties keep the flexion-first order above.
+        table.sort_by(|a, b| {
+            turn(a)
+                .partial_cmp(&turn(b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        table
+    });
+    TABLE[k % GOAL_HAND_VARIANTS]
+}
+
+/// A search towards a goal posture with the hand turned gets this fraction of the node budget
+/// before the next goal hand is tried.
+const HAND_TRIES: usize = 10;
+
+/// Goal postures asked for at once from an asynchronous backend.
+const GOAL_BATCH: usize = 64;
+
+/// Swivel angles tried per [`goal_hand_angles`] set when looking for a free goal posture with
+/// the hand turned.
+const GOAL_HAND_SWIVELS: usize = 24;
 
 impl Default for PlannerConfig {
     fn default() -> Self {
@@ -166,6 +223,7 @@ impl PlannerConfig {
             coupled_shoulder_bound: false,
             wrist_culling: false,
             posture_culling: false,
+            hand_turning: false,
             ..Self::improved()
         }
     }
@@ -209,7 +267,14 @@ impl PlannerConfig {
             coupled_shoulder_bound: true,
             wrist_culling: true,
             posture_culling: true,
+            hand_turning: true,
         }
+    }
+
+    /// Builder: [`PlannerConfig::hand_turning`].
+    pub fn with_hand_turning(mut self, on: bool) -> Self {
+        self.hand_turning = on;
+        self
     }
 
     /// Builder: search algorithm.
@@ -566,6 +631,45 @@ struct Prepare {
     goal_postures: Vec<ArmPosture>,
     goal_next: usize,
     goal_free: bool,
+    /// The goal, for the postures with the hand turned, made only once every posture before
+    /// them collides.
+    goal: IkGoal,
+    /// The swivel those are sampled around: the natural goal posture's.
+    swivel: f64,
+    /// The next [`goal_hand_angles`] set, and how many are tried (0 without
+    /// [`PlannerConfig::hand_turning`]).
+    hand_next: usize,
+    hand_end: usize,
+    /// Why the search with an earlier goal hand failed, reported if no other goal hand is
+    /// left to try (rather than `GoalInCollision`, which is not so).
+    earlier_failure: Option<PlanFailure>,
+}
+
+impl Prepare {
+    /// Adds the goal postures of the next wrist-angle set that differs from `start`'s;
+    /// `false` when there is none left.
+    fn add_turned_hand(&mut self, model: &ArmModel, start: &ArmPosture) -> bool {
+        let Ok(ik) = ReachIk::new(model, &self.goal) else {
+            return false;
+        };
+        while self.hand_next < self.hand_end {
+            let hand = goal_hand_angles(self.hand_next);
+            self.hand_next += 1;
+            let ik = ik.clone().with_hand_angles(hand);
+            let before = self.goal_postures.len();
+            for phi in ik.alternatives(self.swivel, 0.26, GOAL_HAND_SWIVELS) {
+                if let Some(q) = ik.feasible_posture(phi)
+                    && q.0[4..] != start.0[4..]
+                {
+                    self.goal_postures.push(q);
+                }
+            }
+            if self.goal_postures.len() > before {
+                return true;
+            }
+        }
+        false
+    }
 }
 
 /// Re-checking a found path after the obstacles moved.
@@ -618,6 +722,10 @@ pub struct ReachPlanner {
     search_start: Option<CoveredPosture>,
     /// Lazy searches run for the current query (see [`MAX_LAZY_SEARCHES`]).
     lazy_searches: usize,
+    /// While the search turns the hand towards a goal posture's ([`PlannerConfig::hand_turning`]):
+    /// the goal-posture scan to go on with, past that hand, if the search fails, and the cells
+    /// visited when that search began.
+    hand_retry: Option<(Prepare, usize)>,
 }
 
 impl ReachPlanner {
@@ -636,6 +744,7 @@ impl ReachPlanner {
             synchronous: true,
             search_start: None,
             lazy_searches: 0,
+            hand_retry: None,
         }
     }
 
@@ -681,6 +790,7 @@ impl ReachPlanner {
     fn start_query(&mut self, start: ArmPosture, target: ReachTarget) {
         self.stats = PlanStats::default();
         self.plan = None;
+        self.hand_retry = None;
         self.start = start;
         let config = sanitized(self.config);
         if let Err(e) = self.model.validate() {
@@ -733,6 +843,7 @@ impl ReachPlanner {
                 ctx.visited_nodes = 0;
                 ctx.ik_solves = 0;
                 ctx.visited_order.clear();
+                ctx.target_hand = None;
                 ctx
             }
             None => {
@@ -748,10 +859,20 @@ impl ReachPlanner {
         };
         self.checks_base = ctx.broker.submitted;
         self.ctx = Some(ctx);
+        let turned_hands = if config.hand_turning && target.orientation.is_none() {
+            GOAL_HAND_VARIANTS
+        } else {
+            0
+        };
         self.phase = Phase::Prepare(Prepare {
             goal_postures,
             goal_next: 0,
             goal_free: false,
+            goal: IkGoal::Position(target.position),
+            swivel: reference,
+            hand_next: 0,
+            hand_end: turned_hands,
+            earlier_failure: None,
         });
         self.status = PlanStatus::Searching;
     }
@@ -913,15 +1034,43 @@ impl ReachPlanner {
                     self.fail(PlanFailure::GoalInCollision);
                     return Advance::Progressed;
                 }
-                while !prep.goal_free && prep.goal_next < prep.goal_postures.len() {
-                    match ctx.broker.request(&prep.goal_postures[prep.goal_next]) {
-                        Some(Verdict::Free { .. }) => prep.goal_free = true,
+                if !self.synchronous && !prep.goal_free && prep.goal_next > 0 {
+                    // Once the natural goal posture collides, an asynchronous backend gets the
+                    // others in batches, so that a goal whose postures mostly collide costs a
+                    // few round trips, not one each.
+                    while prep.goal_postures.len() < prep.goal_next + GOAL_BATCH
+                        && prep.add_turned_hand(&ctx.model, &self.start)
+                    {}
+                    for q in prep
+                        .goal_postures
+                        .iter()
+                        .skip(prep.goal_next)
+                        .take(GOAL_BATCH)
+                    {
+                        ctx.broker.request(q);
+                    }
+                }
+                while !prep.goal_free
+                    && (prep.goal_next < prep.goal_postures.len()
+                        || prep.add_turned_hand(&ctx.model, &self.start))
+                {
+                    let goal = prep.goal_postures[prep.goal_next];
+                    match ctx.broker.request(&goal) {
+                        Some(Verdict::Free { .. }) => {
+                            prep.goal_free = true;
+                            // A free goal posture only with the hand turned: turn it on the
+                            // way there.
+                            let hand = [goal.0[4], goal.0[5], goal.0[6]];
+                            let start_hand = [self.start.0[4], self.start.0[5], self.start.0[6]];
+                            ctx.target_hand = (hand != start_hand).then_some(hand);
+                        }
                         Some(Verdict::Blocked) => prep.goal_next += 1,
                         None => break,
                     }
                 }
                 if !prep.goal_free && prep.goal_next >= prep.goal_postures.len() {
-                    self.fail(PlanFailure::GoalInCollision);
+                    let failure = prep.earlier_failure.clone();
+                    self.fail(failure.unwrap_or(PlanFailure::GoalInCollision));
                     return Advance::Progressed;
                 }
                 let (Some(real), Some(inflated), true) = (real, inflated, prep.goal_free) else {
@@ -943,6 +1092,20 @@ impl ReachPlanner {
                     self.finish(vec![start]);
                     return Advance::Progressed;
                 }
+                self.hand_retry = ctx.target_hand.map(|hand| {
+                    // Should no path turn the hand this way, the scan goes on with the next
+                    // hand.
+                    let mut rest = prep.clone();
+                    rest.goal_free = false;
+                    while rest
+                        .goal_postures
+                        .get(rest.goal_next)
+                        .is_some_and(|q| q.0[4..] == hand)
+                    {
+                        rest.goal_next += 1;
+                    }
+                    (rest, ctx.visited_nodes)
+                });
                 let search = match ctx.config.mode {
                     PlannerMode::Paper => Search::Paper(Box::new(PaperSearch::new(ctx, start))),
                     PlannerMode::Improved => {
@@ -961,10 +1124,28 @@ impl ReachPlanner {
                 Advance::Progressed
             }
             Phase::Search(search) => {
-                let advance = match search.as_mut() {
+                let mut advance = match search.as_mut() {
                     Search::Paper(s) => s.advance(ctx, backend),
                     Search::AStar(s) => s.advance(ctx, backend),
                 };
+                if let Some((_, visited_at_start)) = &self.hand_retry
+                    && ctx.visited_nodes - visited_at_start >= ctx.config.node_budget / HAND_TRIES
+                {
+                    // A hand that needs this many cells is given up for the next one.
+                    advance = Advance::Failed(PlanFailure::NodeBudget);
+                }
+                if let Advance::Failed(failure) = &advance
+                    && let Some((mut rest, _)) = self.hand_retry.take()
+                {
+                    // No path with the hand turned this way: try the next free goal posture
+                    // with another hand. What the search learned of blocked cells held for
+                    // this hand only; the verdicts stay cached.
+                    rest.earlier_failure = Some(failure.clone());
+                    ctx.target_hand = None;
+                    ctx.forget_obstacle_cells();
+                    self.phase = Phase::Prepare(rest);
+                    return Advance::Progressed;
+                }
                 match advance {
                     Advance::Found(path) => {
                         self.stats.solution_nodes = path.len();

@@ -75,6 +75,10 @@ pub struct SearchContext {
     /// search's path was found blocked on: later lazy searches avoid them. Valid while the
     /// backend's epoch is unchanged.
     pub blocked_moves: FastMap<(IVec3, IVec3), ()>,
+    /// Wrist angles (`q4..q6`) the goal needs, when no goal posture with the start's is free
+    /// ([`PlannerConfig::hand_turning`]): postures turn the hand towards them, by at most
+    /// `max_joint_step` per cell; `None`: postures keep the previous one's.
+    pub target_hand: Option<[f64; 3]>,
 }
 
 /// Stands for the goal in [`SearchContext::blocked_moves`].
@@ -105,7 +109,20 @@ impl SearchContext {
             obstacle_cells: FastMap::default(),
             blocked_neighbours: FastMap::default(),
             blocked_moves: FastMap::default(),
+            target_hand: None,
         }
+    }
+
+    /// `previous` with its wrist angles turned towards [`SearchContext::target_hand`] by at
+    /// most `max_step` each: what a posture continuing from `previous` takes its hand from.
+    fn hand_reference(&self, previous: &ArmPosture, max_step: f64) -> Option<ArmPosture> {
+        let target = self.target_hand?;
+        let mut q = *previous;
+        for (i, t) in target.into_iter().enumerate() {
+            let a = &mut q.0[4 + i];
+            *a += (t - *a).clamp(-max_step, max_step);
+        }
+        Some(q)
     }
 
     /// The IK goal of the target's exact position (and orientation, if any).
@@ -207,6 +224,11 @@ impl SearchContext {
         let Ok(ik) = ReachIk::new(&self.model, goal) else {
             return;
         };
+        let turned = self.hand_reference(previous, self.config.max_joint_step);
+        let (ik, reference) = match &turned {
+            Some(q) => (ik.with_hand_angles([q.0[4], q.0[5], q.0[6]]), q),
+            None => (ik, previous),
+        };
         let wanted = self.config.postures_per_cell.max(1);
         let max_step = self.config.max_joint_step;
         let relaxed_step = self.config.relaxed_joint_step;
@@ -219,7 +241,7 @@ impl SearchContext {
         };
         if !nearest_known {
             self.ik_solves += 1;
-            if let Ok(q) = ik.solve(Some(previous)) {
+            if let Ok(q) = ik.solve(Some(reference)) {
                 match branch_jump(&q, previous) {
                     jump if jump <= max_step => out.push(q),
                     jump => keep_as_fallback(q, jump),
@@ -260,14 +282,15 @@ impl SearchContext {
             return Vec::new();
         };
         self.ik_solves += 1;
-        let Ok(q) = ik.solve(Some(previous)) else {
-            return Vec::new();
-        };
         let travel = self
             .model
             .wrist_position(previous)
             .distance(goal.position());
         let cells = (travel / self.grid.step).max(1.0);
+        let reference = self.hand_reference(previous, self.config.max_joint_step * cells);
+        let Ok(q) = ik.solve(Some(reference.as_ref().unwrap_or(previous))) else {
+            return Vec::new();
+        };
         if branch_jump(&q, previous) <= self.config.max_joint_step * cells {
             vec![q]
         } else {
@@ -570,7 +593,7 @@ const CLEARANCE_PENALTY: f64 = 2.0;
 ///
 /// Entries are pushed with `f = g + w·h` and evaluated (IK, continuity, collision and motion
 /// checks) only when popped: most pushed cells never cost a check. `g` is the wrist's path
-/// length; `h` is the Euclidean distance to the goal plus [`BLOCKED_NEIGHBOUR_PENALTY`] cell
+/// length; `h` is the Euclidean distance to the goal plus `BLOCKED_NEIGHBOUR_PENALTY` cell
 /// sizes per face neighbour found blocked (learned during the search, so it is free) and, where
 /// the backend measures clearance, a term growing as the parent's clearance drops below a cell
 /// size. The heuristic is not admissible once penalised, which weighted A* gives up anyway;

@@ -3,7 +3,7 @@
 //!
 //! The cameras themselves are the CPU backend's ([`LinkView::for_link`]: on the link axis,
 //! set back from the proximal joint by the clamped setback, looking at the distal joint, plus
-//! the reverse view when enabled), and the link maps are its [`LinkDepthMap`]s, so the two
+//! the reverse view when enabled), and the link maps are its [`LinkDepthMap`](crate::collision::LinkDepthMap)s, so the two
 //! backends check exactly the same thing; only the rasteriser differs.
 //!
 //! Pixel conventions: the CPU rasterizer puts pixel `(i, j)` at image

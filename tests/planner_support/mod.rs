@@ -326,3 +326,63 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
         target: ReachTarget::point(b),
     }
 }
+
+/// The desk scene's arm and torso among `boards` (name, centre, half extents; axis-aligned),
+/// reaching from the desk's start to `goal`.
+fn boards_task(name: &str, boards: &[(&str, [f32; 3], [f32; 3])], goal: DVec3) -> Task {
+    let base = shared_task("desk");
+    let mut scene = CollisionScene::new();
+    for (_, o) in base.scene.iter() {
+        if o.kind == ObstacleKind::Body {
+            scene.insert(o.clone());
+        }
+    }
+    for (name, centre, half) in boards {
+        scene.insert(Obstacle {
+            name: name.to_string(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::from(*half),
+            },
+            translation: Vec3::from(*centre),
+            rotation: Quat::IDENTITY,
+        });
+    }
+    Task {
+        name: name.to_string(),
+        model: base.model,
+        scene,
+        start: base.start,
+        target: ReachTarget::point(goal),
+    }
+}
+
+/// An open shelf before the desk scene's arm, whose middle compartment (18 cm high, 30 cm
+/// deep) holds the goal, 12 cm in: with the hand straight along the forearm, as the start
+/// holds it, the hand tip would go through the back board, so every goal posture with the
+/// start's hand collides.
+pub fn shelf_task() -> Task {
+    let x = 0.45;
+    boards_task(
+        "shelf",
+        &[
+            ("board_low", [x, -0.2, 0.85], [0.15, 0.3, 0.01]),
+            ("board_mid", [x, -0.2, 1.05], [0.15, 0.3, 0.01]),
+            ("board_top", [x, -0.2, 1.25], [0.15, 0.3, 0.01]),
+            ("back", [x + 0.15, -0.2, 1.05], [0.01, 0.3, 0.25]),
+            ("side_left", [x, 0.1, 1.05], [0.15, 0.01, 0.25]),
+            ("side_right", [x, -0.5, 1.05], [0.15, 0.01, 0.25]),
+        ],
+        DVec3::new(0.42, -0.25, 0.95),
+    )
+}
+
+/// A board overhead, the goal 10 cm under it: the straight hand, pointing up there, would go
+/// through the board.
+pub fn overhead_board_task() -> Task {
+    boards_task(
+        "overhead board",
+        &[("board", [0.35, -0.25, 1.55], [0.15, 0.3, 0.01])],
+        DVec3::new(0.30, -0.3, 1.45),
+    )
+}

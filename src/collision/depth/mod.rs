@@ -243,7 +243,7 @@ impl DepthBackend {
     /// and cached (for the quantised length, see [`LinkDepthMap`]).
     ///
     /// The cache has two levels: this backend's own (no lock on the hot path), and one shared
-    /// by every depth backend of the process ([`shared_link_map`]), so that a backend made for
+    /// by every depth backend of the process (`shared_link_map`), so that a backend made for
     /// a new scene or a new character (or each benchmark run) does not recompute the maps of
     /// an arm already seen: a 100×100 map costs about as much as a whole planning query.
     pub fn link_depth_map(&mut self, length: f32, radius: f32) -> Arc<LinkDepthMap> {
