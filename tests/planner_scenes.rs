@@ -405,3 +405,26 @@ fn a_goal_under_an_overhead_board_is_reached_after_giving_up_a_hand_that_finds_n
         "no hand was given up: {stats:?}"
     );
 }
+
+#[test]
+fn a_goal_within_the_margin_of_the_desk_top_is_reached_within_its_tolerance() {
+    // The wrist 5 cm above the desk top: free at the link radius (4.5 cm), inside the checking
+    // margin (1 cm more). A point 9 mm up, within the 1 cm tolerance, is clear of the margin.
+    let mut task = shared_task("desk");
+    task.target.position = bevy::math::DVec3::new(0.33, -0.55, 0.79);
+    let mut backend = ExactBackend::new(task.scene.clone());
+    plan_checked(&task, PlannerConfig::improved(), &mut backend);
+    let fails = |task: &Task| {
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(PlannerConfig::improved()));
+        planner.begin(task.start, task.target);
+        planner.run_to_end(&mut backend.clone()).err()
+    };
+    // No tolerance to move within: inside the margin stays unreachable.
+    let mut exact = task.clone();
+    exact.target.tolerance = 0.0;
+    assert_eq!(fails(&exact), Some(PlanFailure::GoalInCollision));
+    // 4.4 cm above the top the wrist itself touches it.
+    let mut touching = task.clone();
+    touching.target.position.z = 0.784;
+    assert_eq!(fails(&touching), Some(PlanFailure::GoalInCollision));
+}

@@ -292,3 +292,29 @@ fn backend_swapped_mid_search_restarts_the_query_and_still_reaches() {
         ReachBackend::Depth
     ));
 }
+
+#[test]
+fn a_shelf_goal_is_reached_with_the_wrist_bent_and_the_skeleton_on_the_posture_in_every_frame() {
+    // The straight hand would go through the shelf's back: the planner turns the wrist on the
+    // way (`PlannerConfig::hand_turning`), and the skeleton follows the turned hand.
+    let path = format!(
+        "{}/assets/scenes/turned_hand/shelf_middle.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let scene = bevy_reach::scene::SceneFile::load(path).expect("shelf scene loads");
+    let mut app = app(test_plugin());
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    c.reach_scene_goal(&mut app, &scene);
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        state(app, c.character).is_reached() || state(app, c.character).is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(wrist(&app, &c.rig).distance(c.goal) <= scene.goal.tolerance as f32 + 1e-4);
+    assert_ne!(
+        s.posture().0[4..],
+        scene.start.0[4..],
+        "the wrist never turned"
+    );
+}

@@ -232,8 +232,10 @@ impl PlannerConfig {
     /// that pay on cluttered random scenes: goal connection (a fifth fewer checks and cells
     /// over 200 of them, the slowest tenth visiting half as many cells, for 1–2 % on the
     /// shared ones) and the relaxed joint step of 1.2 rad where no posture is within 0.6 (every
-    /// one of those 200 solved instead of 194, the shared scenes unchanged); lazy edges are off
-    /// (slower on the exact cube, with a longer path there, see docs/performance.md).
+    /// one of those 200 solved instead of 194, the shared scenes unchanged); and hand turning,
+    /// for goals that no posture reaches with the start's hand (nothing changes elsewhere).
+    /// Lazy edges are off (slower on the exact cube, with a longer path there, see
+    /// docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
     /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
@@ -636,6 +638,8 @@ struct Prepare {
     goal: IkGoal,
     /// The swivel those are sampled around: the natural goal posture's.
     swivel: f64,
+    /// How many of `goal_postures` keep the start's hand (the first ones).
+    straight: usize,
     /// The next [`goal_hand_angles`] set, and how many are tried (0 without
     /// [`PlannerConfig::hand_turning`]).
     hand_next: usize,
@@ -702,6 +706,54 @@ const CLOCK_ROUNDS: u32 = 8;
 
 /// Most goal postures sampled to decide that every goal posture collides.
 const MAX_GOAL_SAMPLES: usize = 64;
+
+/// Goal postures for the "goal inside an obstacle" test, nearest the start's swivel first so
+/// that a free one is usually found with the first check, and that swivel.
+fn goal_postures(
+    model: &ArmModel,
+    goal: &IkGoal,
+    start: &ArmPosture,
+    swivel_spacing: f64,
+) -> Result<(Vec<ArmPosture>, f64), IkError> {
+    let ik = ReachIk::new(model, goal)?;
+    let natural = ik.solve(Some(start))?;
+    let mut postures = vec![natural];
+    let reference = ik.swivel_of(&natural);
+    for phi in ik.alternatives(reference, swivel_spacing.max(0.05), MAX_GOAL_SAMPLES) {
+        if let Some(q) = ik.feasible_posture(phi)
+            && postures.iter().all(|g| g.max_abs_diff(&q) > 1e-9)
+        {
+            postures.push(q);
+        }
+    }
+    Ok((postures, reference))
+}
+
+/// A point within `target`'s tolerance (at 0.9 of it, along one of the 26 grid directions)
+/// whose wrist ball at the checking radius is clear, with the tolerance left around it, for a
+/// goal whose own ball is not: a goal 5 cm above a table top with a 4.5 cm link radius and
+/// a 1 cm margin. `None` when none is, or when the wrist ball at the link's real radius is
+/// blocked at the goal itself (then the goal is inside an obstacle).
+fn goal_within_tolerance(
+    ctx: &SearchContext,
+    backend: &dyn CollisionBackend,
+) -> Option<ReachTarget> {
+    let target = ctx.target;
+    let real = ctx.model.link_radius as f32;
+    if !(target.tolerance > 0.0) || backend.ball_blocked(target.position.as_vec3(), real) {
+        return None;
+    }
+    let shift = 0.9 * target.tolerance;
+    WorkspaceGrid::offsets(Neighbourhood::TwentySix)
+        .iter()
+        .map(|off| target.position + off.as_dvec3().normalize() * shift)
+        .find(|p| !ctx.wrist_blocked(backend, *p))
+        .map(|position| ReachTarget {
+            position,
+            tolerance: target.tolerance - shift,
+            ..target
+        })
+}
 
 /// The incremental planner for one arm.
 #[derive(Clone, Debug)]
@@ -813,25 +865,11 @@ impl ReachPlanner {
             },
             None => IkGoal::Position(target.position),
         };
-        let ik = match ReachIk::new(&self.model, &goal) {
-            Ok(ik) => ik,
-            Err(e) => return self.fail(PlanFailure::Unreachable(e)),
-        };
-        let natural = match ik.solve(Some(&start)) {
-            Ok(q) => q,
-            Err(e) => return self.fail(PlanFailure::Unreachable(e)),
-        };
-        // Goal postures for the "goal inside an obstacle" test, nearest the start's swivel
-        // first so that a free one is usually found with the first check.
-        let mut goal_postures = vec![natural];
-        let reference = ik.swivel_of(&natural);
-        for phi in ik.alternatives(reference, config.swivel_spacing.max(0.05), MAX_GOAL_SAMPLES) {
-            if let Some(q) = ik.feasible_posture(phi)
-                && goal_postures.iter().all(|g| g.max_abs_diff(&q) > 1e-9)
-            {
-                goal_postures.push(q);
-            }
-        }
+        let (goal_postures, reference) =
+            match goal_postures(&self.model, &goal, &start, config.swivel_spacing) {
+                Ok(found) => found,
+                Err(e) => return self.fail(PlanFailure::Unreachable(e)),
+            };
         let start_wrist = self.model.wrist_position(&start);
         let reuse = self
             .ctx
@@ -865,6 +903,7 @@ impl ReachPlanner {
             0
         };
         self.phase = Phase::Prepare(Prepare {
+            straight: goal_postures.len(),
             goal_postures,
             goal_next: 0,
             goal_free: false,
@@ -1031,8 +1070,32 @@ impl ReachPlanner {
                     return Advance::Progressed;
                 }
                 if !prep.goal_free && ctx.wrist_blocked(backend, ctx.target.position) {
-                    self.fail(PlanFailure::GoalInCollision);
-                    return Advance::Progressed;
+                    // Within the margin of an obstacle but not in it: aim at a point within
+                    // the tolerance that is clear of the margin, if there is one.
+                    let spacing = ctx.config.swivel_spacing;
+                    let shifted = goal_within_tolerance(ctx, backend).and_then(|target| {
+                        let goal = match target.orientation {
+                            Some(orientation) => IkGoal::Pose {
+                                position: target.position,
+                                orientation,
+                            },
+                            None => IkGoal::Position(target.position),
+                        };
+                        let (postures, swivel) =
+                            goal_postures(&ctx.model, &goal, &self.start, spacing).ok()?;
+                        Some((target, goal, postures, swivel))
+                    });
+                    let Some((target, goal, postures, swivel)) = shifted else {
+                        self.fail(PlanFailure::GoalInCollision);
+                        return Advance::Progressed;
+                    };
+                    ctx.target = target;
+                    prep.goal = goal;
+                    prep.straight = postures.len();
+                    prep.goal_postures = postures;
+                    prep.goal_next = 0;
+                    prep.swivel = swivel;
+                    prep.hand_next = 0;
                 }
                 if !self.synchronous && !prep.goal_free && prep.goal_next > 0 {
                     // Once the natural goal posture collides, an asynchronous backend gets the
@@ -1060,9 +1123,8 @@ impl ReachPlanner {
                             prep.goal_free = true;
                             // A free goal posture only with the hand turned: turn it on the
                             // way there.
-                            let hand = [goal.0[4], goal.0[5], goal.0[6]];
-                            let start_hand = [self.start.0[4], self.start.0[5], self.start.0[6]];
-                            ctx.target_hand = (hand != start_hand).then_some(hand);
+                            let turned = prep.goal_next >= prep.straight;
+                            ctx.target_hand = turned.then(|| [goal.0[4], goal.0[5], goal.0[6]]);
                         }
                         Some(Verdict::Blocked) => prep.goal_next += 1,
                         None => break,

@@ -18,6 +18,7 @@ pub fn untimed(config: PlannerConfig) -> PlannerConfig {
 }
 
 /// One reach task.
+#[derive(Clone)]
 pub struct Task {
     pub name: String,
     pub model: ArmModel,
