@@ -740,7 +740,7 @@ fn goal_within_tolerance(
 ) -> Option<ReachTarget> {
     let target = ctx.target;
     let real = ctx.model.link_radius as f32;
-    if !(target.tolerance > 0.0) || backend.ball_blocked(target.position.as_vec3(), real) {
+    if target.tolerance <= 0.0 || backend.ball_blocked(target.position.as_vec3(), real) {
         return None;
     }
     let shift = 0.9 * target.tolerance;
