@@ -138,12 +138,13 @@ fn depth_backend_plans_a_reach_that_is_exactly_collision_free() {
     );
 }
 
-#[test]
-fn desk_scene_reach_is_collision_free_in_every_frame() {
-    let scene = load_scene("desk");
+/// One character reaching for `scene`'s goal, checked in every frame (collision-free at the
+/// real radius, the skeleton on the posture's FK); it must end reached, within tolerance.
+/// Returns the app, the character, the frames run and the worst clearance seen.
+fn reach_checked(scene: &bevy_reach::scene::SceneFile) -> (App, SceneCharacter, usize, f32) {
     let mut app = app(test_plugin());
-    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    c.reach_scene_goal(&mut app, &scene);
+    let c = spawn_scene_character(&mut app, scene, Vec3::ZERO);
+    c.reach_scene_goal(&mut app, scene);
     let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
         state(app, c.character).is_reached() || state(app, c.character).is_failed()
     });
@@ -151,6 +152,14 @@ fn desk_scene_reach_is_collision_free_in_every_frame() {
     assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
     assert!(worst >= 0.0);
     assert!(wrist(&app, &c.rig).distance(c.goal) <= scene.goal.tolerance as f32 + 1e-4);
+    (app, c, frames, worst)
+}
+
+#[test]
+fn desk_scene_reach_is_collision_free_in_every_frame() {
+    let scene = load_scene("desk");
+    let (app, c, frames, worst) = reach_checked(&scene);
+    let s = state(&app, c.character);
     eprintln!(
         "desk reach: {frames} frames, {} waypoints, worst clearance {worst:.4} m, {:?}",
         s.path().len(),
@@ -302,16 +311,8 @@ fn a_shelf_goal_is_reached_with_the_wrist_bent_and_the_skeleton_on_the_posture_i
         env!("CARGO_MANIFEST_DIR")
     );
     let scene = bevy_reach::scene::SceneFile::load(path).expect("shelf scene loads");
-    let mut app = app(test_plugin());
-    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    c.reach_scene_goal(&mut app, &scene);
-    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
-        state(app, c.character).is_reached() || state(app, c.character).is_failed()
-    });
+    let (app, c, _, _) = reach_checked(&scene);
     let s = state(&app, c.character);
-    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
-    assert!(worst >= 0.0);
-    assert!(wrist(&app, &c.rig).distance(c.goal) <= scene.goal.tolerance as f32 + 1e-4);
     assert_ne!(
         s.posture().0[4..],
         scene.start.0[4..],

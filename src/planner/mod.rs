@@ -409,6 +409,17 @@ impl ReachTarget {
             tolerance: 0.01,
         }
     }
+
+    /// The IK goal of the exact position (and the orientation, if any).
+    pub fn ik_goal(&self) -> IkGoal {
+        match self.orientation {
+            Some(orientation) => IkGoal::Pose {
+                position: self.position,
+                orientation,
+            },
+            None => IkGoal::Position(self.position),
+        }
+    }
 }
 
 /// Why planning failed.
@@ -858,13 +869,7 @@ impl ReachPlanner {
         if !start.is_finite() || !self.model.within_limits(&start, 1e-9) {
             return self.fail(PlanFailure::InvalidStart);
         }
-        let goal = match target.orientation {
-            Some(orientation) => IkGoal::Pose {
-                position: target.position,
-                orientation,
-            },
-            None => IkGoal::Position(target.position),
-        };
+        let goal = target.ik_goal();
         let (goal_postures, reference) =
             match goal_postures(&self.model, &goal, &start, config.swivel_spacing) {
                 Ok(found) => found,
@@ -1074,13 +1079,7 @@ impl ReachPlanner {
                     // the tolerance that is clear of the margin, if there is one.
                     let spacing = ctx.config.swivel_spacing;
                     let shifted = goal_within_tolerance(ctx, backend).and_then(|target| {
-                        let goal = match target.orientation {
-                            Some(orientation) => IkGoal::Pose {
-                                position: target.position,
-                                orientation,
-                            },
-                            None => IkGoal::Position(target.position),
-                        };
+                        let goal = target.ik_goal();
                         let (postures, swivel) =
                             goal_postures(&ctx.model, &goal, &self.start, spacing).ok()?;
                         Some((target, goal, postures, swivel))

@@ -127,13 +127,7 @@ impl SearchContext {
 
     /// The IK goal of the target's exact position (and orientation, if any).
     pub fn goal_ik(&self) -> IkGoal {
-        match self.target.orientation {
-            Some(orientation) => IkGoal::Pose {
-                position: self.target.position,
-                orientation,
-            },
-            None => IkGoal::Position(self.target.position),
-        }
+        self.target.ik_goal()
     }
 
     /// Learns that every posture tried at `cell` collided.
