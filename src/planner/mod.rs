@@ -661,9 +661,28 @@ struct Prepare {
 }
 
 impl Prepare {
+    /// The scan of `goal_postures` (those with the start's hand, sampled around `swivel`),
+    /// then of `hand_end` wrist-angle sets.
+    fn new(goal: IkGoal, goal_postures: Vec<ArmPosture>, swivel: f64, hand_end: usize) -> Self {
+        Self {
+            straight: goal_postures.len(),
+            goal_postures,
+            goal_next: 0,
+            goal_free: false,
+            goal,
+            swivel,
+            hand_next: 0,
+            hand_end,
+            earlier_failure: None,
+        }
+    }
+
     /// Adds the goal postures of the next wrist-angle set that differs from `start`'s;
     /// `false` when there is none left.
     fn add_turned_hand(&mut self, model: &ArmModel, start: &ArmPosture) -> bool {
+        if self.hand_next >= self.hand_end {
+            return false;
+        }
         let Ok(ik) = ReachIk::new(model, &self.goal) else {
             return false;
         };
@@ -907,17 +926,7 @@ impl ReachPlanner {
         } else {
             0
         };
-        self.phase = Phase::Prepare(Prepare {
-            straight: goal_postures.len(),
-            goal_postures,
-            goal_next: 0,
-            goal_free: false,
-            goal: IkGoal::Position(target.position),
-            swivel: reference,
-            hand_next: 0,
-            hand_end: turned_hands,
-            earlier_failure: None,
-        });
+        self.phase = Phase::Prepare(Prepare::new(goal, goal_postures, reference, turned_hands));
         self.status = PlanStatus::Searching;
     }
 
@@ -1089,12 +1098,7 @@ impl ReachPlanner {
                         return Advance::Progressed;
                     };
                     ctx.target = target;
-                    prep.goal = goal;
-                    prep.straight = postures.len();
-                    prep.goal_postures = postures;
-                    prep.goal_next = 0;
-                    prep.swivel = swivel;
-                    prep.hand_next = 0;
+                    *prep = Prepare::new(goal, postures, swivel, prep.hand_end);
                 }
                 if !self.synchronous && !prep.goal_free && prep.goal_next > 0 {
                     // Once the natural goal posture collides, an asynchronous backend gets the
