@@ -418,7 +418,7 @@ impl LimitArc {
         Self {
             cos_mid,
             sin_mid,
-            cos_half: (half < PI).then(|| half.cos()),
+            cos_half: (half < PI).then(|| trig::sin_cos(half).1),
         }
     }
 

@@ -16,7 +16,7 @@
 pub mod ik;
 mod kinematics;
 mod model;
-mod trig;
+pub(crate) mod trig;
 
 pub use ik::{
     AlternativePostures, ElbowCircle, IkError, IkGoal, MIN_WALK_SPACING, ReachIk, SwivelInterval,

@@ -45,6 +45,7 @@ use std::collections::hash_map::Entry;
 
 use bevy::math::DVec3;
 
+use crate::arm::trig::sin_cos;
 use crate::arm::{ArmModel, ArmPosture};
 use crate::collision::{ArmCapsules, CheckId, CollisionBackend, CollisionVerdict};
 
@@ -131,7 +132,7 @@ impl MotionBound {
         let max_sin = if peak <= hi {
             1.0
         } else {
-            lo.sin().abs().max(hi.sin().abs())
+            sin_cos(lo).0.abs().max(sin_cos(hi).0.abs())
         };
         let coupled = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + 2.0 * d[0] * d[2] * max_sin)
             .max(0.0)
@@ -154,7 +155,7 @@ impl MotionBound {
         let max_cos = if (lo / tau).ceil() * tau <= hi {
             1.0
         } else {
-            lo.cos().max(hi.cos())
+            sin_cos(lo).1.max(sin_cos(hi).1)
         };
         let shoulder_wrist = (u * u + f * f + 2.0 * u * f * max_cos).max(0.0).sqrt();
         // Never above the configuration-free lever arms (float safety).
@@ -355,6 +356,9 @@ pub struct CheckBroker {
     pub culled: usize,
     /// The vector [`MotionCheck::poll`] refines samples into (kept to save allocations).
     scratch: Vec<Sample>,
+    /// Sample vectors of finished motion checks, which the next checks take: a search
+    /// starts a check or two per cell, and most end at their first verdict.
+    spare_samples: Vec<Vec<Sample>>,
 }
 
 impl CheckBroker {
@@ -374,6 +378,7 @@ impl CheckBroker {
             cull_postures: false,
             culled: 0,
             scratch: Vec::new(),
+            spare_samples: Vec::new(),
         }
     }
 
@@ -465,20 +470,18 @@ impl CheckBroker {
 
     /// The cached verdict on `q` at the inflated radius with each link's cover and the joint
     /// positions, without queueing a check.
-    fn known_with_links(&self, q: &ArmPosture) -> Option<CachedVerdict> {
+    fn known_with_links(&self, q: &ArmPosture) -> Option<&CachedVerdict> {
         self.cache
-            .get(&CacheKey::new(q, CheckRadius::Inflated))
-            .copied()
-            .flatten()
+            .get(&CacheKey::new(q, CheckRadius::Inflated))?
+            .as_ref()
     }
 
     /// The cached verdict on `q` at the inflated radius, without queueing a check.
     pub fn known(&self, q: &ArmPosture) -> Option<Verdict> {
         self.cache
-            .get(&CacheKey::new(q, CheckRadius::Inflated))
-            .copied()
-            .flatten()
-            .map(|(v, _, _)| v)
+            .get(&CacheKey::new(q, CheckRadius::Inflated))?
+            .as_ref()
+            .map(|(v, _, _)| *v)
     }
 
     /// Each link's own cover for a known-free `q` at the inflated radius (upper arm, forearm,
@@ -587,13 +590,31 @@ pub struct MotionCheck {
     /// strays from its chord ([`MotionBound::chord_deviations`]); computed when the motion is
     /// first certified, since most checks of a blocked cell end at its posture before.
     bounds: Option<([f64; 3], [f64; 3])>,
-    /// Samples in motion order (start included): one vector, so that a check costs one
-    /// allocation, and refined through the broker's scratch vector.
+    /// Samples in motion order (start included), refined through the broker's scratch
+    /// vector; empty until the first poll takes a vector the broker keeps, and handed back
+    /// to it when the check ends, so that checks cost no allocation.
     samples: Vec<Sample>,
+    /// The samples the first poll starts with.
+    initial: InitialSamples,
+    /// The check's end, once reached (what later polls return).
+    done: Option<MotionState>,
     check_motion: bool,
     /// Whether the start's given cover has been refined with the broker's per-link covers.
     start_refined: bool,
 }
+
+/// What a [`MotionCheck`]'s samples start as.
+#[derive(Clone, Copy, Debug)]
+enum InitialSamples {
+    /// The start (with its cover, if given) and the end.
+    StartAndEnd(Option<f64>),
+    /// The end posture only.
+    End,
+}
+
+/// Most finished checks' sample vectors a broker keeps for the next checks (more are in
+/// flight at once only with an asynchronous backend's batches).
+const SPARE_SAMPLE_VECTORS: usize = 64;
 
 /// One sample of a [`MotionCheck`].
 #[derive(Clone, Copy, Debug)]
@@ -639,19 +660,18 @@ impl MotionCheck {
         to: ArmPosture,
         check_motion: bool,
     ) -> Self {
-        let end = Sample::new(1.0, None);
-        let samples = if check_motion || from_cover.is_none() {
-            let mut samples = Vec::with_capacity(4);
-            samples.extend([Sample::new(0.0, from_cover.map(|c| [c; 3])), end]);
-            samples
+        let initial = if check_motion || from_cover.is_none() {
+            InitialSamples::StartAndEnd(from_cover)
         } else {
-            vec![end]
+            InitialSamples::End
         };
         Self {
             from,
             to,
             bounds: None,
-            samples,
+            samples: Vec::new(),
+            initial,
+            done: None,
             check_motion,
             start_refined: false,
         }
@@ -663,7 +683,9 @@ impl MotionCheck {
             from: q,
             to: q,
             bounds: Some(([0.0; 3], [0.0; 3])),
-            samples: vec![Sample::new(1.0, None)],
+            samples: Vec::new(),
+            initial: InitialSamples::End,
+            done: None,
             check_motion: false,
             start_refined: true,
         }
@@ -685,6 +707,33 @@ impl MotionCheck {
     /// middle ones first (farthest from the known-free ends, so the likeliest to be blocked).
     /// `bound` is the arm's motion bound (the same for every poll of a check).
     pub fn poll(&mut self, broker: &mut CheckBroker, bound: &MotionBound) -> MotionState {
+        if let Some(done) = self.done {
+            return done;
+        }
+        if self.samples.is_empty() {
+            let mut samples = broker.spare_samples.pop().unwrap_or_default();
+            let end = Sample::new(1.0, None);
+            match self.initial {
+                InitialSamples::StartAndEnd(cover) => {
+                    samples.extend([Sample::new(0.0, cover.map(|c| [c; 3])), end]);
+                }
+                InitialSamples::End => samples.push(end),
+            }
+            self.samples = samples;
+        }
+        let state = self.poll_samples(broker, bound);
+        if state != MotionState::Waiting {
+            self.done = Some(state);
+            let mut samples = std::mem::take(&mut self.samples);
+            if broker.spare_samples.len() < SPARE_SAMPLE_VECTORS {
+                samples.clear();
+                broker.spare_samples.push(samples);
+            }
+        }
+        state
+    }
+
+    fn poll_samples(&mut self, broker: &mut CheckBroker, bound: &MotionBound) -> MotionState {
         if !self.start_refined {
             self.start_refined = true;
             // A given start cover holds for every link; a link's own cover, where the broker
@@ -703,18 +752,18 @@ impl MotionCheck {
             let mut unknown = 0usize;
             let mut blocked = false;
             for i in 0..self.samples.len() {
-                let s = self.samples[i];
-                if s.covers.is_some() {
-                    continue;
-                }
-                if s.lookup == Lookup::Unasked {
+                let (t, lookup) = match &self.samples[i] {
+                    s if s.covers.is_some() => continue,
+                    s => (s.t, s.lookup),
+                };
+                if lookup == Lookup::Unasked {
                     // Looked up before and not asked for since: only another motion's check
                     // of the very same posture could have filed it, which the request below
                     // notices.
                     unknown += 1;
                     continue;
                 }
-                let q = self.at(s.t);
+                let q = self.at(t);
                 match broker.known_with_links(&q) {
                     Some((Verdict::Blocked, _, _)) => {
                         blocked = true;
@@ -722,11 +771,11 @@ impl MotionCheck {
                     }
                     Some((Verdict::Free { .. }, links, points)) => {
                         let s = &mut self.samples[i];
-                        s.covers = Some(links);
-                        s.points = Some(points);
+                        s.covers = Some(*links);
+                        s.points = Some(*points);
                     }
                     None => {
-                        if s.lookup == Lookup::Fresh {
+                        if lookup == Lookup::Fresh {
                             self.samples[i].lookup = Lookup::Unasked;
                         }
                         unknown += 1;
@@ -780,7 +829,7 @@ impl MotionCheck {
                     // it, already has the joint positions.
                     let q = self.at(self.samples[i].t);
                     self.samples[i].points = Some(match broker.known_with_links(&q) {
-                        Some((_, _, points)) => points,
+                        Some((_, _, points)) => *points,
                         None => broker.model.joint_positions(&q),
                     });
                 }
@@ -924,6 +973,47 @@ mod tests {
         broker.collect(&mut backend);
         assert!(broker.request(&q).is_some_and(|v| v.is_free()));
         assert_eq!(broker.submitted, 1);
+    }
+
+    #[test]
+    fn a_finished_motion_check_answers_the_same_and_the_next_starts_from_its_own_samples() {
+        use crate::collision::ExactBackend;
+        let (model, scene) = arm_with_a_box_behind();
+        let bound = MotionBound::new(&model);
+        let run =
+            |broker: &mut CheckBroker, backend: &mut ExactBackend, check: &mut MotionCheck| {
+                for _ in 0..10_000 {
+                    match check.poll(broker, &bound) {
+                        MotionState::Waiting => {
+                            broker.flush(backend);
+                            broker.collect(backend);
+                        }
+                        state => return state,
+                    }
+                }
+                panic!("the motion check never finished");
+            };
+        let (a, b, c) = (
+            ArmPosture::ZERO,
+            ArmPosture([0.9, 0.3, 0.2, 0.8, 0.2, 0.1, 0.0]),
+            ArmPosture([0.3, 0.6, -0.2, 1.2, 0.0, 0.2, 0.1]),
+        );
+        let mut backend = ExactBackend::new(scene.clone());
+        let mut broker = CheckBroker::new(model.clone(), 0.01, 8);
+        let mut first = MotionCheck::new(a, None, b, true);
+        let state = run(&mut broker, &mut backend, &mut first);
+        assert!(matches!(state, MotionState::Free(_)), "{state:?}");
+        let submitted = broker.submitted;
+        assert_eq!(first.poll(&mut broker, &bound), state);
+        assert_eq!((broker.submitted, broker.outstanding()), (submitted, 0));
+        // The next check takes the finished one's sample vector.
+        let mut next = MotionCheck::new(b, None, c, true);
+        let reused = run(&mut broker, &mut backend, &mut next);
+        let mut fresh_backend = ExactBackend::new(scene);
+        let mut fresh_broker = CheckBroker::new(model, 0.01, 8);
+        let mut fresh = MotionCheck::new(b, None, c, true);
+        let alone = run(&mut fresh_broker, &mut fresh_backend, &mut fresh);
+        assert_eq!(reused, alone);
     }
 
     #[test]

@@ -79,7 +79,14 @@ pub struct SearchContext {
     /// ([`PlannerConfig::hand_turning`]): postures turn the hand towards them, by at most
     /// `max_joint_step` per cell; `None`: postures keep the previous one's.
     pub target_hand: Option<[f64; 3]>,
+    /// Candidate lists of settled cell evaluations, which the next evaluations take (one per
+    /// evaluation otherwise, an allocation each).
+    spare_postures: Vec<Vec<ArmPosture>>,
 }
+
+/// Most candidate lists a [`SearchContext`] keeps for later evaluations (more are in flight
+/// at once only with an asynchronous backend).
+const SPARE_POSTURE_LISTS: usize = 64;
 
 /// Stands for the goal in [`SearchContext::blocked_moves`].
 pub const GOAL_CELL: IVec3 = IVec3::MAX;
@@ -110,6 +117,7 @@ impl SearchContext {
             blocked_neighbours: FastMap::default(),
             blocked_moves: FastMap::default(),
             target_hand: None,
+            spare_postures: Vec::new(),
         }
     }
 
@@ -199,10 +207,24 @@ impl SearchContext {
         previous: &ArmPosture,
         first_only: bool,
     ) -> Vec<ArmPosture> {
-        // Room for the alternatives that `more_postures` may add later.
-        let mut out = Vec::with_capacity(self.config.postures_per_cell.clamp(1, 16));
+        let mut out = self.posture_list();
         self.extend_postures(goal, previous, first_only, false, &mut out);
         out
+    }
+
+    /// An empty candidate list, with room for the alternatives `more_postures` may add.
+    fn posture_list(&mut self) -> Vec<ArmPosture> {
+        self.spare_postures
+            .pop()
+            .unwrap_or_else(|| Vec::with_capacity(self.config.postures_per_cell.clamp(1, 16)))
+    }
+
+    /// Takes back the candidate list of a settled evaluation for later ones.
+    fn recycle_postures(&mut self, mut list: Vec<ArmPosture>) {
+        if self.spare_postures.len() < SPARE_POSTURE_LISTS {
+            list.clear();
+            self.spare_postures.push(list);
+        }
     }
 
     /// [`SearchContext::postures_for`] into `out`; with `nearest_known` (what an earlier
@@ -286,7 +308,9 @@ impl SearchContext {
             return Vec::new();
         };
         if branch_jump(&q, previous) <= self.config.max_joint_step * cells {
-            vec![q]
+            let mut list = self.posture_list();
+            list.push(q);
+            list
         } else {
             Vec::new()
         }
@@ -805,6 +829,7 @@ impl AStarSearch {
             ctx.postures_for(&goal, &parent.posture, true)
         };
         if candidates.is_empty() {
+            ctx.recycle_postures(candidates);
             if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
                 // No posture reaches this cell at all, from any parent.
                 self.cells.entry(entry.cell).or_default().dead = true;
@@ -937,7 +962,9 @@ impl AStarSearch {
                 Some(result) => {
                     progressed = true;
                     let task = tasks.swap_remove(i);
-                    if let Some(path) = self.settle(ctx, &task, result) {
+                    let found = self.settle(ctx, &task, result);
+                    ctx.recycle_postures(task.candidates);
+                    if let Some(path) = found {
                         tasks.clear();
                         self.tasks = tasks;
                         return Advance::Found(path);
@@ -979,7 +1006,9 @@ impl AStarSearch {
             match self.poll_task(ctx, &mut task) {
                 None => self.tasks.push(task),
                 Some(result) => {
-                    if let Some(path) = self.settle(ctx, &task, result) {
+                    let found = self.settle(ctx, &task, result);
+                    ctx.recycle_postures(task.candidates);
+                    if let Some(path) = found {
                         self.tasks.clear();
                         return Advance::Found(path);
                     }

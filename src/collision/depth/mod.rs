@@ -47,8 +47,8 @@ pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_dep
 
 use super::exact::link_lower_bound;
 use super::{
-    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    ImmediateVerdicts, KindFilter,
+    Aabb, ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
+    CollisionVerdict, ImmediateVerdicts, KindFilter, ObstacleShape,
 };
 use crate::random::SplitMix64;
 use raster::{Projection, Scissor, draw_triangle};
@@ -201,7 +201,9 @@ pub struct DepthBackend {
     scene: CollisionScene,
     settings: DepthSettings,
     filter: KindFilter,
-    maps: HashMap<MapKey, Arc<LinkDepthMap>>,
+    /// This backend's link maps: a handful per arm it checks (three links, a length bucket or
+    /// two each), so a scan, without the hashing a map costs on every view.
+    maps: Vec<(MapKey, Arc<LinkDepthMap>)>,
     /// Per link, the entry nearest it at the last check: measured first next time.
     nearest_hint: [usize; 3],
     verdicts: ImmediateVerdicts,
@@ -215,7 +217,7 @@ impl DepthBackend {
             scene,
             settings,
             filter: KindFilter::All,
-            maps: HashMap::new(),
+            maps: Vec::new(),
             nearest_hint: [0; 3],
             verdicts: ImmediateVerdicts::default(),
             stats: CheckStats::default(),
@@ -248,11 +250,12 @@ impl DepthBackend {
     /// an arm already seen: a 100×100 map costs about as much as a whole planning query.
     pub fn link_depth_map(&mut self, length: f32, radius: f32) -> Arc<LinkDepthMap> {
         let key = map_key(length, radius);
-        let s = self.settings;
-        self.maps
-            .entry(key)
-            .or_insert_with(|| shared_link_map(key, &s))
-            .clone()
+        if let Some((_, map)) = self.maps.iter().find(|(k, _)| *k == key) {
+            return map.clone();
+        }
+        let map = shared_link_map(key, &self.settings);
+        self.maps.push((key, map.clone()));
+        map
     }
 
     /// The depth verdict for one posture.
@@ -348,6 +351,17 @@ impl DepthBackend {
             });
             let m = basis_t * rot;
             let off = basis_t * (trans - view.eye);
+            // Seen from outside, a closed convex solid's front faces cover every pixel its
+            // back faces do, nearer: the back faces change no fragment test and are skipped.
+            // Boxes and spheres are tessellated outwards; the camera must be clear of the
+            // solid (its world box) by more than the near plane, or a front face could be
+            // clipped where the back face behind it is not.
+            let eye_local = rot.transpose() * (view.eye - trans);
+            let cull_back = matches!(
+                e.obstacle.shape,
+                ObstacleShape::Box { .. } | ObstacleShape::Sphere { .. }
+            ) && e.world_aabb.gap_squared(&Aabb::from_points([view.eye]))
+                > view.near * view.near;
             let mut drawn = 0u64;
             let mut culled = 0u64;
             let mut pruned = 0u64;
@@ -356,6 +370,15 @@ impl DepthBackend {
                 |b| !local.iter().any(|(n, d)| b.outside_plane(*n, *d)),
                 |tris| {
                     for tri in tris {
+                        if cull_back
+                            && (tri[1] - tri[0])
+                                .cross(tri[2] - tri[0])
+                                .dot(eye_local - tri[0])
+                                <= 0.0
+                        {
+                            culled += 1;
+                            continue;
+                        }
                         let v = tri.map(|p| m * p + off);
                         // Per-triangle rejects: every vertex beyond one view-space plane.
                         let all = |f: &dyn Fn(Vec3) -> bool| v.iter().all(|p| f(*p));

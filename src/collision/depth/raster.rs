@@ -213,8 +213,8 @@ fn draw_screen_triangle(
             let Some((lo, hi)) = cone.row(py) else {
                 continue;
             };
-            xs = xs.max(ceil_i64(lo - 0.5));
-            xe = xe.min(floor_i64(hi - 0.5));
+            xs = xs.max(toward_zero(lo - 0.5));
+            xe = xe.min(toward_zero(hi - 0.5));
             if xs > xe {
                 continue;
             }
@@ -222,9 +222,9 @@ fn draw_screen_triangle(
         // Narrow the span to where every edge function is non-negative on this row.
         for ((ea, eb, ec), (slope, offset)) in e.iter().zip(&crossings) {
             if *ea > 0.0 {
-                xs = xs.max(ceil_i64(slope * py + offset - 0.5) - 1);
+                xs = xs.max(toward_zero(slope * py + offset - 0.5) - 1);
             } else if *ea < 0.0 {
-                xe = xe.min(floor_i64(slope * py + offset - 0.5) + 1);
+                xe = xe.min(toward_zero(slope * py + offset - 0.5) + 1);
             } else if eb * py + ec < 0.0 {
                 xe = xs - 1;
             }
@@ -244,8 +244,8 @@ fn draw_screen_triangle(
                 continue;
             }
             let h = rem.sqrt();
-            xs = xs.max(ceil_i64(center - h - 0.5));
-            xe = xe.min(floor_i64(center + h - 0.5));
+            xs = xs.max(toward_zero(center - h - 0.5));
+            xe = xe.min(toward_zero(center + h - 0.5));
         }
         let row = y as usize * proj.resolution;
         for x in xs..=xe {
@@ -333,6 +333,16 @@ fn floor_i64(x: f64) -> i64 {
     let x = x.clamp(-1e15, 1e15);
     let i = x as i64;
     if (i as f64) > x { i - 1 } else { i }
+}
+
+/// `x` rounded towards zero (`x as i64`, saturating, NaN to 0): at most `x.ceil()` and at
+/// least `x.floor()`, so a row span's start rounded with it instead of `ceil` and its end
+/// instead of `floor` can only grow, by a pixel. The rows use it: every pixel of a span gets
+/// the exact edge tests, and one beyond the capsule's cone has no fragment inside the capsule,
+/// so the verdicts are the same, for a third of [`floor_i64`]'s instructions (a row costs up
+/// to five of them).
+fn toward_zero(x: f64) -> i64 {
+    x as i64
 }
 
 /// `x.ceil() as i64`, as [`floor_i64`].
