@@ -7,8 +7,10 @@ use bevy::math::{Quat, Vec3};
 use bevy_reach::collision::depth::blind_zone_fraction;
 use bevy_reach::collision::{
     ArmCapsules, ArmLink, CollisionBackend, CollisionScene, DepthBackend, DepthSettings,
-    LinkDepthMap, LinkSegment, LinkView, Obstacle, ObstacleKind, ObstacleShape, icosphere,
+    LinkDepthMap, LinkSegment, LinkView, Obstacle, ObstacleKind, ObstacleShape,
+    SPHERE_SUBDIVISIONS, TriangleMesh, box_mesh, circumscribed_icosphere, icosphere,
 };
+use bevy_reach::random::SplitMix64;
 
 fn sphere(center: Vec3, radius: f32) -> Obstacle {
     Obstacle {
@@ -170,6 +172,81 @@ fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
         }
     }
     assert!(hits > 10 && misses > 10, "{hits} hits, {misses} misses");
+}
+
+#[test]
+fn boxes_and_spheres_drawn_without_back_faces_give_the_depths_of_their_whole_tessellation() {
+    // A box or a sphere skips its back faces; the same tessellation given as a mesh is drawn
+    // whole. Within the capsule's square prism (the only place a fragment can be inside the
+    // capsule; a triangle wholly outside it is not drawn), every pixel's nearest depth must be
+    // the same.
+    let (half, radius) = (Vec3::new(0.12, 0.05, 0.08), 0.07);
+    let rotation = Quat::from_rotation_y(0.5) * Quat::from_rotation_x(0.3);
+    let (box_at, ball_at) = (Vec3::new(0.2, 0.0, -0.3), Vec3::new(-0.1, 0.15, -0.35));
+    let mesh = |m: TriangleMesh, translation: Vec3, rotation: Quat| Obstacle {
+        name: "mesh".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Mesh(Arc::new(m)),
+        translation,
+        rotation,
+    };
+    let n = 64;
+    let settings = DepthSettings::default().with_resolution(n);
+    let primitives = DepthBackend::new(
+        CollisionScene::from_obstacles([cuboid(box_at, half, rotation), sphere(ball_at, radius)]),
+        settings,
+    );
+    let meshes = DepthBackend::new(
+        CollisionScene::from_obstacles([
+            mesh(box_mesh(half), box_at, rotation),
+            mesh(
+                circumscribed_icosphere(radius, SPHERE_SUBDIVISIONS),
+                ball_at,
+                Quat::IDENTITY,
+            ),
+        ]),
+        settings,
+    );
+    let mut rng = SplitMix64::new(21);
+    let r = 0.045;
+    let (mut views, mut compared) = (0, 0);
+    for _ in 0..300 {
+        let mut point = || {
+            Vec3::new(
+                rng.range(-0.4, 0.5) as f32,
+                rng.range(-0.3, 0.4) as f32,
+                rng.range(-0.7, 0.05) as f32,
+            )
+        };
+        let seg = LinkSegment {
+            start: point(),
+            end: point(),
+        };
+        for view in LinkView::for_link(seg, r, &settings).into_iter().flatten() {
+            let culled = primitives.obstacle_depth_map(&view, r);
+            let whole = meshes.obstacle_depth_map(&view, r);
+            // Pixel centres as view-space x/z and y/z.
+            let scale = n as f32 * 0.5 / view.tan_half_fov();
+            let slope = |i: u32| (i as f32 + 0.5 - n as f32 * 0.5) / scale;
+            for (pixel, (a, b)) in culled.iter().zip(&whole).enumerate() {
+                let (x, y) = (slope(pixel as u32 % n), slope(pixel as u32 / n));
+                let z = a.min(*b);
+                if !(z.is_finite() && (z * x).abs() <= r && (z * y).abs() <= r) {
+                    continue;
+                }
+                compared += 1;
+                assert!(
+                    a == b,
+                    "{seg:?}: pixel {pixel}: {a} without back faces, {b} whole"
+                );
+            }
+            views += 1;
+        }
+    }
+    assert!(
+        views > 500 && compared > 2_000,
+        "{views} views, {compared} pixels"
+    );
 }
 
 #[test]

@@ -352,16 +352,21 @@ impl DepthBackend {
             let m = basis_t * rot;
             let off = basis_t * (trans - view.eye);
             // Seen from outside, a closed convex solid's front faces cover every pixel its
-            // back faces do, nearer: the back faces change no fragment test and are skipped.
-            // Boxes and spheres are tessellated outwards; the camera must be clear of the
-            // solid (its world box) by more than the near plane, or a front face could be
-            // clipped where the back face behind it is not.
+            // back faces do, nearer, and within the capsule's prism (where fragments are
+            // tested; triangles are clipped to it) the front point on a pixel's ray is inside
+            // wherever the back one is: the back faces change no fragment test and are
+            // skipped. Boxes and spheres are tessellated outwards. The camera must be clear
+            // of the drawn solid (its local box) by enough that every point of it in the view
+            // lies beyond the near plane (a point at distance `d` within the frustum has depth
+            // at least `d / √(1 + 2t²)`), or a front face could be clipped where the back face
+            // behind it is not.
             let eye_local = rot.transpose() * (view.eye - trans);
+            let clear = view.near * (1.0 + 2.0 * t * t).sqrt();
             let cull_back = matches!(
                 e.obstacle.shape,
                 ObstacleShape::Box { .. } | ObstacleShape::Sphere { .. }
-            ) && e.world_aabb.gap_squared(&Aabb::from_points([view.eye]))
-                > view.near * view.near;
+            ) && bvh.bounds().gap_squared(&Aabb::from_points([eye_local]))
+                > clear * clear;
             let mut drawn = 0u64;
             let mut culled = 0u64;
             let mut pruned = 0u64;
