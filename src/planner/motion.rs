@@ -354,10 +354,9 @@ pub struct CheckBroker {
     cull_postures: bool,
     /// Postures filed as blocked by that test so far.
     pub culled: usize,
-    /// The vector [`MotionCheck::poll`] refines samples into (kept to save allocations).
-    scratch: Vec<Sample>,
-    /// Sample vectors of finished motion checks, which the next checks take: a search
-    /// starts a check or two per cell, and most end at their first verdict.
+    /// Sample vectors that motion checks have finished with (a check's when it ends, the one
+    /// it leaves when it refines into another), which the next checks and refinements take:
+    /// a search starts a check or two per cell, and most end at their first verdict.
     spare_samples: Vec<Vec<Sample>>,
 }
 
@@ -377,7 +376,6 @@ impl CheckBroker {
             submitted: 0,
             cull_postures: false,
             culled: 0,
-            scratch: Vec::new(),
             spare_samples: Vec::new(),
         }
     }
@@ -532,6 +530,19 @@ impl CheckBroker {
         filed
     }
 
+    /// An empty sample vector for a motion check, a spare one if there is one.
+    fn take_sample_vector(&mut self) -> Vec<Sample> {
+        self.spare_samples.pop().unwrap_or_default()
+    }
+
+    /// Keeps a motion check's finished-with sample vector for the next ones.
+    fn keep_sample_vector(&mut self, mut samples: Vec<Sample>) {
+        if self.spare_samples.len() < SPARE_SAMPLE_VECTORS {
+            samples.clear();
+            self.spare_samples.push(samples);
+        }
+    }
+
     /// Files every verdict that has arrived; returns how many.
     pub fn collect(&mut self, backend: &mut dyn CollisionBackend) -> usize {
         self.arrived.clear();
@@ -590,9 +601,9 @@ pub struct MotionCheck {
     /// strays from its chord ([`MotionBound::chord_deviations`]); computed when the motion is
     /// first certified, since most checks of a blocked cell end at its posture before.
     bounds: Option<([f64; 3], [f64; 3])>,
-    /// Samples in motion order (start included), refined through the broker's scratch
-    /// vector; empty until the first poll takes a vector the broker keeps, and handed back
-    /// to it when the check ends, so that checks cost no allocation.
+    /// Samples in motion order (start included); empty until the first poll takes one of the
+    /// broker's spare vectors, refined into another, and handed back when the check ends, so
+    /// that checks cost no allocation once the broker has a few.
     samples: Vec<Sample>,
     /// The samples the first poll starts with.
     initial: InitialSamples,
@@ -711,7 +722,7 @@ impl MotionCheck {
             return done;
         }
         if self.samples.is_empty() {
-            let mut samples = broker.spare_samples.pop().unwrap_or_default();
+            let mut samples = broker.take_sample_vector();
             let end = Sample::new(1.0, None);
             match self.initial {
                 InitialSamples::StartAndEnd(cover) => {
@@ -724,11 +735,7 @@ impl MotionCheck {
         let state = self.poll_samples(broker, bound);
         if state != MotionState::Waiting {
             self.done = Some(state);
-            let mut samples = std::mem::take(&mut self.samples);
-            if broker.spare_samples.len() < SPARE_SAMPLE_VECTORS {
-                samples.clear();
-                broker.spare_samples.push(samples);
-            }
+            broker.keep_sample_vector(std::mem::take(&mut self.samples));
         }
         state
     }
@@ -840,10 +847,8 @@ impl MotionCheck {
                     bound.chord_deviations(&self.from, &self.to),
                 )
             });
-            // Refined into the broker's scratch vector, which then trades places with this
-            // check's: no allocation per refinement once the scratch has grown.
-            let mut next = std::mem::take(&mut broker.scratch);
-            next.clear();
+            // Refined into a spare vector, which then trades places with this check's.
+            let mut next = broker.take_sample_vector();
             let mut refined = false;
             for pair in self.samples.windows(2) {
                 let (t0, c0) = (pair[0].t, pair[0].covers.unwrap_or([0.0; 3]));
@@ -878,7 +883,7 @@ impl MotionCheck {
                 let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9 {
                     // Cannot refine further: a posture with no cover next to the motion.
-                    broker.scratch = next;
+                    broker.keep_sample_vector(next);
                     return MotionState::Blocked;
                 }
                 for j in 1..pieces as usize {
@@ -888,7 +893,7 @@ impl MotionCheck {
             }
             next.extend(self.samples.last().copied());
             std::mem::swap(&mut self.samples, &mut next);
-            broker.scratch = next;
+            broker.keep_sample_vector(next);
             if !refined {
                 return MotionState::Free(end_cover);
             }
