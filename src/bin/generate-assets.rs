@@ -1,7 +1,7 @@
 //! Writes the assets the project generates itself: `assets/characters/humanoid.glb`.
 //!
 //! Run `cargo run --bin generate-assets` from the repository root after changing the
-//! generator; `tests/character_glb.rs` fails while the committed file is stale.
+//! generator; `tests/integration/character_glb.rs` fails while the committed file is stale.
 
 use bevy_reach::character::{HUMANOID_ASSET_PATH, HumanoidSpec, humanoid_glb};
 

@@ -1,11 +1,10 @@
 //! The planner on seeded random scenes (random boxes and spheres around the straight wrist
 //! path that cover neither start nor goal), with the exact backend as oracle.
 
-mod planner_support;
-
 use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
-use planner_support::{assert_plan_valid, assert_task_plan_valid, random_task, untimed};
+
+use crate::planner_support::{assert_plan_valid, assert_task_plan_valid, random_task, untimed};
 
 const SEEDS: u64 = 40;
 

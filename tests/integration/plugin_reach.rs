@@ -1,11 +1,10 @@
 //! A character reaches around an obstacle in a headless app: the shared cube scene's arm as
 //! plain entities, its obstacles as `Obstacle` entities.
 
-mod plugin_support;
-
 use bevy::prelude::*;
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 #[test]
 fn goal_behind_the_cube_is_reached_without_touching_it_in_any_frame() {

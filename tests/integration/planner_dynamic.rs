@@ -1,8 +1,6 @@
 //! Incremental, asynchronous and dynamic planning: verdicts that arrive frames late, a goal
 //! changed mid-plan and mid-motion, an obstacle moved across the remaining path.
 
-mod planner_support;
-
 use bevy::math::{DVec3, Quat};
 use bevy_reach::collision::{
     CollisionBackend, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
@@ -10,7 +8,8 @@ use bevy_reach::collision::{
 use bevy_reach::planner::{
     PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, ReachTarget, StepBudget,
 };
-use planner_support::{
+
+use crate::planner_support::{
     Delayed, assert_plan_valid, assert_task_plan_valid, shared_task, shelf_task, untimed,
     worst_clearance,
 };

@@ -1,13 +1,12 @@
 //! Failures are values: unreachable goals and broken rigs give a `ReachState` failure and a
 //! `ReachFailed` message, never a panic.
 
-mod plugin_support;
-
 use bevy::prelude::*;
 use bevy_reach::arm::{ArmPosture, ArmSide};
 use bevy_reach::planner::PlanFailure;
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 #[test]
 fn unreachable_goal_fails_with_a_message_and_the_arm_stays_put() {

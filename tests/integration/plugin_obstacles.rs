@@ -1,15 +1,14 @@
 //! Obstacle entities mirrored into the collision scene: meshes and primitive shapes, moves as
 //! pose updates, scale changes as rebuilds, despawns as removals.
 
-mod plugin_support;
-
 use std::sync::Arc;
 
 use bevy::asset::AssetPlugin;
 use bevy::prelude::*;
 use bevy_reach::collision::{ObstacleKind, ObstacleShape};
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 fn mesh_app() -> App {
     let mut app = app(test_plugin());

@@ -1,10 +1,8 @@
 //! Shared helpers of the plugin tests: a headless app with manual time, characters built from
 //! the shared scenes as plain entities, and the exact per-frame collision oracle.
-#![allow(dead_code, reason = "each test file uses a different subset")]
 
 use std::time::Duration;
 
-use bevy::math::DVec3;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_reach::arm::{ArmModel, ArmPosture};
@@ -155,12 +153,6 @@ pub fn skeleton_capsules(app: &App, rig: &ArmRig) -> ArmCapsules {
     }
 }
 
-/// Exact clearance of the skeleton's capsules against the obstacles as they are now.
-pub fn skeleton_clearance(app: &mut App, rig: &ArmRig) -> f32 {
-    let oracle = oracle(app);
-    oracle.clearance(&skeleton_capsules(app, rig))
-}
-
 /// Largest distance between the skeleton's joints and the forward kinematics of the posture
 /// the plugin reports.
 pub fn fk_mismatch(app: &App, character: Entity, rig: &ArmRig) -> f32 {
@@ -245,10 +237,6 @@ pub fn run_checked(
         }
     }
     (max_frames, worst)
-}
-
-pub fn dvec(v: Vec3) -> DVec3 {
-    v.as_dvec3()
 }
 
 pub fn posture_of(app: &App, character: Entity) -> ArmPosture {

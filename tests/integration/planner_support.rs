@@ -1,6 +1,5 @@
 //! Shared helpers of the planner tests: scene loading, the exact-backend oracle, a delayed
 //! (GPU-like) backend and seeded random scenes.
-#![allow(dead_code, reason = "each test file uses a different subset")]
 
 use bevy::math::{DVec3, Quat, Vec3};
 use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};

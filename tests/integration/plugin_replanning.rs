@@ -1,13 +1,12 @@
 //! Changes mid-reach: the goal moves, an obstacle moves into the path, the goal is removed.
 
-mod plugin_support;
-
 use bevy::prelude::*;
 use bevy_reach::arm::ArmPosture;
 use bevy_reach::collision::ArmCapsules;
 use bevy_reach::planner::Plan;
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 /// Runs until the character is moving along a path and has covered a few frames of it.
 fn run_until_moving(app: &mut App, c: &SceneCharacter, frames_moving: usize) {

@@ -1,6 +1,6 @@
 //! `RigFromSkeleton`: an `ArmRig` found by bone names on skeletons of our, Mixamo's and VRM's
 //! naming, body obstacles sized from the skeleton, and a clear error for unknown skeletons.
-//! Plain entity hierarchies stand in for spawned glTF scenes (`tests/character_glb.rs` does
+//! Plain entity hierarchies stand in for spawned glTF scenes (`tests/integration/character_glb.rs` does
 //! the real file).
 
 use std::time::Duration;

@@ -1,14 +1,13 @@
 //! Where joint writing runs (after animation, before propagation), blending over the animated
 //! pose, and the debug plugin in a headless app.
 
-mod plugin_support;
-
 use bevy::asset::AssetPlugin;
 use bevy::gizmos::GizmoPlugin;
 use bevy::mesh::MeshPlugin;
 use bevy::prelude::*;
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 /// A game's own animation set (procedural animation, retargeting) the plugin is told about.
 #[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]

@@ -1,9 +1,6 @@
 //! A character reaches its goal in the shared desk scene through the reach planner plugin,
 //! every posture checked by the GPU depth views of a headless rendering app (lavapipe on CI).
 
-#[path = "plugin_support/mod.rs"]
-mod plugin_support;
-
 use std::time::Duration;
 
 use bevy::prelude::*;
@@ -11,7 +8,10 @@ use bevy::time::TimeUpdateStrategy;
 use bevy_reach::prelude::*;
 use bevy_reach::render::GpuCollisionPlugin;
 use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
-use plugin_support::{DT, load_scene, run_checked, spawn_scene_character, state, test_plugin};
+
+use crate::plugin_support::{
+    DT, load_scene, run_checked, spawn_scene_character, state, test_plugin,
+};
 
 #[test]
 fn character_reaches_the_desk_goal_with_gpu_depth_checks_and_never_touches_the_desk() {

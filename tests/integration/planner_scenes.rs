@@ -1,8 +1,6 @@
 //! The planner on the shared scenes, in both modes and with both CPU backends, checked by the
 //! exact-backend oracle along the whole executed motion.
 
-mod planner_support;
-
 use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
     CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend,
@@ -13,7 +11,8 @@ use bevy_reach::planner::search::SearchContext;
 use bevy_reach::planner::{
     PlanFailure, PlanStats, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner,
 };
-use planner_support::{
+
+use crate::planner_support::{
     Task, assert_task_plan_valid, clearance, overhead_board_task, shared_task, shelf_task, untimed,
 };
 
@@ -105,7 +104,7 @@ fn pure_paper_baseline_reaches_the_goal_through_collision_free_nodes() {
         };
         let oracle = ExactBackend::new(task.scene.clone());
         for w in &plan.waypoints {
-            let c = planner_support::clearance(&oracle, &task.model, w);
+            let c = crate::planner_support::clearance(&oracle, &task.model, w);
             assert!(c >= 0.0, "{name}: a paper node collides ({c})");
         }
         let end = task.model.wrist_position(plan.waypoints.last().unwrap());

@@ -1,10 +1,9 @@
 //! Many characters, each with its own goal, planned independently in one world.
 
-mod plugin_support;
-
 use bevy::prelude::*;
 use bevy_reach::prelude::*;
-use plugin_support::*;
+
+use crate::plugin_support::*;
 
 fn twenty_characters_reach(plugin: ReachPlannerPlugin) {
     let scene = load_scene("cube");

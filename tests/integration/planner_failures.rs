@@ -1,7 +1,5 @@
 //! Every way a query can fail ends in `PlanStatus::Failed` with its reason, never a panic.
 
-mod planner_support;
-
 use std::time::Duration;
 
 use bevy::math::{DQuat, DVec3, Quat, Vec3};
@@ -10,7 +8,8 @@ use bevy_reach::collision::{ExactBackend, Obstacle, ObstacleKind, ObstacleShape}
 use bevy_reach::planner::{
     PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
 };
-use planner_support::shared_task;
+
+use crate::planner_support::shared_task;
 
 fn failure_of(
     planner: &mut ReachPlanner,
