@@ -38,6 +38,7 @@ pub mod motion;
 pub mod search;
 pub mod smoothing;
 
+use std::f64::consts::TAU;
 use std::sync::LazyLock;
 use std::time::{Duration, Instant};
 
@@ -160,7 +161,8 @@ pub const GOAL_HAND_VARIANTS: usize = 75;
 /// `k < GOAL_HAND_VARIANTS` (each is clamped to the arm's limits when used): the combinations
 /// of pronation 0, ±0.7, ±1.4, flexion 0, ±0.6, ±1.2 and deviation 0, 0.6, −0.35, the least
 /// turned first (by the largest of the three angles, then their sum), since a hand turned
-/// less is more natural and less in the way on the way there.
+/// less is more natural and less in the way on the way there. The sets that share their
+/// largest angle are tried as one tier, their goal postures nearest the natural swivel first.
 pub fn goal_hand_angles(k: usize) -> [f64; 3] {
     static TABLE: LazyLock<Vec<[f64; 3]>> = LazyLock::new(|| {
         const PRONATION: [f64; 5] = [0.0, 0.7, -0.7, 1.4, -1.4];
@@ -187,6 +189,14 @@ pub fn goal_hand_angles(k: usize) -> [f64; 3] {
         table
     });
     TABLE[k % GOAL_HAND_VARIANTS]
+}
+
+/// The largest of the `k`-th wrist-angle set's three angles: [`goal_hand_angles`] is ordered
+/// by it first, and the sets that share it are tried as one tier.
+fn goal_hand_turn(k: usize) -> f64 {
+    goal_hand_angles(k)
+        .iter()
+        .fold(0.0f64, |m, a| m.max(a.abs()))
 }
 
 /// A search towards a goal posture with the hand turned gets this fraction of the node budget
@@ -677,8 +687,17 @@ impl Prepare {
         }
     }
 
-    /// Adds the goal postures of the next wrist-angle set that differs from `start`'s;
-    /// `false` when there is none left.
+    /// Adds the goal postures of the next tier of wrist-angle sets (those turned by the same
+    /// largest angle, [`goal_hand_angles`]) that differ from `start`'s hand, the elbow nearest
+    /// the natural goal posture's first; `false` when there is none left.
+    ///
+    /// Within a tier, the swivel comes before the hand: a goal posture whose elbow must swing
+    /// far from where the arm would naturally put it is one the search, which keeps the
+    /// swivel near the previous posture's, reaches only by rerouting the elbow. Under an
+    /// overhead board the least turned hand's free postures have the arm raised sideways,
+    /// 1.6 rad of swivel away, and a search towards each of three such hands spent its whole
+    /// share of the node budget before a hand of the same tier, free with the elbow 1.0 rad
+    /// away, was tried and reached (7,100 cells in all; in this order, 1,100).
     fn add_turned_hand(&mut self, model: &ArmModel, start: &ArmPosture) -> bool {
         if self.hand_next >= self.hand_end {
             return false;
@@ -686,19 +705,29 @@ impl Prepare {
         let Ok(ik) = ReachIk::new(model, &self.goal) else {
             return false;
         };
+        // (swivel distance from the natural posture's, order of finding, posture).
+        let mut found: Vec<(f64, usize, ArmPosture)> = Vec::new();
         while self.hand_next < self.hand_end {
-            let hand = goal_hand_angles(self.hand_next);
-            self.hand_next += 1;
-            let ik = ik.clone().with_hand_angles(hand);
-            let before = self.goal_postures.len();
-            for phi in ik.alternatives(self.swivel, 0.26, GOAL_HAND_SWIVELS) {
-                if let Some(q) = ik.feasible_posture(phi)
-                    && q.0[4..] != start.0[4..]
-                {
-                    self.goal_postures.push(q);
+            let tier = goal_hand_turn(self.hand_next);
+            while self.hand_next < self.hand_end && goal_hand_turn(self.hand_next) == tier {
+                let ik = ik
+                    .clone()
+                    .with_hand_angles(goal_hand_angles(self.hand_next));
+                self.hand_next += 1;
+                for phi in ik.alternatives(self.swivel, 0.26, GOAL_HAND_SWIVELS) {
+                    if let Some(q) = ik.feasible_posture(phi)
+                        && q.0[4..] != start.0[4..]
+                    {
+                        let gap = (phi - self.swivel).rem_euclid(TAU);
+                        found.push((gap.min(TAU - gap), found.len(), q));
+                    }
                 }
             }
-            if self.goal_postures.len() > before {
+            if !found.is_empty() {
+                // Ties (the same swivel) keep the less turned hand first.
+                found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                self.goal_postures
+                    .extend(found.into_iter().map(|(_, _, q)| q));
                 return true;
             }
         }
@@ -1160,15 +1189,16 @@ impl ReachPlanner {
                 self.hand_retry = ctx.target_hand.map(|hand| {
                     // Should no path turn the hand this way, the scan goes on with the next
                     // hand.
+                    // A tier's postures are ordered by swivel, so this hand's others may lie
+                    // anywhere after this one.
                     let mut rest = prep.clone();
                     rest.goal_free = false;
-                    while rest
+                    let others: Vec<ArmPosture> = rest
                         .goal_postures
-                        .get(rest.goal_next)
-                        .is_some_and(|q| q.0[4..] == hand)
-                    {
-                        rest.goal_next += 1;
-                    }
+                        .drain(rest.goal_next..)
+                        .filter(|q| q.0[4..] != hand)
+                        .collect();
+                    rest.goal_postures.extend(others);
                     (rest, ctx.visited_nodes)
                 });
                 let search = match ctx.config.mode {

@@ -392,11 +392,26 @@ fn hand_turning_changes_nothing_where_the_straight_hand_reaches_the_goal() {
 }
 
 #[test]
-fn a_goal_under_an_overhead_board_is_reached_after_giving_up_a_hand_that_finds_no_way() {
-    // The first free goal posture's hand (the least turned) leads nowhere: its search is
-    // given up after a tenth of the node budget and the next hand is tried.
+fn a_goal_under_an_overhead_board_is_reached_with_the_hand_whose_free_elbow_lies_nearest() {
+    // The least turned hands' free goal postures raise the arm sideways, their elbows 1.6 rad
+    // of swivel from the natural goal posture's; a hand of the same tier is free 1.0 rad away
+    // and is tried first, so no hand uses up its share of the node budget.
     let task = overhead_board_task();
     let config = PlannerConfig::improved();
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let stats = plan_checked(&task, config, &mut backend);
+    assert!(
+        stats.visited_nodes < config.node_budget / 10,
+        "a hand was given up: {stats:?}"
+    );
+}
+
+#[test]
+fn a_hand_that_finds_no_way_within_its_share_of_the_budget_is_given_up_for_the_next() {
+    // With half the node budget, the first hand's share (a tenth) is too small for the
+    // search under the overhead board: it is given up and a later hand reaches the goal.
+    let task = overhead_board_task();
+    let config = PlannerConfig::improved().with_node_budget(10_000);
     let mut backend = ExactBackend::new(task.scene.clone());
     let stats = plan_checked(&task, config, &mut backend);
     assert!(
