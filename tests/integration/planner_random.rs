@@ -1,10 +1,13 @@
 //! The planner on seeded random scenes (random boxes and spheres around the straight wrist
-//! path that cover neither start nor goal), with the exact backend as oracle.
+//! path that cover neither start nor goal, and boards just beyond a goal that the straight
+//! hand would go through), with the exact backend as oracle.
 
 use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
-use crate::planner_support::{assert_plan_valid, assert_task_plan_valid, random_task, untimed};
+use crate::planner_support::{
+    assert_plan_valid, assert_task_plan_valid, random_board_task, random_task, untimed,
+};
 
 const SEEDS: u64 = 40;
 
@@ -107,5 +110,40 @@ fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filli
     assert!(
         relaxed * 20 < strict,
         "{relaxed} cells with the relaxed step, {strict} without"
+    );
+}
+
+/// Over 80 seeded boards just beyond the goal: how many tasks are solved, how many of those
+/// with the hand turned, and how many of those gave up a goal hand after its share of the node
+/// budget first; every found path is checked by the oracle.
+fn random_boards() -> (usize, usize, usize) {
+    let config = PlannerConfig::improved();
+    let (mut found, mut turned, mut hands_given_up) = (0, 0, 0);
+    for seed in 0..80 {
+        let task = random_board_task(2000 + seed);
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+        planner.begin(task.start, task.target);
+        if let Ok(plan) = planner.run_to_end(&mut backend) {
+            let plan = plan.clone();
+            assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
+            found += 1;
+            turned += usize::from(plan.waypoints.last().unwrap().0[4..] != task.start.0[4..]);
+        }
+        hands_given_up += usize::from(planner.stats().visited_nodes > config.node_budget / 10);
+    }
+    (found, turned, hands_given_up)
+}
+
+#[test]
+fn goals_just_before_random_boards_are_reached_with_the_hand_turned_and_rarely_a_hand_given_up() {
+    // 76 found, 60 with the hand turned, 6 after giving up a hand; with the goal hands tried
+    // one by one, the least turned first (before the tiers), 13 gave up a hand.
+    let (found, turned, given_up) = random_boards();
+    assert!(found >= 70, "{found} of 80 found");
+    assert!(turned >= found / 2, "{turned} of {found} turned the hand");
+    assert!(
+        given_up <= 8,
+        "{given_up} of {found} gave a goal hand up first"
     );
 }

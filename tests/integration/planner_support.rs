@@ -357,6 +357,81 @@ fn boards_task(name: &str, boards: &[(&str, [f32; 3], [f32; 3])], goal: DVec3) -
     }
 }
 
+/// A board just beyond a random point goal, roughly across the line from the shoulder, and up
+/// to two small boxes near it (clear of the goal and of the starting arm), around the desk
+/// scene's arm: the straight hand usually goes
+/// through the board, so the goal is reached with the hand turned, or not at all.
+pub fn random_board_task(seed: u64) -> Task {
+    let mut rng = SplitMix64::new(seed);
+    let shoulder = DVec3::new(0.0, -0.2, 1.05);
+    let mut task = boards_task(&format!("random board {seed}"), &[], DVec3::ZERO);
+    // Whether `obstacle` keeps 3 cm from the arm as it starts.
+    let clear_of_start = |task: &Task, obstacle: &Obstacle| {
+        let mut alone = CollisionScene::new();
+        alone.insert(obstacle.clone());
+        clearance(&ExactBackend::new(alone), &task.model, &task.start) >= 0.03
+    };
+    let (goal, board) = loop {
+        let direction = DVec3::new(
+            rng.range(0.1, 1.0),
+            rng.range(-1.0, 0.3),
+            rng.range(-0.6, 0.9),
+        )
+        .normalize();
+        let goal = shoulder + rng.range(0.3, 0.5) * direction;
+        let normal = (direction
+            + DVec3::new(
+                rng.range(-0.4, 0.4),
+                rng.range(-0.4, 0.4),
+                rng.range(-0.4, 0.4),
+            ))
+        .normalize();
+        let board = Obstacle {
+            name: "board".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::new(
+                    rng.range(0.08, 0.3) as f32,
+                    rng.range(0.08, 0.3) as f32,
+                    0.01,
+                ),
+            },
+            translation: (goal + rng.range(0.09, 0.14) * normal).as_vec3(),
+            rotation: Quat::from_rotation_arc(Vec3::Z, normal.as_vec3()),
+        };
+        if goal.x >= 0.12 && clear_of_start(&task, &board) {
+            break (goal, board);
+        }
+    };
+    task.target = ReachTarget::point(goal);
+    task.scene.insert(board);
+    for k in 0..(rng.next_u64() % 3) {
+        let centre = goal
+            + DVec3::new(
+                rng.range(-0.3, 0.3),
+                rng.range(-0.3, 0.3),
+                rng.range(-0.3, 0.3),
+            );
+        let clutter = Obstacle {
+            name: format!("clutter {k}"),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::new(
+                    rng.range(0.03, 0.1) as f32,
+                    rng.range(0.03, 0.1) as f32,
+                    rng.range(0.03, 0.1) as f32,
+                ),
+            },
+            translation: centre.as_vec3(),
+            rotation: Quat::IDENTITY,
+        };
+        if centre.distance(goal) >= 0.2 && clear_of_start(&task, &clutter) {
+            task.scene.insert(clutter);
+        }
+    }
+    task
+}
+
 /// An open shelf before the desk scene's arm, whose middle compartment (18 cm high, 30 cm
 /// deep) holds the goal, 12 cm in: with the hand straight along the forearm, as the start
 /// holds it, the hand tip would go through the back board, so every goal posture with the
