@@ -129,21 +129,21 @@ fn random_boards() -> (usize, usize, usize) {
             assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
             found += 1;
             turned += usize::from(plan.waypoints.last().unwrap().0[4..] != task.start.0[4..]);
+            hands_given_up += usize::from(planner.stats().visited_nodes > config.node_budget / 10);
         }
-        hands_given_up += usize::from(planner.stats().visited_nodes > config.node_budget / 10);
     }
     (found, turned, hands_given_up)
 }
 
 #[test]
 fn goals_just_before_random_boards_are_reached_with_the_hand_turned_and_rarely_a_hand_given_up() {
-    // 76 found, 60 with the hand turned, 6 after giving up a hand; with the goal hands tried
-    // one by one, the least turned first (before the tiers), 13 gave up a hand.
+    // 76 found, 60 with the hand turned, 3 after giving up a hand; with the goal hands tried
+    // one by one, the least turned first (before the tiers), 10 of the 76 gave up a hand.
     let (found, turned, given_up) = random_boards();
     assert!(found >= 70, "{found} of 80 found");
     assert!(turned >= found / 2, "{turned} of {found} turned the hand");
     assert!(
-        given_up <= 8,
+        given_up <= 6,
         "{given_up} of {found} gave a goal hand up first"
     );
 }
