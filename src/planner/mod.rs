@@ -176,10 +176,7 @@ pub fn goal_hand_angles(k: usize) -> [f64; 3] {
                     .flat_map(move |&p| DEVIATION.iter().map(move |&d| [p, f, d]))
             })
             .collect();
-        let turn = |h: &[f64; 3]| {
-            let largest = h.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-            (largest, h.iter().map(|a| a.abs()).sum::<f64>())
-        };
+        let turn = |h: &[f64; 3]| (largest_turn(h), h.iter().map(|a| a.abs()).sum::<f64>());
         // Stable: ties keep the flexion-first order above.
         table.sort_by(|a, b| {
             turn(a)
@@ -191,12 +188,10 @@ pub fn goal_hand_angles(k: usize) -> [f64; 3] {
     TABLE[k % GOAL_HAND_VARIANTS]
 }
 
-/// The largest of the `k`-th wrist-angle set's three angles: [`goal_hand_angles`] is ordered
-/// by it first, and the sets that share it are tried as one tier.
-fn goal_hand_turn(k: usize) -> f64 {
-    goal_hand_angles(k)
-        .iter()
-        .fold(0.0f64, |m, a| m.max(a.abs()))
+/// The largest of a wrist-angle set's three angles (by magnitude): [`goal_hand_angles`] is
+/// ordered by it first, and the sets that share it are tried as one tier.
+fn largest_turn(hand: &[f64; 3]) -> f64 {
+    hand.iter().fold(0.0f64, |m, a| m.max(a.abs()))
 }
 
 /// A search towards a goal posture with the hand turned gets this fraction of the node budget
@@ -708,8 +703,10 @@ impl Prepare {
         // (swivel distance from the natural posture's, order of finding, posture).
         let mut found: Vec<(f64, usize, ArmPosture)> = Vec::new();
         while self.hand_next < self.hand_end {
-            let tier = goal_hand_turn(self.hand_next);
-            while self.hand_next < self.hand_end && goal_hand_turn(self.hand_next) == tier {
+            let tier = largest_turn(&goal_hand_angles(self.hand_next));
+            while self.hand_next < self.hand_end
+                && largest_turn(&goal_hand_angles(self.hand_next)) == tier
+            {
                 let ik = ik
                     .clone()
                     .with_hand_angles(goal_hand_angles(self.hand_next));
