@@ -6,7 +6,9 @@
 //! greedy best-first walk over the six face neighbours with backtracking, one IK posture per
 //! cell, node-only collision checks. [`PlannerMode::Improved`] is a lazy weighted A* over the
 //! 26-neighbourhood with an obstacle-aware heuristic, several IK postures per cell, bounded
-//! joint steps, rigorous motion checks and shortcut smoothing. Every improvement is a
+//! joint steps, rigorous motion checks and shortcut smoothing, and RRT-Connect over the joints
+//! ([`joint_space`]) beside it once it has visited a few hundred cells without a path, for the
+//! ways round it cannot represent. Every improvement is a
 //! [`PlannerConfig`] switch, and the paper's search honours the switches that make sense for it
 //! (postures per cell, neighbourhood, motion checks), so each can be measured on its own.
 //!
@@ -34,6 +36,7 @@
 //! node budget with the statistics gathered so far.
 
 pub mod grid;
+pub mod joint_space;
 pub mod motion;
 pub mod search;
 pub mod smoothing;
@@ -49,6 +52,7 @@ use crate::arm::{ArmModel, ArmModelError, ArmPosture, IkError, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
 
 use grid::WorkspaceGrid;
+use joint_space::JointSpaceSearch;
 use motion::{CheckBroker, CheckRadius, MotionCheck, MotionState, Verdict};
 use search::{AStarSearch, Advance, CoveredPosture, GOAL_CELL, PaperSearch, SearchContext};
 use smoothing::{MIN_JERK_PEAK_RATE, Shortcutter, SmoothStep, min_jerk, subdivide};
@@ -151,6 +155,22 @@ pub struct PlannerConfig {
     /// reached instead of reported inside an obstacle. Where a goal posture with the start's
     /// hand is free, as on both shared scenes, nothing changes.
     pub hand_turning: bool,
+    /// Search the joints as well: RRT-Connect from the start to the free goal postures
+    /// ([`joint_space::JointSpaceSearch`]), drawing at most this many random postures (0:
+    /// off), once the workspace search has visited `joint_space_after` cells without a path,
+    /// or has ended without one. The workspace search cannot represent every way round (one
+    /// wrist cell per step, a few swivels per cell, each within a joint step of the last), so
+    /// it can report no path where one exists, or fill thousands of cells before it finds
+    /// one. The two then take turns, a check each, until either finds a path; its motions are
+    /// checked like the search's, and its path is smoothed like theirs. Needs
+    /// `motion_checks`.
+    pub joint_space_samples: usize,
+    /// Cells the workspace search visits alone before the joint-space search
+    /// ([`PlannerConfig::joint_space_samples`]) joins it. Most reaches need far fewer (the
+    /// shared scenes 30 and 64), so they are planned as before. On 400 seeded random scenes,
+    /// with the joint space searched beside them after 300 cells, the 99th percentile of the
+    /// plan time fell from 21–24 ms to 6–9 ms (docs/performance.md); sooner gained little.
+    pub joint_space_after: usize,
 }
 
 /// How many wrist-angle sets [`goal_hand_angles`] gives.
@@ -229,6 +249,7 @@ impl PlannerConfig {
             wrist_culling: false,
             posture_culling: false,
             hand_turning: false,
+            joint_space_samples: 0,
             ..Self::improved()
         }
     }
@@ -275,7 +296,21 @@ impl PlannerConfig {
             wrist_culling: true,
             posture_culling: true,
             hand_turning: true,
+            joint_space_samples: 2_000,
+            joint_space_after: 300,
         }
+    }
+
+    /// Builder: [`PlannerConfig::joint_space_samples`].
+    pub fn with_joint_space_samples(mut self, samples: usize) -> Self {
+        self.joint_space_samples = samples;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::joint_space_after`].
+    pub fn with_joint_space_after(mut self, cells: usize) -> Self {
+        self.joint_space_after = cells;
+        self
     }
 
     /// Builder: [`PlannerConfig::hand_turning`].
@@ -493,6 +528,12 @@ pub struct PlanStats {
     pub collision_checks: usize,
     /// IK solves.
     pub ik_solves: usize,
+    /// Random postures drawn by the joint-space search
+    /// ([`PlannerConfig::joint_space_samples`]); 0 when it did not run. They count against
+    /// the node budget with the visited nodes.
+    pub joint_space_samples: usize,
+    /// Whether the path came from the joint-space search rather than the workspace search.
+    pub joint_space_path: bool,
     /// Planning time so far.
     pub elapsed: Duration,
 }
@@ -749,6 +790,8 @@ enum Phase {
     Prepare(Prepare),
     Search(Box<Search>),
     Smooth(Box<Shortcutter>),
+    /// The joint-space search alone, after the workspace search ended without a path.
+    JointSpace(Box<JointSpaceSearch>),
     Validate(Validate),
     Done,
 }
@@ -834,6 +877,13 @@ pub struct ReachPlanner {
     /// the goal-posture scan to go on with, past that hand, if the search fails, and the cells
     /// visited when that search began.
     hand_retry: Option<(Prepare, usize)>,
+    /// The joint-space search taking turns with the workspace search
+    /// ([`PlannerConfig::joint_space_after`]).
+    joint_space: Option<Box<JointSpaceSearch>>,
+    /// Whether this query has started a joint-space search (it gets one).
+    joint_space_started: bool,
+    /// Whether the joint-space search has the next turn.
+    joint_space_turn: bool,
 }
 
 impl ReachPlanner {
@@ -853,6 +903,9 @@ impl ReachPlanner {
             search_start: None,
             lazy_searches: 0,
             hand_retry: None,
+            joint_space: None,
+            joint_space_started: false,
+            joint_space_turn: false,
         }
     }
 
@@ -887,6 +940,53 @@ impl ReachPlanner {
         self.start_query(current, target);
     }
 
+    /// A joint-space search from the current search's start, if this query may have one
+    /// ([`PlannerConfig::joint_space_samples`]) and has not had it yet.
+    fn start_joint_space(&mut self, failure: PlanFailure) -> Option<Box<JointSpaceSearch>> {
+        let (ctx, start) = (self.ctx.as_mut()?, self.search_start?);
+        let samples = ctx.config.joint_space_samples;
+        if self.joint_space_started || samples == 0 || !ctx.checks_motion() {
+            return None;
+        }
+        self.joint_space_started = true;
+        Some(Box::new(JointSpaceSearch::new(
+            ctx, start, samples, failure,
+        )))
+    }
+
+    /// Ends the query with `failure` from a workspace search, unless the joint-space search
+    /// may still find a path ([`PlannerConfig::joint_space_samples`]): it goes on alone.
+    fn fail_or_fall_back(&mut self, failure: PlanFailure) {
+        if !matches!(failure, PlanFailure::NoPath | PlanFailure::NodeBudget) {
+            return self.fail(failure);
+        }
+        let search = match self.joint_space.take() {
+            Some(mut search) => {
+                search.set_search_failure(failure.clone());
+                Some(search)
+            }
+            None => self.start_joint_space(failure.clone()),
+        };
+        match search {
+            Some(search) => self.phase = Phase::JointSpace(search),
+            None => self.fail(failure),
+        }
+    }
+
+    /// Continues with a found path: smoothing, or the plan.
+    fn found(&mut self, path: Vec<CoveredPosture>) {
+        self.stats.solution_nodes = path.len();
+        let smooth = self
+            .ctx
+            .as_ref()
+            .is_some_and(|ctx| ctx.config.smoothing && ctx.checks_motion());
+        if smooth && path.len() > 2 {
+            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
+        } else {
+            self.finish(path);
+        }
+    }
+
     fn fail(&mut self, failure: PlanFailure) {
         self.status = PlanStatus::Failed(failure);
         self.phase = Phase::Done;
@@ -899,6 +999,8 @@ impl ReachPlanner {
         self.stats = PlanStats::default();
         self.plan = None;
         self.hand_retry = None;
+        self.joint_space = None;
+        self.joint_space_started = false;
         self.start = start;
         let config = sanitized(self.config);
         if let Err(e) = self.model.validate() {
@@ -929,6 +1031,7 @@ impl ReachPlanner {
             Some(mut ctx) => {
                 ctx.target = target;
                 ctx.visited_nodes = 0;
+                ctx.joint_space_samples = 0;
                 ctx.ik_solves = 0;
                 ctx.visited_order.clear();
                 ctx.target_hand = None;
@@ -981,7 +1084,7 @@ impl ReachPlanner {
         if moved {
             self.on_obstacles_moved();
         }
-        let visited_before = self.ctx.as_ref().map_or(0, |c| c.visited_nodes);
+        let visited_before = self.ctx.as_ref().map_or(0, |c| c.nodes_spent());
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
         let mut rounds = 0u32;
@@ -993,7 +1096,7 @@ impl ReachPlanner {
                 break;
             };
             let culled = ctx.broker.flush(backend);
-            let (visited, outstanding) = (ctx.visited_nodes, ctx.broker.outstanding());
+            let (visited, outstanding) = (ctx.nodes_spent(), ctx.broker.outstanding());
             self.refresh_stats();
             if self.status != PlanStatus::Searching {
                 break;
@@ -1044,6 +1147,7 @@ impl ReachPlanner {
     fn refresh_stats(&mut self) {
         if let Some(ctx) = &self.ctx {
             self.stats.visited_nodes = ctx.visited_nodes;
+            self.stats.joint_space_samples = ctx.joint_space_samples;
             self.stats.ik_solves = ctx.ik_solves;
             self.stats.collision_checks = ctx.broker.submitted - self.checks_base;
         }
@@ -1068,7 +1172,7 @@ impl ReachPlanner {
                     plan,
                 });
             }
-            Phase::Prepare(_) | Phase::Search(_) | Phase::Smooth(_) => {
+            Phase::Prepare(_) | Phase::Search(_) | Phase::Smooth(_) | Phase::JointSpace(_) => {
                 let stats = self.stats;
                 self.start_query(self.start, target);
                 self.stats = stats;
@@ -1161,7 +1265,11 @@ impl ReachPlanner {
                 }
                 if !prep.goal_free && prep.goal_next >= prep.goal_postures.len() {
                     let failure = prep.earlier_failure.clone();
-                    self.fail(failure.unwrap_or(PlanFailure::GoalInCollision));
+                    match failure {
+                        // Searches with every free goal hand failed: search the joints.
+                        Some(f) => self.fail_or_fall_back(f),
+                        None => self.fail(PlanFailure::GoalInCollision),
+                    }
                     return Advance::Progressed;
                 }
                 let (Some(real), Some(inflated), true) = (real, inflated, prep.goal_free) else {
@@ -1215,7 +1323,39 @@ impl ReachPlanner {
                 self.phase = Phase::Search(Box::new(search));
                 Advance::Progressed
             }
-            Phase::Search(search) => {
+            Phase::Search(_) => {
+                if let Some(joint_space) = self.joint_space.as_mut()
+                    && std::mem::take(&mut self.joint_space_turn)
+                {
+                    match joint_space.advance(ctx) {
+                        Advance::Found(path) => {
+                            self.joint_space = None;
+                            self.stats.joint_space_path = true;
+                            self.found(path);
+                            return Advance::Progressed;
+                        }
+                        // The workspace search goes on alone.
+                        Advance::Failed(_) => self.joint_space = None,
+                        Advance::Progressed => return Advance::Progressed,
+                        // Waiting on verdicts: the workspace search's turn.
+                        Advance::Stalled => {}
+                    }
+                } else {
+                    self.joint_space_turn = self.joint_space.is_some();
+                }
+                if !self.joint_space_started
+                    && ctx.visited_nodes >= ctx.config.joint_space_after
+                    && let Some(search) = self.start_joint_space(PlanFailure::NoPath)
+                {
+                    self.joint_space = Some(search);
+                    return Advance::Progressed;
+                }
+                let Some(ctx) = self.ctx.as_mut() else {
+                    return Advance::Stalled;
+                };
+                let Phase::Search(search) = &mut self.phase else {
+                    return Advance::Stalled;
+                };
                 let mut advance = match search.as_mut() {
                     Search::Paper(s) => s.advance(ctx, backend),
                     Search::AStar(s) => s.advance(ctx, backend),
@@ -1252,12 +1392,24 @@ impl ReachPlanner {
                         Advance::Progressed
                     }
                     Advance::Failed(f) => {
-                        self.fail(f);
+                        self.fail_or_fall_back(f);
                         Advance::Progressed
                     }
                     other => other,
                 }
             }
+            Phase::JointSpace(search) => match search.advance(ctx) {
+                Advance::Found(path) => {
+                    self.stats.joint_space_path = true;
+                    self.found(path);
+                    Advance::Progressed
+                }
+                Advance::Failed(f) => {
+                    self.fail(f);
+                    Advance::Progressed
+                }
+                other => other,
+            },
             Phase::Smooth(smoother) => {
                 let mut progressed = false;
                 match smoother.step(&mut ctx.broker, &ctx.bound, &mut progressed) {

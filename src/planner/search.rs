@@ -62,6 +62,8 @@ pub struct SearchContext {
     visited_set: FastMap<IVec3, ()>,
     /// Cell evaluations started (the paper's visited nodes).
     pub visited_nodes: usize,
+    /// Random postures the joint-space fallback drew.
+    pub joint_space_samples: usize,
     /// IK postures computed.
     pub ik_solves: usize,
     /// Cells where every posture tried collided, with how often: the obstacle knowledge the
@@ -112,6 +114,7 @@ impl SearchContext {
             visited_order: Vec::new(),
             visited_set: FastMap::default(),
             visited_nodes: 0,
+            joint_space_samples: 0,
             ik_solves: 0,
             obstacle_cells: FastMap::default(),
             blocked_neighbours: FastMap::default(),
@@ -153,6 +156,11 @@ impl SearchContext {
     pub fn forget_obstacle_cells(&mut self) {
         self.obstacle_cells.clear();
         self.blocked_neighbours.clear();
+    }
+
+    /// What the node budget counts: cells visited and joint-space samples drawn.
+    pub fn nodes_spent(&self) -> usize {
+        self.visited_nodes + self.joint_space_samples
     }
 
     fn note_visit(&mut self, cell: IVec3) {

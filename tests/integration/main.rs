@@ -22,6 +22,7 @@ mod gpu_depth;
 mod gpu_reach;
 mod planner_dynamic;
 mod planner_failures;
+mod planner_joint_space;
 mod planner_random;
 mod planner_scenes;
 mod plugin_failures;

@@ -105,8 +105,11 @@ fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filli
         assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
         planner.stats().visited_nodes
     };
-    let relaxed = plan(PlannerConfig::improved());
-    let strict = plan(PlannerConfig::improved().with_relaxed_joint_step(0.0));
+    // The workspace search alone: the joint-space search, which would join it after 300
+    // cells, is not what is measured here.
+    let alone = PlannerConfig::improved().with_joint_space_samples(0);
+    let relaxed = plan(alone);
+    let strict = plan(alone.with_relaxed_joint_step(0.0));
     assert!(
         relaxed * 20 < strict,
         "{relaxed} cells with the relaxed step, {strict} without"
@@ -114,11 +117,12 @@ fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filli
 }
 
 /// Over 80 seeded boards just beyond the goal: how many tasks are solved, how many of those
-/// with the hand turned, and how many of those gave up a goal hand after its share of the node
-/// budget first; every found path is checked by the oracle.
-fn random_boards() -> (usize, usize, usize) {
+/// with the hand turned, how many of those gave up a goal hand after its share of the node
+/// budget first, and how many the joint-space search solved (beside the workspace search
+/// after 300 cells, or after it); every found path is checked by the oracle.
+fn random_boards() -> (usize, usize, usize, usize) {
     let config = PlannerConfig::improved();
-    let (mut found, mut turned, mut hands_given_up) = (0, 0, 0);
+    let (mut found, mut turned, mut hands_given_up, mut fell_back) = (0, 0, 0, 0);
     for seed in 0..80 {
         let task = random_board_task(2000 + seed);
         let mut backend = ExactBackend::new(task.scene.clone());
@@ -129,18 +133,31 @@ fn random_boards() -> (usize, usize, usize) {
             assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
             found += 1;
             turned += usize::from(plan.waypoints.last().unwrap().0[4..] != task.start.0[4..]);
-            hands_given_up += usize::from(planner.stats().visited_nodes > config.node_budget / 10);
+            let stats = planner.stats();
+            if stats.joint_space_path {
+                fell_back += 1;
+            } else {
+                hands_given_up += usize::from(stats.visited_nodes > config.node_budget / 10);
+            }
         }
     }
-    (found, turned, hands_given_up)
+    (found, turned, hands_given_up, fell_back)
 }
 
 #[test]
 fn goals_just_before_random_boards_are_reached_with_the_hand_turned_and_rarely_a_hand_given_up() {
-    // 76 found, 60 with the hand turned, 3 after giving up a hand; with the goal hands tried
-    // one by one, the least turned first (before the tiers), 10 of the 76 gave up a hand.
-    let (found, turned, given_up) = random_boards();
-    assert!(found >= 70, "{found} of 80 found");
+    // 79 found (the 80th goal is inside an obstacle), 65 with the hand turned. The 7 that
+    // needed more than 300 cells were solved by the joint-space search that then joins the
+    // workspace search (3 of them the workspace search alone reports as having no path,
+    // after about 7,600 cells); none of the others gave up a goal hand first. With the goal
+    // hands tried one by one, the least turned first (before the tiers, and without the
+    // joint-space search), 10 of 76 gave up a hand.
+    let (found, turned, given_up, fell_back) = random_boards();
+    assert!(found >= 78, "{found} of 80 found");
+    assert!(
+        fell_back <= 10,
+        "{fell_back} of {found} were solved by the joint-space search"
+    );
     assert!(turned >= found / 2, "{turned} of {found} turned the hand");
     assert!(
         given_up <= 6,

@@ -395,9 +395,11 @@ fn hand_turning_changes_nothing_where_the_straight_hand_reaches_the_goal() {
 fn a_goal_under_an_overhead_board_is_reached_with_the_hand_whose_free_elbow_lies_nearest() {
     // The least turned hands' free goal postures raise the arm sideways, their elbows 1.6 rad
     // of swivel from the natural goal posture's; a hand of the same tier is free 1.0 rad away
-    // and is tried first, so no hand uses up its share of the node budget.
+    // and is tried first, so no hand uses up its share of the node budget. (The workspace
+    // search alone: the joint-space search would join it after 300 cells and find a path at
+    // 377, whatever the order of the hands.)
     let task = overhead_board_task();
-    let config = PlannerConfig::improved();
+    let config = PlannerConfig::improved().with_joint_space_samples(0);
     let mut backend = ExactBackend::new(task.scene.clone());
     let stats = plan_checked(&task, config, &mut backend);
     assert!(
@@ -409,9 +411,12 @@ fn a_goal_under_an_overhead_board_is_reached_with_the_hand_whose_free_elbow_lies
 #[test]
 fn a_hand_that_finds_no_way_within_its_share_of_the_budget_is_given_up_for_the_next() {
     // With half the node budget, the first hand's share (a tenth) is too small for the
-    // search under the overhead board: it is given up and a later hand reaches the goal.
+    // search under the overhead board: it is given up and a later hand reaches the goal
+    // (the workspace search alone, as above).
     let task = overhead_board_task();
-    let config = PlannerConfig::improved().with_node_budget(10_000);
+    let config = PlannerConfig::improved()
+        .with_node_budget(10_000)
+        .with_joint_space_samples(0);
     let mut backend = ExactBackend::new(task.scene.clone());
     let stats = plan_checked(&task, config, &mut backend);
     assert!(

@@ -329,7 +329,7 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
 
 /// The desk scene's arm and torso among `boards` (name, centre, half extents; axis-aligned),
 /// reaching from the desk's start to `goal`.
-fn boards_task(name: &str, boards: &[(&str, [f32; 3], [f32; 3])], goal: DVec3) -> Task {
+pub fn boards_task(name: &str, boards: &[(&str, [f32; 3], [f32; 3])], goal: DVec3) -> Task {
     let base = shared_task("desk");
     let mut scene = CollisionScene::new();
     for (_, o) in base.scene.iter() {

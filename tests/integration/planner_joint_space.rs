@@ -1,0 +1,137 @@
+//! The joint-space fallback (`PlannerConfig::joint_space_samples`): reaches that the
+//! workspace search reports as having no path, found by RRT-Connect over the joints, with the
+//! exact backend as oracle; and a reach with truly no way there still failing with its reason.
+
+use bevy::math::DVec3;
+use bevy_reach::arm::ArmPosture;
+use bevy_reach::collision::{CollisionBackend, ExactBackend};
+use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, StepBudget};
+
+use crate::planner_support::{
+    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, random_board_task, untimed,
+};
+
+/// Seeded boards before a goal where the workspace search tries every cell it can reach
+/// (about 7,600) and finds no path, though the joints have one.
+const SEARCH_FINDS_NO_PATH: [u64; 3] = [2047, 2060, 2073];
+
+#[test]
+fn reaches_the_workspace_search_finds_no_path_to_are_found_in_joint_space() {
+    for seed in SEARCH_FINDS_NO_PATH {
+        let task = random_board_task(seed);
+        let config = untimed(PlannerConfig::improved());
+
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut off = ReachPlanner::new(task.model.clone(), config.with_joint_space_samples(0));
+        off.begin(task.start, task.target);
+        assert_eq!(
+            off.run_to_end(&mut backend).err(),
+            Some(PlanFailure::NoPath),
+            "{}: the workspace search alone",
+            task.name
+        );
+
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        planner.begin(task.start, task.target);
+        let plan = planner
+            .run_to_end(&mut backend)
+            .unwrap_or_else(|f| panic!("{}: {f:?}", task.name))
+            .clone();
+        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
+        let stats = planner.stats();
+        assert!(stats.joint_space_path, "{}: {stats:?}", task.name);
+        assert!(
+            stats.joint_space_samples > 0 && stats.joint_space_samples < 200,
+            "{}: {} samples",
+            task.name,
+            stats.joint_space_samples
+        );
+    }
+}
+
+#[test]
+fn the_joint_space_fallback_waits_on_late_verdicts_without_blocking() {
+    let task = random_board_task(SEARCH_FINDS_NO_PATH[0]);
+    let config = untimed(PlannerConfig::improved());
+    let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let budget = StepBudget {
+        max_expansions: 64,
+        ..StepBudget::default()
+    };
+    let mut steps = 0;
+    while planner.step(&mut backend, budget) == &PlanStatus::Searching {
+        assert!(backend.in_flight() <= config.max_in_flight);
+        backend.tick();
+        steps += 1;
+        assert!(steps < 200_000, "never finishes");
+    }
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    assert!(planner.stats().joint_space_samples > 0);
+    let plan = planner.plan().unwrap().clone();
+    assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
+}
+
+#[test]
+fn an_arm_walled_into_a_tube_still_fails_with_no_path_after_the_joint_space_fallback() {
+    // A square tube around the hanging arm, closed below and open 15 cm under the shoulder:
+    // the goal before the chest is free with the arm raised, but the upper arm cannot tilt
+    // out of the tube without going through its walls.
+    let (x, y) = (0.0_f32, -0.2_f32);
+    let (inner, wall, bottom, top) = (0.085_f32, 0.005_f32, 0.2_f32, 0.9_f32);
+    let (mid, half) = ((bottom + top) / 2.0, (top - bottom) / 2.0);
+    let side = inner + 2.0 * wall;
+    let boards = [
+        ("front", [x + inner + wall, y, mid], [wall, side, half]),
+        ("back", [x - inner - wall, y, mid], [wall, side, half]),
+        ("outer", [x, y - inner - wall, mid], [side, wall, half]),
+        ("inner", [x, y + inner + wall, mid], [side, wall, half]),
+        ("bottom", [x, y, bottom - wall], [side, side, wall]),
+    ];
+    let mut task = boards_task("tube", &boards, DVec3::new(0.45, -0.2, 1.05));
+    task.start = ArmPosture::ZERO;
+    let samples = 300;
+    let config = untimed(PlannerConfig::improved()).with_joint_space_samples(samples);
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    assert_eq!(
+        planner.run_to_end(&mut backend).err(),
+        Some(PlanFailure::NoPath)
+    );
+    let stats = planner.stats();
+    assert!(stats.visited_nodes > 0, "the workspace search ran first");
+    assert_eq!(stats.joint_space_samples, samples);
+}
+
+#[test]
+fn a_reach_the_workspace_search_needs_a_thousand_cells_for_is_found_by_the_joint_space_search_beside_it()
+ {
+    // Under the overhead board the workspace search alone reaches the goal after 1,100 cells;
+    // the joint-space search, which joins it after 300, finds a path 77 cells later.
+    let task = overhead_board_task();
+    let run = |config: PlannerConfig| {
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+        planner.begin(task.start, task.target);
+        let plan = planner
+            .run_to_end(&mut backend)
+            .unwrap_or_else(|f| panic!("{f:?}"))
+            .clone();
+        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
+        *planner.stats()
+    };
+    let alone = run(PlannerConfig::improved().with_joint_space_samples(0));
+    let beside = run(PlannerConfig::improved());
+    assert!(
+        !alone.joint_space_path && alone.visited_nodes > 1_000,
+        "{alone:?}"
+    );
+    assert!(beside.joint_space_path, "{beside:?}");
+    assert!(
+        beside.visited_nodes < 500 && beside.collision_checks * 2 < alone.collision_checks,
+        "{beside:?} against {alone:?}"
+    );
+}
