@@ -10,8 +10,8 @@ use bevy_reach::planner::{
 };
 
 use crate::planner_support::{
-    Delayed, assert_plan_valid, assert_task_plan_valid, shared_task, shelf_task, untimed,
-    worst_clearance,
+    Delayed, assert_plan_valid, assert_task_plan_valid, shared_task, shelf_task, step_until_done,
+    untimed, worst_clearance,
 };
 
 #[test]
@@ -33,14 +33,8 @@ fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
                 max_expansions: 8,
                 ..StepBudget::default()
             };
-            let mut steps = 0;
-            while planner.step(&mut backend, budget) == &PlanStatus::Searching {
-                // The planner keeps a batch in flight without ever blocking on it.
-                assert!(backend.in_flight() <= config.max_in_flight);
-                backend.tick();
-                steps += 1;
-                assert!(steps < 20_000, "{name}/{mode:?}: never finishes");
-            }
+            let what = format!("{name}/{mode:?}");
+            let steps = step_until_done(&mut planner, &mut backend, budget, 20_000, &what);
             assert_eq!(planner.status(), &PlanStatus::Found, "{name}/{mode:?}");
             assert!(
                 steps >= 2,
@@ -268,13 +262,13 @@ fn a_shelf_goal_is_reached_with_the_hand_turned_when_verdicts_arrive_late() {
     let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
     let mut planner = ReachPlanner::new(task.model.clone(), config);
     planner.begin(task.start, task.target);
-    let mut steps = 0;
-    while planner.step(&mut backend, StepBudget::default()) == &PlanStatus::Searching {
-        assert!(backend.in_flight() <= config.max_in_flight);
-        backend.tick();
-        steps += 1;
-        assert!(steps < 20_000, "never finishes");
-    }
+    step_until_done(
+        &mut planner,
+        &mut backend,
+        StepBudget::default(),
+        20_000,
+        "shelf",
+    );
     assert_eq!(planner.status(), &PlanStatus::Found);
     let plan = planner.plan().unwrap().clone();
     assert_task_plan_valid("shelf / late verdicts", &task, &plan, config.max_joint_step);

@@ -4,11 +4,12 @@
 
 use bevy::math::DVec3;
 use bevy_reach::arm::ArmPosture;
-use bevy_reach::collision::{CollisionBackend, ExactBackend};
+use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, StepBudget};
 
 use crate::planner_support::{
-    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, random_board_task, untimed,
+    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, random_board_task,
+    step_until_done, untimed,
 };
 
 /// Seeded boards before a goal where the workspace search tries every cell it can reach
@@ -61,13 +62,7 @@ fn the_joint_space_fallback_waits_on_late_verdicts_without_blocking() {
         max_expansions: 64,
         ..StepBudget::default()
     };
-    let mut steps = 0;
-    while planner.step(&mut backend, budget) == &PlanStatus::Searching {
-        assert!(backend.in_flight() <= config.max_in_flight);
-        backend.tick();
-        steps += 1;
-        assert!(steps < 200_000, "never finishes");
-    }
+    step_until_done(&mut planner, &mut backend, budget, 200_000, &task.name);
     assert_eq!(planner.status(), &PlanStatus::Found);
     assert!(planner.stats().joint_space_samples > 0);
     let plan = planner.plan().unwrap().clone();

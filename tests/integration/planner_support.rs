@@ -7,7 +7,7 @@ use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
 };
-use bevy_reach::planner::{Plan, PlannerConfig, ReachTarget};
+use bevy_reach::planner::{Plan, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget};
 use bevy_reach::random::SplitMix64;
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
@@ -156,6 +156,30 @@ impl<B: CollisionBackend> Delayed<B> {
     pub fn tick(&mut self) {
         self.tick += 1;
     }
+}
+
+/// Steps `planner` a frame at a time, with `budget` per step, until it is no longer
+/// searching, checking each frame that it never keeps more checks in flight than its
+/// `max_in_flight`; the frames it took. Panics after `max_frames`.
+pub fn step_until_done<B: CollisionBackend>(
+    planner: &mut ReachPlanner,
+    backend: &mut Delayed<B>,
+    budget: StepBudget,
+    max_frames: usize,
+    what: &str,
+) -> usize {
+    let mut frames = 0;
+    while planner.step(backend, budget) == &PlanStatus::Searching {
+        // The planner keeps a batch in flight without ever blocking on it.
+        assert!(
+            backend.in_flight() <= planner.config().max_in_flight,
+            "{what}"
+        );
+        backend.tick();
+        frames += 1;
+        assert!(frames < max_frames, "{what}: never finishes");
+    }
+    frames
 }
 
 impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
