@@ -824,7 +824,7 @@ impl<'a> ReachIk<'a> {
         let (wr, v_wr) = match &self.wrist_rows {
             None => (hand, 0.0),
             Some(rows) => {
-                let prefer_wr = prefer.map(|p| [p.0[4], p.0[5], p.0[6]]);
+                let prefer_wr = prefer.map(|p| p.wrist_angles());
                 wrist_angles(
                     rows[0].at(c, s),
                     rows[1].at(c, s),

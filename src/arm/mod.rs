@@ -72,6 +72,12 @@ impl ArmPosture {
             .fold(0.0, f64::max)
     }
 
+    /// The wrist angles `q4..q6` (pronation, flexion, deviation): the hand's own joints, which
+    /// position goals leave free.
+    pub fn wrist_angles(&self) -> [f64; 3] {
+        [self.0[4], self.0[5], self.0[6]]
+    }
+
     /// Euclidean length of the joint change (radians), the joint-path metric of the benchmark.
     pub fn distance(&self, other: &Self) -> f64 {
         self.0

@@ -193,11 +193,6 @@ impl JointSpaceSearch {
         self.search_failure = failure;
     }
 
-    /// The postures in both trees (for drawing and tests).
-    pub fn tree_sizes(&self) -> [usize; 2] {
-        [self.trees[0].len(), self.trees[1].len()]
-    }
-
     fn wait(&mut self, pending: Pending) -> Advance {
         self.pending = pending;
         Advance::Stalled
@@ -299,7 +294,7 @@ impl JointSpaceSearch {
     fn nearest(&self, tree: usize, q: &ArmPosture) -> u32 {
         let mut best = (f64::INFINITY, 0);
         for (i, node) in self.trees[tree].iter().enumerate() {
-            let d = distance_squared(&node.at.posture, q);
+            let d = node.at.posture.distance(q);
             if d < best.0 {
                 best = (d, i);
             }
@@ -344,7 +339,7 @@ fn goal_hands(
     start: &ArmPosture,
     turn_hand: bool,
 ) -> (Vec<[f64; 3]>, f64) {
-    let start_hand = [start.0[4], start.0[5], start.0[6]];
+    let start_hand = start.wrist_angles();
     let mut hands = vec![start_hand];
     let Ok(ik) = ReachIk::new(model, goal) else {
         return (hands, 0.0);
@@ -374,19 +369,12 @@ fn van_der_corput(mut j: usize) -> f64 {
 
 /// `from` moved towards `to` by at most [`STEP`].
 fn steer(from: &ArmPosture, to: &ArmPosture) -> ArmPosture {
-    let d = distance_squared(from, to).sqrt();
+    let d = from.distance(to);
     if d <= STEP {
         *to
     } else {
         from.lerp(to, STEP / d)
     }
-}
-
-fn distance_squared(a: &ArmPosture, b: &ArmPosture) -> f64 {
-    a.0.iter()
-        .zip(b.0.iter())
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum()
 }
 
 /// A seed from the query's start and goal.
@@ -415,7 +403,7 @@ mod tests {
         let a = ArmPosture([0.0; 7]);
         let far = ArmPosture([1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let near = ArmPosture([0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-        assert!((distance_squared(&a, &steer(&a, &far)).sqrt() - STEP).abs() < 1e-12);
+        assert!((a.distance(&steer(&a, &far)) - STEP).abs() < 1e-12);
         assert_eq!(steer(&a, &near), near);
     }
 }

@@ -954,6 +954,43 @@ impl ReachPlanner {
         )))
     }
 
+    /// While the workspace search runs: starts the joint-space search beside it once it has
+    /// visited [`PlannerConfig::joint_space_after`] cells, and gives that search every other
+    /// turn. `Some` when this round's work was the joint-space search's; `None` leaves the
+    /// round to the workspace search.
+    fn advance_joint_space_beside(&mut self) -> Option<Advance> {
+        let ctx = self.ctx.as_mut()?;
+        let Some(joint_space) = self.joint_space.as_mut() else {
+            self.joint_space_turn = false;
+            if ctx.visited_nodes < ctx.config.joint_space_after {
+                return None;
+            }
+            self.joint_space = Some(self.start_joint_space(PlanFailure::NoPath)?);
+            return Some(Advance::Progressed);
+        };
+        // Turns alternate: this round is the joint-space search's if the last one was not.
+        self.joint_space_turn = !self.joint_space_turn;
+        if self.joint_space_turn {
+            return None;
+        }
+        match joint_space.advance(ctx) {
+            Advance::Found(path) => {
+                self.joint_space = None;
+                self.stats.joint_space_path = true;
+                self.found(path);
+                Some(Advance::Progressed)
+            }
+            // The workspace search goes on alone.
+            Advance::Failed(_) => {
+                self.joint_space = None;
+                None
+            }
+            Advance::Progressed => Some(Advance::Progressed),
+            // Waiting on verdicts: the workspace search's turn.
+            Advance::Stalled => None,
+        }
+    }
+
     /// Ends the query with `failure` from a workspace search, unless the joint-space search
     /// may still find a path ([`PlannerConfig::joint_space_samples`]): it goes on alone.
     fn fail_or_fall_back(&mut self, failure: PlanFailure) {
@@ -973,7 +1010,7 @@ impl ReachPlanner {
         }
     }
 
-    /// Continues with a found path: smoothing, or the plan.
+    /// Continues with a found path whose motions are proven: smoothing, or the plan.
     fn found(&mut self, path: Vec<CoveredPosture>) {
         self.stats.solution_nodes = path.len();
         let smooth = self
@@ -1201,6 +1238,11 @@ impl ReachPlanner {
 
     /// Advances the current phase by one bounded piece of work.
     fn advance_phase(&mut self, backend: &dyn CollisionBackend) -> Advance {
+        if matches!(self.phase, Phase::Search(_))
+            && let Some(advance) = self.advance_joint_space_beside()
+        {
+            return advance;
+        }
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
@@ -1257,7 +1299,7 @@ impl ReachPlanner {
                             // A free goal posture only with the hand turned: turn it on the
                             // way there.
                             let turned = prep.goal_next >= prep.straight;
-                            ctx.target_hand = turned.then(|| [goal.0[4], goal.0[5], goal.0[6]]);
+                            ctx.target_hand = turned.then(|| goal.wrist_angles());
                         }
                         Some(Verdict::Blocked) => prep.goal_next += 1,
                         None => break,
@@ -1323,39 +1365,7 @@ impl ReachPlanner {
                 self.phase = Phase::Search(Box::new(search));
                 Advance::Progressed
             }
-            Phase::Search(_) => {
-                if let Some(joint_space) = self.joint_space.as_mut()
-                    && std::mem::take(&mut self.joint_space_turn)
-                {
-                    match joint_space.advance(ctx) {
-                        Advance::Found(path) => {
-                            self.joint_space = None;
-                            self.stats.joint_space_path = true;
-                            self.found(path);
-                            return Advance::Progressed;
-                        }
-                        // The workspace search goes on alone.
-                        Advance::Failed(_) => self.joint_space = None,
-                        Advance::Progressed => return Advance::Progressed,
-                        // Waiting on verdicts: the workspace search's turn.
-                        Advance::Stalled => {}
-                    }
-                } else {
-                    self.joint_space_turn = self.joint_space.is_some();
-                }
-                if !self.joint_space_started
-                    && ctx.visited_nodes >= ctx.config.joint_space_after
-                    && let Some(search) = self.start_joint_space(PlanFailure::NoPath)
-                {
-                    self.joint_space = Some(search);
-                    return Advance::Progressed;
-                }
-                let Some(ctx) = self.ctx.as_mut() else {
-                    return Advance::Stalled;
-                };
-                let Phase::Search(search) = &mut self.phase else {
-                    return Advance::Stalled;
-                };
+            Phase::Search(search) => {
                 let mut advance = match search.as_mut() {
                     Search::Paper(s) => s.advance(ctx, backend),
                     Search::AStar(s) => s.advance(ctx, backend),
@@ -1380,14 +1390,12 @@ impl ReachPlanner {
                 }
                 match advance {
                     Advance::Found(path) => {
-                        self.stats.solution_nodes = path.len();
                         let lazy = matches!(search.as_ref(), Search::AStar(s) if s.is_lazy());
                         if lazy {
+                            self.stats.solution_nodes = path.len();
                             self.phase = Phase::Smooth(Box::new(Shortcutter::certifying(path)));
-                        } else if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 {
-                            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
                         } else {
-                            self.finish(path);
+                            self.found(path);
                         }
                         Advance::Progressed
                     }

@@ -250,7 +250,7 @@ impl SearchContext {
         };
         let turned = self.hand_reference(previous, self.config.max_joint_step);
         let (ik, reference) = match &turned {
-            Some(q) => (ik.with_hand_angles([q.0[4], q.0[5], q.0[6]]), q),
+            Some(q) => (ik.with_hand_angles(q.wrist_angles()), q),
             None => (ik, previous),
         };
         let wanted = self.config.postures_per_cell.max(1);
