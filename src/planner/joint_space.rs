@@ -50,7 +50,8 @@ pub struct JointSpaceSearch {
     /// Which tree grows towards the next random posture.
     grow: usize,
     pending: Pending,
-    samples: usize,
+    /// Most random postures to draw; those drawn are counted in
+    /// [`SearchContext::joint_space_samples`], reset with each query as this search is.
     max_samples: usize,
     /// Why the workspace search failed: what is reported if this one fails too.
     search_failure: PlanFailure,
@@ -118,7 +119,6 @@ impl JointSpaceSearch {
             rng: SplitMix64::new(seed_of(&start.posture, ctx.target.position.to_array())),
             grow: 0,
             pending: Pending::Idle,
-            samples: 0,
             max_samples,
             search_failure,
         }
@@ -222,10 +222,9 @@ impl JointSpaceSearch {
         if self.trees[1].is_empty() {
             return Advance::Progressed;
         }
-        if self.samples >= self.max_samples {
+        if ctx.joint_space_samples >= self.max_samples {
             return Advance::Failed(self.search_failure.clone());
         }
-        self.samples += 1;
         ctx.joint_space_samples += 1;
         let limits = ctx.model.limits;
         let q = ArmPosture(std::array::from_fn(|i| {
@@ -265,7 +264,7 @@ impl JointSpaceSearch {
     /// The goal postures of the next swivel angle (the natural one first, then each halving
     /// a gap the earlier ones left) over every wrist-angle set, in reverse.
     fn make_goal_candidates(&mut self, ctx: &mut SearchContext) {
-        let Ok(ik) = ReachIk::new(&ctx.model, &ctx.target.ik_goal()) else {
+        let Ok(ik) = ReachIk::new(&ctx.model, &ctx.goal_ik()) else {
             self.swivels_made = GOAL_SWIVELS;
             return;
         };

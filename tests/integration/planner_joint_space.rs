@@ -8,8 +8,8 @@ use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, StepBudget};
 
 use crate::planner_support::{
-    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, random_board_task,
-    step_until_done, untimed,
+    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, plan_checked,
+    random_board_task, step_until_done, untimed,
 };
 
 /// Seeded boards before a goal where the workspace search tries every cell it can reach
@@ -32,15 +32,7 @@ fn reaches_the_workspace_search_finds_no_path_to_are_found_in_joint_space() {
             task.name
         );
 
-        let mut backend = ExactBackend::new(task.scene.clone());
-        let mut planner = ReachPlanner::new(task.model.clone(), config);
-        planner.begin(task.start, task.target);
-        let plan = planner
-            .run_to_end(&mut backend)
-            .unwrap_or_else(|f| panic!("{}: {f:?}", task.name))
-            .clone();
-        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
-        let stats = planner.stats();
+        let stats = plan_checked(&task, config, &mut ExactBackend::new(task.scene.clone()));
         assert!(stats.joint_space_path, "{}: {stats:?}", task.name);
         assert!(
             stats.joint_space_samples > 0 && stats.joint_space_samples < 200,
@@ -108,15 +100,7 @@ fn a_reach_the_workspace_search_needs_a_thousand_cells_for_is_found_by_the_joint
     // the joint-space search, which joins it after 300, finds a path 77 cells later.
     let task = overhead_board_task();
     let run = |config: PlannerConfig| {
-        let mut backend = ExactBackend::new(task.scene.clone());
-        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-        planner.begin(task.start, task.target);
-        let plan = planner
-            .run_to_end(&mut backend)
-            .unwrap_or_else(|f| panic!("{f:?}"))
-            .clone();
-        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
-        *planner.stats()
+        plan_checked(&task, config, &mut ExactBackend::new(task.scene.clone()))
     };
     let alone = run(PlannerConfig::improved().with_joint_space_samples(0));
     let beside = run(PlannerConfig::improved());

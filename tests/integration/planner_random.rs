@@ -6,7 +6,8 @@ use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, Exact
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
 use crate::planner_support::{
-    assert_plan_valid, assert_task_plan_valid, random_board_task, random_task, untimed,
+    assert_plan_valid, assert_task_plan_valid, plan_checked, random_board_task, random_task,
+    untimed,
 };
 
 const SEEDS: u64 = 40;
@@ -95,15 +96,7 @@ fn a_reach_across_the_shoulder_singularity_takes_a_relaxed_step_instead_of_filli
     // π/2, where a 5 cm wrist step turns shoulder flexion or rotation by more than 0.6 rad.
     let task = random_task(1153, 4);
     let plan = |config: PlannerConfig| {
-        let mut backend = ExactBackend::new(task.scene.clone());
-        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-        planner.begin(task.start, task.target);
-        let plan = planner
-            .run_to_end(&mut backend)
-            .unwrap_or_else(|e| panic!("{}: {e}", task.name))
-            .clone();
-        assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
-        planner.stats().visited_nodes
+        plan_checked(&task, config, &mut ExactBackend::new(task.scene.clone())).visited_nodes
     };
     // The workspace search alone: the joint-space search, which would join it after 300
     // cells, is not what is measured here.

@@ -8,31 +8,12 @@ use bevy_reach::collision::{
 use bevy_reach::planner::grid::WorkspaceGrid;
 use bevy_reach::planner::motion::CheckBroker;
 use bevy_reach::planner::search::SearchContext;
-use bevy_reach::planner::{
-    PlanFailure, PlanStats, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner,
-};
+use bevy_reach::planner::{PlanFailure, PlannerConfig, PlannerMode, ReachPlanner};
 
 use crate::planner_support::{
-    Task, assert_task_plan_valid, clearance, overhead_board_task, shared_task, shelf_task, untimed,
+    Task, assert_task_plan_valid, clearance, overhead_board_task, plan_checked, shared_task,
+    shelf_task, untimed,
 };
-
-/// Plans `task`, checks the found plan with the exact oracle, returns the statistics.
-fn plan_checked(
-    task: &Task,
-    config: PlannerConfig,
-    backend: &mut dyn CollisionBackend,
-) -> PlanStats {
-    let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
-    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-    planner.begin(task.start, task.target);
-    let plan = match planner.run_to_end(backend) {
-        Ok(plan) => plan.clone(),
-        Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
-    };
-    assert_eq!(planner.status(), &PlanStatus::Found);
-    assert_task_plan_valid(&what, task, &plan, config.max_joint_step);
-    *planner.stats()
-}
 
 /// [`plan_checked`] where the search must have worked: cells visited, checks made.
 fn plan_with(task: &Task, config: PlannerConfig, backend: &mut dyn CollisionBackend) {

@@ -7,7 +7,9 @@ use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
 };
-use bevy_reach::planner::{Plan, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget};
+use bevy_reach::planner::{
+    Plan, PlanStats, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
+};
 use bevy_reach::random::SplitMix64;
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
@@ -156,6 +158,24 @@ impl<B: CollisionBackend> Delayed<B> {
     pub fn tick(&mut self) {
         self.tick += 1;
     }
+}
+
+/// Plans `task`, checks the found plan with the exact oracle, returns the statistics.
+pub fn plan_checked(
+    task: &Task,
+    config: PlannerConfig,
+    backend: &mut dyn CollisionBackend,
+) -> PlanStats {
+    let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+    planner.begin(task.start, task.target);
+    let plan = match planner.run_to_end(backend) {
+        Ok(plan) => plan.clone(),
+        Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
+    };
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    assert_task_plan_valid(&what, task, &plan, config.max_joint_step);
+    *planner.stats()
 }
 
 /// Steps `planner` a frame at a time, with `budget` per step, until it is no longer
