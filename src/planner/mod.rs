@@ -1145,9 +1145,12 @@ impl ReachPlanner {
             if visited.saturating_sub(visited_before) >= budget.max_expansions {
                 break;
             }
-            // With a CPU backend a round is about one check, and reading the clock costs
-            // nearly as much: read it in the first round and then every few.
-            if rounds % CLOCK_ROUNDS == 1 || advance == Advance::Stalled {
+            // With a CPU backend a round is about one check, and a reading of the clock
+            // (about 40 ns on a VM) costs a few per cent of that: read it in the first round
+            // and then every few. Stalled rounds are no exception: with a synchronous backend
+            // and one check at a time, nearly every round stalls on the verdict the next one
+            // collects, so reading on each of them read the clock for every check.
+            if rounds % CLOCK_ROUNDS == 1 {
                 let spent = t0.elapsed();
                 if spent_before + spent >= time_limit {
                     self.fail(PlanFailure::TimeLimit);
