@@ -84,6 +84,16 @@ pub(crate) fn segment_box(o: Vec3A, d: Vec3A, h: Vec3A) -> SegmentBox {
     SegmentBox::Apart(excess(t).length_squared())
 }
 
+/// Whether segment `o + t·d` (`t ∈ [0, 1]`) meets the axis-aligned box `min ≤ x ≤ max`:
+/// the slab test alone, a cheap way to rule a segment out before measuring distances.
+#[inline]
+pub(crate) fn segment_meets_aabb(o: Vec3A, d: Vec3A, min: Vec3A, max: Vec3A) -> bool {
+    let safe = Vec3A::select(d.cmpeq(Vec3A::ZERO), Vec3A::splat(TINY_DIRECTION), d);
+    let inv = safe.recip();
+    let (ta, tb) = ((min - o) * inv, (max - o) * inv);
+    ta.min(tb).max_element().max(0.0) <= ta.max(tb).min_element().min(1.0)
+}
+
 /// The parameter interval `[t_in, t_out] ⊆ [0, 1]` over which segment `o + t·d` lies inside
 /// the box `|x_i| ≤ h_i` (slab test), or `None` when it misses the box.
 pub fn segment_box_overlap(o: Vec3, d: Vec3, h: Vec3) -> Option<(f32, f32)> {

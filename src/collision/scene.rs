@@ -375,9 +375,11 @@ impl CollisionScene {
     /// that ends at the wrist contains this ball, so when it overlaps an obstacle no posture
     /// with the wrist there can be free, and the IK solves and checks can be skipped.
     pub fn ball_touches_obstacle(&self, centre: Vec3, radius: f32, filter: KindFilter) -> bool {
+        let (c, grow) = (Vec3A::from(centre), Vec3A::splat(radius));
         self.entries.iter().any(|e| {
+            // Outside the world box grown by `radius`, the ball cannot reach the obstacle.
             if !e.passes(filter)
-                || e.world_center.distance(centre) > e.geometry.sphere_radius + radius
+                || !(c.cmpge(e.simd.world_min - grow) & c.cmple(e.simd.world_max + grow)).all()
             {
                 return false;
             }
@@ -398,7 +400,11 @@ impl CollisionScene {
 
     /// Whether the capsule of `radius` around the segment `a`–`b` overlaps an obstacle that
     /// `filter` admits, by exact geometry: [`CollisionScene::ball_touches_obstacle`] swept
-    /// along a segment, in one query per obstacle instead of one per sampled ball.
+    /// along a segment, in one query per obstacle instead of one per sampled ball. The planner
+    /// asks it about a wrist line per cell it considers, most of which pass far from most
+    /// obstacles, so those are ruled out by a slab test against the obstacle's world box grown
+    /// by `radius` (which holds every point within `radius` of the obstacle) before any
+    /// distance is measured.
     pub fn capsule_touches_obstacle(
         &self,
         a: Vec3,
@@ -406,24 +412,38 @@ impl CollisionScene {
         radius: f32,
         filter: KindFilter,
     ) -> bool {
-        let (mid, half) = (0.5 * (a + b), 0.5 * a.distance(b));
+        let (start, direction) = (Vec3A::from(a), Vec3A::from(b - a));
+        let grow = Vec3A::splat(radius);
         self.entries.iter().any(|e| {
             if !e.passes(filter)
-                || e.world_center.distance(mid) > e.geometry.sphere_radius + radius + half
+                || !super::distance::segment_meets_aabb(
+                    start,
+                    direction,
+                    e.simd.world_min - grow,
+                    e.simd.world_max + grow,
+                )
             {
                 return false;
             }
-            let (la, lb) = (e.to_local(a), e.to_local(b));
             match &e.obstacle.shape {
                 ObstacleShape::Box { half_extents } => {
-                    super::distance::segment_box_distance_squared(la, lb - la, *half_extents)
-                        < radius * radius
+                    let (o, d) = e.local_segment(start, direction);
+                    let h = Vec3A::from(*half_extents);
+                    // The world box of a turned box is larger than the box: the same test in
+                    // its own frame rules out more before the distance.
+                    super::distance::segment_meets_aabb(o, d, -h - grow, h + grow)
+                        && match super::distance::segment_box(o, d, h) {
+                            super::distance::SegmentBox::Overlap(..) => true,
+                            super::distance::SegmentBox::Apart(sq) => sq < radius * radius,
+                        }
                 }
                 ObstacleShape::Sphere { radius: r } => {
+                    let (la, lb) = (e.to_local(a), e.to_local(b));
                     super::distance::point_segment_distance_squared(Vec3::ZERO, la, lb - la)
                         < (r + radius) * (r + radius)
                 }
                 ObstacleShape::Mesh(_) => {
+                    let (la, lb) = (e.to_local(a), e.to_local(b));
                     let bvh = &e.geometry.bvh;
                     super::distance::mesh_segment_distance_squared(bvh, la, lb, radius * radius)
                         < radius * radius

@@ -112,6 +112,13 @@ pub struct PlannerConfig {
     pub safety_margin: f64,
     /// A* weight on the heuristic (1 = optimal A*).
     pub heuristic_weight: f64,
+    /// Cell sizes added to the heuristic of a cell whose wrist cannot see the goal: the
+    /// capsule of the checking radius along its wrist's straight line to the goal overlaps an
+    /// obstacle ([`CollisionBackend::capsule_blocked`]), tested once per cell, when it is
+    /// first popped. A cell in the pocket under an overhang is then left for one that can see
+    /// past its edge before the pocket is filled, at one line test per popped cell and no
+    /// IK solve or check (0: off).
+    pub sight_penalty: f64,
     /// Shortcut and smooth the found path.
     pub smoothing: bool,
     /// Most collision checks kept in flight with an asynchronous backend.
@@ -250,6 +257,7 @@ impl PlannerConfig {
             posture_culling: false,
             hand_turning: false,
             joint_space_samples: 0,
+            sight_penalty: 0.0,
             ..Self::improved()
         }
     }
@@ -260,7 +268,10 @@ impl PlannerConfig {
     /// shared ones) and the relaxed joint step of 1.2 rad where no posture is within 0.6 (every
     /// one of those 200 solved instead of 194, the shared scenes unchanged); and hand turning,
     /// for goals that no posture reaches with the start's hand (nothing changes elsewhere).
-    /// Lazy edges are off (slower on the exact cube, with a longer path there, see
+    /// The sight penalty of 0.25 cell sizes takes the desk reach out from under the desk top
+    /// sooner (123 checks instead of 155, the same path) and leaves the cube's search as it
+    /// was; over 400 seeded random scenes the geometric mean of the checks fell by 1 % and of
+    /// the IK solves by 3 % (docs/performance.md, session 15). Lazy edges are off (slower on the exact cube, with a longer path there, see
     /// docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
@@ -287,6 +298,7 @@ impl PlannerConfig {
             motion_checks: true,
             safety_margin: 0.01,
             heuristic_weight: 6.0,
+            sight_penalty: 0.25,
             smoothing: true,
             max_in_flight: 64,
             fail_fast: true,
@@ -377,6 +389,12 @@ impl PlannerConfig {
     /// Builder: heuristic weight.
     pub fn with_heuristic_weight(mut self, weight: f64) -> Self {
         self.heuristic_weight = weight;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::sight_penalty`].
+    pub fn with_sight_penalty(mut self, cells: f64) -> Self {
+        self.sight_penalty = cells;
         self
     }
 
@@ -1648,6 +1666,9 @@ fn sanitized(mut config: PlannerConfig) -> PlannerConfig {
     }
     if !(config.heuristic_weight.is_finite() && config.heuristic_weight >= 0.0) {
         config.heuristic_weight = defaults.heuristic_weight;
+    }
+    if !(config.sight_penalty.is_finite() && config.sight_penalty >= 0.0) {
+        config.sight_penalty = 0.0;
     }
     config.postures_per_cell = config.postures_per_cell.max(1);
     config.max_in_flight = config.max_in_flight.max(1);

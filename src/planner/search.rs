@@ -581,6 +581,11 @@ struct CellState {
     /// Blocked from every parent (its wrist ball overlaps an obstacle, or no posture reaches
     /// it): never pushed again.
     dead: bool,
+    /// Its wrist's line of sight to the goal has been tested
+    /// ([`PlannerConfig::sight_penalty`]).
+    sighted: bool,
+    /// That line is blocked: its heuristic carries the sight penalty.
+    unsighted: bool,
 }
 
 impl Default for CellState {
@@ -589,6 +594,8 @@ impl Default for CellState {
             closed: false,
             best_g: f64::INFINITY,
             dead: false,
+            sighted: false,
+            unsighted: false,
         }
     }
 }
@@ -620,9 +627,10 @@ const CLEARANCE_PENALTY: f64 = 2.0;
 /// Entries are pushed with `f = g + w·h` and evaluated (IK, continuity, collision and motion
 /// checks) only when popped: most pushed cells never cost a check. `g` is the wrist's path
 /// length; `h` is the Euclidean distance to the goal plus `BLOCKED_NEIGHBOUR_PENALTY` cell
-/// sizes per face neighbour found blocked (learned during the search, so it is free) and, where
-/// the backend measures clearance, a term growing as the parent's clearance drops below a cell
-/// size. The heuristic is not admissible once penalised, which weighted A* gives up anyway;
+/// sizes per face neighbour found blocked (learned during the search, so it is free), the
+/// sight penalty where the wrist's line to the goal is blocked ([`PlannerConfig::sight_penalty`],
+/// one line test per popped cell) and, where the backend measures clearance, a term growing as
+/// the parent's clearance drops below a cell size. The heuristic is not admissible once penalised, which weighted A* gives up anyway;
 /// shortcutting recovers the length.
 #[derive(Clone, Debug)]
 pub struct AStarSearch {
@@ -730,9 +738,18 @@ impl AStarSearch {
         out
     }
 
-    fn heuristic(&self, ctx: &SearchContext, cell: IVec3, parent_cover: f64) -> f64 {
+    fn heuristic(
+        &self,
+        ctx: &SearchContext,
+        cell: IVec3,
+        parent_cover: f64,
+        unsighted: bool,
+    ) -> f64 {
         let step = ctx.grid.step;
         let mut h = ctx.grid.centre(cell).distance(ctx.target.position);
+        if unsighted {
+            h += ctx.config.sight_penalty * step;
+        }
         if let Some(blocked) = ctx.blocked_neighbours.get(&cell) {
             h += BLOCKED_NEIGHBOUR_PENALTY * step * f64::from(*blocked);
         }
@@ -744,6 +761,35 @@ impl AStarSearch {
         h
     }
 
+    /// Tests the line of sight of a cell popped for the first time
+    /// ([`PlannerConfig::sight_penalty`]); where it is blocked, pushes the entry back with the
+    /// penalty added (true: the entry is not evaluated now). Tested when popped rather than
+    /// when pushed: an expansion pushes up to 26 cells, of which the search pops a few.
+    fn defer_unsighted(
+        &mut self,
+        ctx: &SearchContext,
+        backend: &dyn CollisionBackend,
+        mut entry: OpenEntry,
+    ) -> bool {
+        let penalty =
+            ctx.config.heuristic_weight.max(0.0) * ctx.config.sight_penalty * ctx.grid.step;
+        if penalty <= 0.0 {
+            return false;
+        }
+        let Some(state) = self.cells.get_mut(&entry.cell) else {
+            return false;
+        };
+        state.sighted = true;
+        let wrist = ctx.grid.centre(entry.cell);
+        if !ctx.wrist_line_blocked(backend, wrist, ctx.target.position) {
+            return false;
+        }
+        state.unsighted = true;
+        entry.f += penalty;
+        self.open.push(entry);
+        true
+    }
+
     fn expand(&mut self, ctx: &SearchContext, index: u32, cell: IVec3) {
         let node = &self.nodes[index as usize];
         let (wrist, g, cover) = (node.wrist, node.g, node.at.cover);
@@ -752,7 +798,7 @@ impl AStarSearch {
             let n = cell + *off;
             let g2 = g + ctx.grid.centre(n).distance(wrist);
             let lazily_blocked = || self.lazy && ctx.blocked_moves.contains_key(&(cell, n));
-            match self.cells.entry(n) {
+            let unsighted = match self.cells.entry(n) {
                 Entry::Occupied(mut known) => {
                     let state = known.get_mut();
                     // Every known cell passed the reach test when it was first pushed.
@@ -763,6 +809,7 @@ impl AStarSearch {
                         continue;
                     }
                     state.best_g = g2;
+                    state.unsighted
                 }
                 Entry::Vacant(slot) => {
                     if !ctx.grid.within_reach(n) || lazily_blocked() {
@@ -772,9 +819,10 @@ impl AStarSearch {
                         best_g: g2,
                         ..CellState::default()
                     });
+                    false
                 }
-            }
-            let h = self.heuristic(ctx, n, cover);
+            };
+            let h = self.heuristic(ctx, n, cover, unsighted);
             self.open.push(OpenEntry {
                 f: g2 + w * h,
                 g: g2,
@@ -1000,6 +1048,9 @@ impl AStarSearch {
                     .iter()
                     .any(|t| !t.entry.goal && t.entry.cell == entry.cell)
                 {
+                    continue;
+                }
+                if !state.sighted && self.defer_unsighted(ctx, backend, entry) {
                     continue;
                 }
             }

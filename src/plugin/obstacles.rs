@@ -656,4 +656,8 @@ impl CollisionBackend for RoutedBackend<'_> {
     fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
         self.inner.ball_blocked(centre, radius)
     }
+
+    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        self.inner.capsule_blocked(a, b, radius)
+    }
 }

@@ -227,6 +227,30 @@ fn posture_culling_finds_the_same_path_with_fewer_checks() {
 }
 
 #[test]
+fn the_sight_penalty_leaves_the_desks_pocket_sooner_for_the_same_path() {
+    let task = shared_task("desk");
+    let run = |config: PlannerConfig| {
+        let mut backend = ExactBackend::new(task.scene.clone());
+        plan_checked(&task, config, &mut backend)
+    };
+    let blind = run(PlannerConfig::improved().with_sight_penalty(0.0));
+    let sighted = run(PlannerConfig::improved());
+    // The cells under the desk top cannot see the goal above it: penalised, they are left for
+    // the cells in front of its edge before the pocket is filled.
+    assert!(
+        sighted.visited_nodes * 5 < blind.visited_nodes * 4
+            && sighted.collision_checks * 10 < blind.collision_checks * 9
+            && sighted.ik_solves < blind.ik_solves,
+        "{sighted:?} vs {blind:?}"
+    );
+    // An unusable penalty is turned off, not obeyed.
+    for bad in [f64::NAN, -1.0, f64::INFINITY] {
+        let stats = run(PlannerConfig::improved().with_sight_penalty(bad));
+        assert_eq!(stats.visited_nodes, blind.visited_nodes, "{bad}");
+    }
+}
+
+#[test]
 fn planning_without_goal_connection_finds_valid_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);

@@ -258,6 +258,11 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
         self.inner.ball_blocked(centre, radius)
     }
 
+    /// Forwarded too: the goal connections and sight tests then see what a GPU backend's do.
+    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        self.inner.capsule_blocked(a, b, radius)
+    }
+
     fn stats(&self) -> CheckStats {
         self.inner.stats()
     }
