@@ -19,8 +19,10 @@ const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let improved = PlannerConfig::improved();
-    // The switches are added one by one from here; goal connection comes last.
-    let now = improved.with_goal_connect(false);
+    // The switches are added one by one from here; goal connection and the sight penalty
+    // come last.
+    let connected = improved.with_sight_penalty(0.0);
+    let now = connected.with_goal_connect(false);
     // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
     // wrist and posture culling.
     let before = now
@@ -45,7 +47,8 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
         ),
         ("... + wrist culling", now.with_posture_culling(false)),
         ("... + posture culling", now),
-        ("improved (+ goal connection)", improved),
+        ("... + goal connection", connected),
+        ("improved (+ sight penalty)", improved),
         ("improved + lazy edges", improved.with_lazy_edges(true)),
     ]
 }

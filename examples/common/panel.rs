@@ -157,9 +157,16 @@ fn reach_panel(
                     ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::Six, "6");
                     ui.selectable_value(&mut planner.neighbourhood, Neighbourhood::TwentySix, "26");
                 });
+            // The range holds the improved preset's weight (6): a slider clamps the value it
+            // shows to its range, so a narrower one would change the planner by being drawn.
             ui.add(
-                egui::Slider::new(&mut planner.heuristic_weight, 0.5..=3.0)
+                egui::Slider::new(&mut planner.heuristic_weight, 1.0..=20.0)
+                    .logarithmic(true)
                     .text("heuristic weight"),
+            );
+            ui.add(
+                egui::Slider::new(&mut planner.sight_penalty, 0.0..=1.0)
+                    .text("sight penalty (cells)"),
             );
             ui.add(
                 egui::Slider::new(&mut planner.safety_margin, 0.0..=0.05).text("safety margin (m)"),
