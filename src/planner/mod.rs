@@ -112,12 +112,12 @@ pub struct PlannerConfig {
     pub safety_margin: f64,
     /// A* weight on the heuristic (1 = optimal A*).
     pub heuristic_weight: f64,
-    /// Cell sizes added to the heuristic of a cell whose wrist cannot see the goal: the
-    /// capsule of the checking radius along its wrist's straight line to the goal overlaps an
-    /// obstacle ([`CollisionBackend::capsule_blocked`]), tested once per cell, when it is
-    /// first popped. A cell in the pocket under an overhang is then left for one that can see
-    /// past its edge before the pocket is filled, at one line test per popped cell and no
-    /// IK solve or check (0: off).
+    /// Cell sizes added to the A* heuristic (the improved mode's) of a cell whose wrist cannot
+    /// see the goal: the capsule of the checking radius along its wrist's straight line to the
+    /// goal overlaps an obstacle ([`CollisionBackend::capsule_blocked`]), tested once per
+    /// cell, when it is first popped. A cell in the pocket under an overhang is then left for
+    /// one that can see past its edge before the pocket is filled, at one line test per popped
+    /// cell and no IK solve or check (0: off).
     pub sight_penalty: f64,
     /// Shortcut and smooth the found path.
     pub smoothing: bool,
