@@ -271,8 +271,8 @@ impl PlannerConfig {
     /// The sight penalty of 0.25 cell sizes takes the desk reach out from under the desk top
     /// sooner (123 checks instead of 155, the same path) and leaves the cube's search as it
     /// was; over 400 seeded random scenes the geometric mean of the checks fell by 1 % and of
-    /// the IK solves by 3 % (docs/performance.md, session 15). Lazy edges are off (slower on the exact cube, with a longer path there, see
-    /// docs/performance.md).
+    /// the IK solves by 3 % (docs/performance.md, session 15). Lazy edges are off (slower on
+    /// the exact cube, with a longer path there, see docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
     /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad

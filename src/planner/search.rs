@@ -628,9 +628,10 @@ const CLEARANCE_PENALTY: f64 = 2.0;
 /// checks) only when popped: most pushed cells never cost a check. `g` is the wrist's path
 /// length; `h` is the Euclidean distance to the goal plus `BLOCKED_NEIGHBOUR_PENALTY` cell
 /// sizes per face neighbour found blocked (learned during the search, so it is free), the
-/// sight penalty where the wrist's line to the goal is blocked ([`PlannerConfig::sight_penalty`],
-/// one line test per popped cell) and, where the backend measures clearance, a term growing as
-/// the parent's clearance drops below a cell size. The heuristic is not admissible once penalised, which weighted A* gives up anyway;
+/// sight penalty where the wrist's line to the goal is blocked
+/// ([`PlannerConfig::sight_penalty`], one line test per popped cell) and, where the backend
+/// measures clearance, a term growing as the parent's clearance drops below a cell size. The
+/// heuristic is not admissible once penalised, which weighted A* gives up anyway;
 /// shortcutting recovers the length.
 #[derive(Clone, Debug)]
 pub struct AStarSearch {
