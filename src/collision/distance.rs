@@ -33,6 +33,31 @@ pub(crate) enum SegmentBox {
 /// huge but finite (never `0·∞`): the same slabs for every coordinate below 10³⁸·10⁻³⁰.
 const TINY_DIRECTION: f32 = 1e-30;
 
+/// The slab test of segment `o + t·d` against the box `min ≤ x ≤ max`: per axis, the
+/// parameters where it crosses the two bounding planes, and the interval `[t_in, t_out]` of
+/// `[0, 1]` inside every slab (empty, `t_in > t_out`, when the segment misses the box).
+struct Slab {
+    ta: Vec3A,
+    tb: Vec3A,
+    t_in: f32,
+    t_out: f32,
+}
+
+impl Slab {
+    #[inline(always)]
+    fn new(o: Vec3A, d: Vec3A, min: Vec3A, max: Vec3A) -> Self {
+        let safe = Vec3A::select(d.cmpeq(Vec3A::ZERO), Vec3A::splat(TINY_DIRECTION), d);
+        let inv = safe.recip();
+        let (ta, tb) = ((min - o) * inv, (max - o) * inv);
+        Self {
+            ta,
+            tb,
+            t_in: ta.min(tb).max_element().max(0.0),
+            t_out: ta.max(tb).min_element().min(1.0),
+        }
+    }
+}
+
 /// The one pass behind the segment–box queries (four-wide SIMD): a slab test, and when the
 /// segment misses the box its squared distance.
 ///
@@ -45,12 +70,12 @@ const TINY_DIRECTION: f32 = 1e-30;
 /// exactly.
 #[inline]
 pub(crate) fn segment_box(o: Vec3A, d: Vec3A, h: Vec3A) -> SegmentBox {
-    let safe = Vec3A::select(d.cmpeq(Vec3A::ZERO), Vec3A::splat(TINY_DIRECTION), d);
-    let inv = safe.recip();
-    let ta = (-h - o) * inv;
-    let tb = (h - o) * inv;
-    let t_in = ta.min(tb).max_element().max(0.0);
-    let t_out = ta.max(tb).min_element().min(1.0);
+    let Slab {
+        ta,
+        tb,
+        t_in,
+        t_out,
+    } = Slab::new(o, d, -h, h);
     if t_in <= t_out {
         return SegmentBox::Overlap(t_in, t_out);
     }
@@ -88,10 +113,8 @@ pub(crate) fn segment_box(o: Vec3A, d: Vec3A, h: Vec3A) -> SegmentBox {
 /// the slab test alone, a cheap way to rule a segment out before measuring distances.
 #[inline]
 pub(crate) fn segment_meets_aabb(o: Vec3A, d: Vec3A, min: Vec3A, max: Vec3A) -> bool {
-    let safe = Vec3A::select(d.cmpeq(Vec3A::ZERO), Vec3A::splat(TINY_DIRECTION), d);
-    let inv = safe.recip();
-    let (ta, tb) = ((min - o) * inv, (max - o) * inv);
-    ta.min(tb).max_element().max(0.0) <= ta.max(tb).min_element().min(1.0)
+    let slab = Slab::new(o, d, min, max);
+    slab.t_in <= slab.t_out
 }
 
 /// The parameter interval `[t_in, t_out] ⊆ [0, 1]` over which segment `o + t·d` lies inside
