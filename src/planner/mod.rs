@@ -151,8 +151,9 @@ pub struct PlannerConfig {
     /// inside an obstacle fail at once.
     pub wrist_culling: bool,
     /// File a posture as blocked without a check when the ball of the checking radius around
-    /// its hand tip overlaps an obstacle ([`motion::CheckBroker::set_posture_culling`]); every
-    /// posture the planner checks, motion samples included.
+    /// its hand tip overlaps an obstacle, or, while the last check was blocked, when the
+    /// capsule of the link it found blocked does ([`motion::CheckBroker::set_posture_culling`]);
+    /// every posture the planner checks, motion samples included.
     pub posture_culling: bool,
     /// For a position goal whose every posture collides with the hand as it starts (the hand
     /// keeps the start's wrist angles, `q4..q6`, all the way), look for a free goal posture

@@ -47,7 +47,7 @@ use bevy::math::DVec3;
 
 use crate::arm::trig::sin_cos;
 use crate::arm::{ArmModel, ArmPosture};
-use crate::collision::{ArmCapsules, CheckId, CollisionBackend, CollisionVerdict};
+use crate::collision::{ArmCapsules, ArmLink, CheckId, CollisionBackend, CollisionVerdict};
 
 use super::grid::FastMap;
 
@@ -354,6 +354,9 @@ pub struct CheckBroker {
     cull_postures: bool,
     /// Postures filed as blocked by that test so far.
     pub culled: usize,
+    /// The link the last arrived verdict found blocked, while no free verdict has arrived
+    /// since (posture culling tests its capsule first).
+    suspect: Option<usize>,
     /// Sample vectors that motion checks have finished with (a check's when it ends, the one
     /// it leaves when it refines into another), which the next checks and refinements take:
     /// a search starts a check or two per cell, and most end at their first verdict.
@@ -376,6 +379,7 @@ impl CheckBroker {
             submitted: 0,
             cull_postures: false,
             culled: 0,
+            suspect: None,
             spare_samples: Vec::new(),
         }
     }
@@ -384,6 +388,15 @@ impl CheckBroker {
     /// around its hand tip overlaps an obstacle ([`CollisionBackend::ball_blocked`]): that
     /// ball lies inside the hand's capsule, so such a posture collides, and it is filed as
     /// blocked without a check.
+    ///
+    /// While the last verdict to arrive was blocked, the capsule of the link it found blocked
+    /// is tested first, whole ([`CollisionBackend::capsule_blocked`]): the postures asked for
+    /// next are mostly that cell's other swivels, or the next samples of that motion, and
+    /// where the forearm met the desk's edge at one swivel it usually meets it at the next.
+    /// A free verdict ends the test, so a search in the open pays nothing for it. On the
+    /// shared scenes it files 14 of the cube's 80 checks and 18 of the desk's 123 without a
+    /// check, with the same search and paths; each test costs a few hundred instructions,
+    /// against a depth backend's dear blocked check or the exact backend's cheap one.
     ///
     /// A blocked verdict is the dear one for a depth backend (it draws the link's views until a
     /// fragment hits), and the hand tip, 19 cm beyond the wrist, is where most postures first
@@ -516,7 +529,15 @@ impl CheckBroker {
                 CheckRadius::Real => self.model.link_radius,
             };
             let points = self.model.joint_positions(&q);
-            if self.cull_postures && backend.ball_blocked(points[3].as_vec3(), radius as f32) {
+            let culled = self.cull_postures
+                && (self.suspect.is_some_and(|l| {
+                    backend.capsule_blocked(
+                        points[l].as_vec3(),
+                        points[l + 1].as_vec3(),
+                        radius as f32,
+                    )
+                }) || backend.ball_blocked(points[3].as_vec3(), radius as f32));
+            if culled {
                 self.cache
                     .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
                 self.culled += 1;
@@ -551,6 +572,12 @@ impl CheckBroker {
         for (id, v) in self.arrived.drain(..) {
             let Some((key, points)) = self.in_flight.remove(&id) else {
                 continue;
+            };
+            self.suspect = if v.colliding {
+                v.link
+                    .and_then(|l| ArmLink::ALL.iter().position(|a| *a == l))
+            } else {
+                None
             };
             let (verdict, links) = if v.colliding {
                 (Verdict::Blocked, [0.0; 3])
@@ -960,6 +987,47 @@ mod tests {
                 "joint {joint}"
             );
         }
+    }
+
+    #[test]
+    fn posture_culling_files_a_posture_blocked_by_the_last_blocked_link_until_a_free_verdict() {
+        use crate::collision::{
+            CollisionScene, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+        };
+        use bevy::math::{Quat, Vec3};
+        // A hanging arm's forearm (z 0.83–1.1) runs through a small box; its upper arm and
+        // its hand tip ball are clear of it.
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let mut scene = CollisionScene::new();
+        scene.insert(Obstacle {
+            name: "at the forearm".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::splat(0.03),
+            },
+            translation: Vec3::new(0.1, -0.2, 0.96),
+            rotation: Quat::IDENTITY,
+        });
+        let hand_turned = |flexion: f64| ArmPosture([0.0, 0.0, 0.0, 0.0, 0.0, flexion, 0.0]);
+        let raised = ArmPosture([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let mut backend = ExactBackend::new(scene);
+        let mut broker = CheckBroker::new(model, 0.01, 8);
+        broker.set_posture_culling(true);
+        let mut ask = |broker: &mut CheckBroker, q: &ArmPosture| {
+            assert!(broker.request(q).is_none());
+            broker.flush(&mut backend);
+            broker.collect(&mut backend);
+            (broker.known(q).expect("filed"), broker.submitted)
+        };
+        // The first is checked: the hand tip ball does not see the box.
+        assert_eq!(ask(&mut broker, &hand_turned(0.0)), (Verdict::Blocked, 1));
+        // The next shares the forearm that was blocked: filed without a check.
+        assert_eq!(ask(&mut broker, &hand_turned(0.3)), (Verdict::Blocked, 1));
+        assert_eq!(broker.culled, 1);
+        // A free verdict ends the suspicion: the next forearm-blocked posture is checked.
+        assert!(ask(&mut broker, &raised).0.is_free());
+        assert_eq!(ask(&mut broker, &hand_turned(0.6)), (Verdict::Blocked, 3));
+        assert_eq!(broker.culled, 1);
     }
 
     #[test]
