@@ -949,18 +949,24 @@ mod tests {
     /// A hanging right arm with a box behind it (−x): every posture raising the arm forward
     /// is free, with covers of a few centimetres, so long motions need many samples.
     fn arm_with_a_box_behind() -> (ArmModel, crate::collision::CollisionScene) {
+        use bevy::math::Vec3;
+        hanging_arm_and_a_box(Vec3::new(0.05, 0.3, 0.3), Vec3::new(-0.08, -0.2, 1.0))
+    }
+
+    /// A right arm with its shoulder at (0.1, −0.2, 1.4), and one axis-aligned box.
+    fn hanging_arm_and_a_box(
+        half_extents: bevy::math::Vec3,
+        centre: bevy::math::Vec3,
+    ) -> (ArmModel, crate::collision::CollisionScene) {
         use crate::collision::{CollisionScene, Obstacle, ObstacleKind, ObstacleShape};
-        use bevy::math::{Quat, Vec3};
         let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
         let mut scene = CollisionScene::new();
         scene.insert(Obstacle {
-            name: "behind".into(),
+            name: "box".into(),
             kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::new(0.05, 0.3, 0.3),
-            },
-            translation: Vec3::new(-0.08, -0.2, 1.0),
-            rotation: Quat::IDENTITY,
+            shape: ObstacleShape::Box { half_extents },
+            translation: centre,
+            rotation: bevy::math::Quat::IDENTITY,
         });
         (model, scene)
     }
@@ -991,23 +997,11 @@ mod tests {
 
     #[test]
     fn posture_culling_files_a_posture_blocked_by_the_last_blocked_link_until_a_free_verdict() {
-        use crate::collision::{
-            CollisionScene, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
-        };
-        use bevy::math::{Quat, Vec3};
+        use crate::collision::ExactBackend;
+        use bevy::math::Vec3;
         // A hanging arm's forearm (z 0.83–1.1) runs through a small box; its upper arm and
         // its hand tip ball are clear of it.
-        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
-        let mut scene = CollisionScene::new();
-        scene.insert(Obstacle {
-            name: "at the forearm".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::splat(0.03),
-            },
-            translation: Vec3::new(0.1, -0.2, 0.96),
-            rotation: Quat::IDENTITY,
-        });
+        let (model, scene) = hanging_arm_and_a_box(Vec3::splat(0.03), Vec3::new(0.1, -0.2, 0.96));
         let hand_turned = |flexion: f64| ArmPosture([0.0, 0.0, 0.0, 0.0, 0.0, flexion, 0.0]);
         let raised = ArmPosture([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let mut backend = ExactBackend::new(scene);
