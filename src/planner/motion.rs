@@ -389,20 +389,21 @@ impl CheckBroker {
     /// ball lies inside the hand's capsule, so such a posture collides, and it is filed as
     /// blocked without a check.
     ///
+    /// A blocked verdict is the dear one for a depth backend (it draws the link's views until a
+    /// fragment hits), and the hand tip, 19 cm beyond the wrist, is where most postures first
+    /// touch an obstacle: on the shared desk 66 of the 108 blocked checks have the hand tip
+    /// inside the desk top or the thermos. Testing the elbow and wrist balls as well caught
+    /// few more and cost more than it saved.
+    ///
     /// While the last verdict to arrive was blocked, the capsule of the link it found blocked
     /// is tested first, whole ([`CollisionBackend::capsule_blocked`]): the postures asked for
     /// next are mostly that cell's other swivels, or the next samples of that motion, and
     /// where the forearm met the desk's edge at one swivel it usually meets it at the next.
     /// A free verdict ends the test, so a search in the open pays nothing for it. On the
     /// shared scenes it files 14 of the cube's 80 checks and 18 of the desk's 123 without a
-    /// check, with the same search and paths; each test costs a few hundred instructions,
-    /// against a depth backend's dear blocked check or the exact backend's cheap one.
-    ///
-    /// A blocked verdict is the dear one for a depth backend (it draws the link's views until a
-    /// fragment hits), and the hand tip, 19 cm beyond the wrist, is where most postures first
-    /// touch an obstacle: on the shared desk 66 of the 108 blocked checks have the hand tip
-    /// inside the desk top or the thermos. Testing the elbow and wrist balls as well caught
-    /// few more and cost more than it saved.
+    /// check, with the same search and paths. Each test costs a few hundred instructions: the
+    /// depth backend's queries take 0.82× / 0.91× the instructions (cube / desk), the exact
+    /// backend's, whose checks are cheap, 0.98×.
     pub fn set_posture_culling(&mut self, on: bool) {
         self.cull_postures = on;
     }
