@@ -356,7 +356,7 @@ pub struct CheckBroker {
     pub culled: usize,
     /// The link the last arrived verdict found blocked, while no free verdict has arrived
     /// since (posture culling tests its capsule first).
-    suspect: Option<usize>,
+    suspect: Option<ArmLink>,
     /// Sample vectors that motion checks have finished with (a check's when it ends, the one
     /// it leaves when it refines into another), which the next checks and refinements take:
     /// a search starts a check or two per cell, and most end at their first verdict.
@@ -531,7 +531,8 @@ impl CheckBroker {
             };
             let points = self.model.joint_positions(&q);
             let culled = self.cull_postures
-                && (self.suspect.is_some_and(|l| {
+                && (self.suspect.is_some_and(|link| {
+                    let l = link as usize;
                     backend.capsule_blocked(
                         points[l].as_vec3(),
                         points[l + 1].as_vec3(),
@@ -574,12 +575,7 @@ impl CheckBroker {
             let Some((key, points)) = self.in_flight.remove(&id) else {
                 continue;
             };
-            self.suspect = if v.colliding {
-                v.link
-                    .and_then(|l| ArmLink::ALL.iter().position(|a| *a == l))
-            } else {
-                None
-            };
+            self.suspect = if v.colliding { v.link } else { None };
             let (verdict, links) = if v.colliding {
                 (Verdict::Blocked, [0.0; 3])
             } else {
