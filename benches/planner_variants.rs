@@ -19,9 +19,10 @@ const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let improved = PlannerConfig::improved();
-    // The switches are added one by one from here; goal connection and the sight penalty
-    // come last.
-    let connected = improved.with_sight_penalty(0.0);
+    // The switches are added one by one from here; goal connection, the sight penalty and
+    // hull checks come last.
+    let sighted = improved.with_hull_checks(false);
+    let connected = sighted.with_sight_penalty(0.0);
     let now = connected.with_goal_connect(false);
     // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
     // wrist and posture culling.
@@ -48,7 +49,8 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
         ("... + wrist culling", now.with_posture_culling(false)),
         ("... + posture culling", now),
         ("... + goal connection", connected),
-        ("improved (+ sight penalty)", improved),
+        ("... + sight penalty", sighted),
+        ("improved (+ hull checks)", improved),
         ("improved + lazy edges", improved.with_lazy_edges(true)),
     ]
 }

@@ -407,6 +407,10 @@ impl CollisionBackend for ExactBackend {
         self.scene
             .capsule_touches_obstacle(a, b, radius, self.filter)
     }
+
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        self.scene.hull_clear(points, radius, self.filter)
+    }
 }
 
 #[cfg(test)]
@@ -646,6 +650,60 @@ mod tests {
                 }
             })
             .fold(f32::INFINITY, f32::min)
+    }
+
+    #[test]
+    fn a_hull_is_shown_clear_only_when_every_capsule_in_it_is_clear_of_each_shape() {
+        let mut rng = SplitMix64::new(91);
+        let mut shown = [0u32; 4];
+        for case in 0..800 {
+            let shape = match case % 4 {
+                0 => ObstacleShape::Box {
+                    half_extents: rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
+                },
+                1 => ObstacleShape::Sphere {
+                    radius: rng.range(0.02, 0.3) as f32,
+                },
+                2 => ObstacleShape::Mesh(Arc::new(box_mesh(
+                    rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
+                ))),
+                _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.3))),
+            };
+            let scene = CollisionScene::from_obstacles([obstacle(
+                shape,
+                rv(&mut rng, 0.2),
+                random_rotation(&mut rng),
+            )]);
+            let backend = ExactBackend::new(scene.clone());
+            // A link's axis at both ends of a short motion, somewhere near the shape.
+            let c = rv(&mut rng, 0.6);
+            let d = rv(&mut rng, 0.15);
+            let m = rv(&mut rng, 0.06);
+            let points = [c - d, c + d, c - d + m, c + d + m + rv(&mut rng, 0.02)];
+            let radius = rng.range(0.0, 0.06) as f32;
+            if !backend.hull_clear(&points, radius) {
+                continue;
+            }
+            shown[case % 4] += 1;
+            // Every chord between the two axes, and every point of the hull, is clear.
+            for k in 0..=20 {
+                let s = k as f32 / 20.0;
+                let a = points[0].lerp(points[1], s);
+                let b = points[2].lerp(points[3], s);
+                for seg in [
+                    LinkSegment { start: a, end: b },
+                    LinkSegment {
+                        start: points[0].lerp(points[3], s),
+                        end: points[2].lerp(points[1], s),
+                    },
+                ] {
+                    let clear = backend.link_clearance(seg, radius);
+                    assert!(clear > -1e-5, "case {case}: {points:?} r {radius}: {clear}");
+                }
+            }
+        }
+        // Each kind of shape had hulls shown clear, not only far-away ones skipped.
+        assert!(shown.iter().all(|&n| n > 20), "{shown:?}");
     }
 
     #[test]

@@ -15,6 +15,7 @@ mod bvh;
 pub mod depth;
 pub mod distance;
 pub mod exact;
+mod hull;
 mod scene;
 
 pub use bvh::{Aabb, TriangleBvh};
@@ -259,6 +260,20 @@ pub trait CollisionBackend: Send + Sync {
     fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
         let n = (a.distance(b) / radius.max(1e-3)).ceil().max(1.0) as usize;
         (0..=n).any(|i| self.ball_blocked(a.lerp(b, i as f32 / n as f32), radius))
+    }
+
+    /// Whether every capsule of `radius` whose axis lies in the convex hull of `points` (a
+    /// link's axis at the two ends of a short motion) is apart from every obstacle this
+    /// backend checks against, by exact geometry; `false` when that is not shown. A motion
+    /// check asks it of an interval that its samples' covers leave unproven, before it samples
+    /// the interval more finely (see `planner::motion`).
+    ///
+    /// The default shows nothing, so that a backend without exact geometry keeps its motions
+    /// proven by its own verdicts; the exact and depth backends answer it
+    /// ([`CollisionScene::hull_clear`]).
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        let _ = (points, radius);
+        false
     }
 
     /// Submits one check and returns its verdict if the backend answers at once.

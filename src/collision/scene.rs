@@ -8,7 +8,7 @@
 
 use std::sync::Arc;
 
-use bevy::math::{Mat3, Mat3A, Quat, Vec3, Vec3A};
+use bevy::math::{DVec3, Mat3, Mat3A, Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
 use super::KindFilter;
@@ -448,6 +448,61 @@ impl CollisionScene {
                     super::distance::mesh_segment_distance_squared(bvh, la, lb, radius * radius)
                         < radius * radius
                         || super::distance::mesh_contains(bvh, la)
+                }
+            }
+        })
+    }
+
+    /// Whether every point within `radius` of the convex hull of `points` is outside every
+    /// obstacle that `filter` admits, by exact geometry (`false` also when it could not be
+    /// shown). The hull of a link's axis at the two ends of a short motion holds the chords
+    /// its points move along, so a motion check proves the interval with one query here
+    /// where the covers of sampled postures would need more samples: a link that slides along
+    /// an obstacle's face keeps its distance over the whole sheet it sweeps, which no ball
+    /// around one posture's axis shows (see [`super::CollisionBackend::hull_clear`]).
+    ///
+    /// An obstacle whose world box is farther than `radius` from the hull's box is skipped;
+    /// boxes and spheres are measured by GJK on the hull and the shape, meshes triangle by
+    /// triangle within `radius` of the hull's box (their BVH prunes the rest), and a hull that
+    /// meets no triangle must also lie outside the mesh.
+    pub fn hull_clear(&self, points: &[Vec3; 4], radius: f32, filter: KindFilter) -> bool {
+        use super::hull::{CentredBox, Points, apart_by};
+        let (mut min, mut max) = (Vec3A::from(points[0]), Vec3A::from(points[0]));
+        for p in &points[1..] {
+            min = min.min(Vec3A::from(*p));
+            max = max.max(Vec3A::from(*p));
+        }
+        let grow = Vec3A::splat(radius);
+        let gap = f64::from(radius);
+        self.entries.iter().all(|e| {
+            if !e.passes(filter)
+                || (min - grow).cmpgt(e.simd.world_max).any()
+                || (max + grow).cmplt(e.simd.world_min).any()
+            {
+                return true;
+            }
+            let local: [DVec3; 4] = std::array::from_fn(|i| e.to_local(points[i]).as_dvec3());
+            match &e.obstacle.shape {
+                ObstacleShape::Box { half_extents } => {
+                    apart_by(&local, &CentredBox(half_extents.as_dvec3()), gap)
+                }
+                ObstacleShape::Sphere { radius: r } => {
+                    apart_by(&local, &Points(&[DVec3::ZERO]), gap + f64::from(*r))
+                }
+                ObstacleShape::Mesh(_) => {
+                    let bvh = &e.geometry.bvh;
+                    let hull_box = Aabb::from_points(local.iter().map(|p| p.as_vec3()));
+                    let mut skipped = 0;
+                    let touched = bvh.traverse(
+                        |b| b.gap_squared(&hull_box) <= radius * radius,
+                        |triangles| {
+                            triangles
+                                .iter()
+                                .any(|t| !apart_by(&local, &Points(&t.map(|c| c.as_dvec3())), gap))
+                        },
+                        &mut skipped,
+                    );
+                    !touched && !super::distance::mesh_contains(bvh, local[0].as_vec3())
                 }
             }
         })

@@ -18,6 +18,7 @@
 use std::f64::consts::TAU;
 
 use crate::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
+use crate::collision::CollisionBackend;
 use crate::random::SplitMix64;
 
 use super::motion::{MotionCheck, MotionState};
@@ -125,11 +126,11 @@ impl JointSpaceSearch {
     }
 
     /// Polls the check in progress, or starts the next one.
-    pub fn advance(&mut self, ctx: &mut SearchContext) -> Advance {
+    pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
         let pending = std::mem::replace(&mut self.pending, Pending::Idle);
         match pending {
             Pending::Idle => self.start_next(ctx),
-            Pending::Root(mut check) => match check.poll(&mut ctx.broker, &ctx.bound) {
+            Pending::Root(mut check) => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => self.wait(Pending::Root(check)),
                 MotionState::Free(cover) => {
                     self.trees[1].push(TreeNode {
@@ -147,7 +148,7 @@ impl JointSpaceSearch {
                 mut check,
                 tree,
                 from,
-            } => match check.poll(&mut ctx.broker, &ctx.bound) {
+            } => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => self.wait(Pending::Extend { check, tree, from }),
                 MotionState::Free(cover) => {
                     let target = self.push(tree, from, check.to, cover);
@@ -163,7 +164,7 @@ impl JointSpaceSearch {
                 tree,
                 from,
                 target,
-            } => match check.poll(&mut ctx.broker, &ctx.bound) {
+            } => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => self.wait(Pending::Connect {
                     check,
                     tree,

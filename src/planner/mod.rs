@@ -155,6 +155,13 @@ pub struct PlannerConfig {
     /// capsule of the link it found blocked does ([`motion::CheckBroker::set_posture_culling`]);
     /// every posture the planner checks, motion samples included.
     pub posture_culling: bool,
+    /// Before a motion interval is sampled more finely, try to prove it free by the convex
+    /// hull each link's axis sweeps over it, grown by the checking radius
+    /// ([`motion::CheckBroker::set_hull_checks`]; the exact and CPU and GPU depth backends
+    /// answer it by exact geometry, [`CollisionBackend::hull_clear`]). What a hull proves, the
+    /// samples would have found free, so the search decides as without; on the shared scenes
+    /// the checks fall by a tenth to a fifth for the same paths.
+    pub hull_checks: bool,
     /// For a position goal whose every posture collides with the hand as it starts (the hand
     /// keeps the start's wrist angles, `q4..q6`, all the way), look for a free goal posture
     /// with the wrist turned as well ([`goal_hand_angles`]), and when one is needed, turn the
@@ -256,6 +263,7 @@ impl PlannerConfig {
             coupled_shoulder_bound: false,
             wrist_culling: false,
             posture_culling: false,
+            hull_checks: false,
             hand_turning: false,
             joint_space_samples: 0,
             sight_penalty: 0.0,
@@ -284,7 +292,10 @@ impl PlannerConfig {
     /// margin halves the motion samples of backends without clearance compared with 5 mm;
     /// wrist-cell culling skips about half of the cube's visited cells and a fifth of the
     /// desk's before any IK solve, and posture culling files most of the desk's blocked
-    /// postures (the hand tip in the desk top) without a check.
+    /// postures (the hand tip in the desk top) without a check. Hull checks prove the motion
+    /// intervals whose links slide along an obstacle without sampling them: 59 checks instead
+    /// of 66 on the cube and 84 instead of 105 on the desk, the same paths (docs/performance.md,
+    /// session 17).
     pub fn improved() -> Self {
         Self {
             mode: PlannerMode::Improved,
@@ -308,6 +319,7 @@ impl PlannerConfig {
             coupled_shoulder_bound: true,
             wrist_culling: true,
             posture_culling: true,
+            hull_checks: true,
             hand_turning: true,
             joint_space_samples: 2_000,
             joint_space_after: 300,
@@ -438,6 +450,12 @@ impl PlannerConfig {
     /// Builder: posture culling on or off.
     pub fn with_posture_culling(mut self, on: bool) -> Self {
         self.posture_culling = on;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::hull_checks`].
+    pub fn with_hull_checks(mut self, on: bool) -> Self {
+        self.hull_checks = on;
         self
     }
 
@@ -977,7 +995,7 @@ impl ReachPlanner {
     /// visited [`PlannerConfig::joint_space_after`] cells, and gives that search every other
     /// turn. `Some` when this round's work was the joint-space search's; `None` leaves the
     /// round to the workspace search.
-    fn advance_joint_space_beside(&mut self) -> Option<Advance> {
+    fn advance_joint_space_beside(&mut self, backend: &dyn CollisionBackend) -> Option<Advance> {
         let ctx = self.ctx.as_mut()?;
         let Some(joint_space) = self.joint_space.as_mut() else {
             self.joint_space_turn = false;
@@ -992,7 +1010,7 @@ impl ReachPlanner {
         if self.joint_space_turn {
             return None;
         }
-        match joint_space.advance(ctx) {
+        match joint_space.advance(ctx, backend) {
             Advance::Found(path) => {
                 self.joint_space = None;
                 self.stats.joint_space_path = true;
@@ -1261,7 +1279,7 @@ impl ReachPlanner {
     /// Advances the current phase by one bounded piece of work.
     fn advance_phase(&mut self, backend: &dyn CollisionBackend) -> Advance {
         if matches!(self.phase, Phase::Search(_))
-            && let Some(advance) = self.advance_joint_space_beside()
+            && let Some(advance) = self.advance_joint_space_beside(backend)
         {
             return advance;
         }
@@ -1428,7 +1446,7 @@ impl ReachPlanner {
                     other => other,
                 }
             }
-            Phase::JointSpace(search) => match search.advance(ctx) {
+            Phase::JointSpace(search) => match search.advance(ctx, backend) {
                 Advance::Found(path) => {
                     self.stats.joint_space_path = true;
                     self.found(path);
@@ -1442,7 +1460,7 @@ impl ReachPlanner {
             },
             Phase::Smooth(smoother) => {
                 let mut progressed = false;
-                match smoother.step(&mut ctx.broker, &ctx.bound, &mut progressed) {
+                match smoother.step(&mut ctx.broker, &ctx.bound, backend, &mut progressed) {
                     SmoothStep::Done(path) => {
                         self.finish(path);
                         Advance::Progressed
@@ -1484,7 +1502,7 @@ impl ReachPlanner {
                 let mut waiting = false;
                 let mut blocked = false;
                 for check in &mut v.checks {
-                    match check.poll(&mut ctx.broker, &ctx.bound) {
+                    match check.poll(&mut ctx.broker, &ctx.bound, backend) {
                         MotionState::Waiting => waiting = true,
                         MotionState::Blocked => {
                             blocked = true;

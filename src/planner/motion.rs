@@ -32,6 +32,17 @@
 //! distance from its axis to the obstacles less its radius, so an axis that moved by less than
 //! the cover keeps the real capsule free.
 //!
+//! A cover is room in every direction, yet near an obstacle a link mostly slides along it,
+//! and keeps its distance while it moves farther than its covers add up to. So before an
+//! interval that its covers leave unproven is sampled more finely, each unproven link's swept
+//! volume is tested at once, where the backend has exact geometry
+//! ([`CheckBroker::set_hull_checks`]): every chord a point of the axis moves along joins a
+//! point of the axis at one end to the same point at the other, so it lies in the convex hull
+//! of the two axes, and the axis strays from its chord by at most its deviation; the hull
+//! grown by the radius, the margin and that deviation therefore holds the moving capsule, and
+//! one GJK query per nearby obstacle ([`CollisionBackend::hull_clear`]) proves the interval
+//! free.
+//!
 //! ## Why a broker
 //! The search never calls the backend directly: it asks the [`CheckBroker`] for verdicts by
 //! posture. The broker queues what it does not know, submits at most `max_in_flight` checks,
@@ -274,6 +285,10 @@ impl Verdict {
 /// Float slack taken off measured clearances: capsules are checked in `f32`.
 const CLEARANCE_SLACK: f64 = 1e-5;
 
+/// Added to the radius of a hull test (m): the link's joint positions are rounded to `f32`
+/// for the backend, and the hull's corners moved into each obstacle's frame in `f32`.
+const HULL_SLACK: f64 = 1e-5;
+
 /// Which capsule radius a check uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum CheckRadius {
@@ -354,6 +369,11 @@ pub struct CheckBroker {
     cull_postures: bool,
     /// Postures filed as blocked by that test so far.
     pub culled: usize,
+    /// Whether motion checks ask the backend to prove an interval free by the hull its links
+    /// sweep (see [`CheckBroker::set_hull_checks`]).
+    hull_checks: bool,
+    /// Intervals proven free that way so far.
+    pub hull_proofs: usize,
     /// The link the last arrived verdict found blocked, while no free verdict has arrived
     /// since (posture culling tests its capsule first).
     suspect: Option<ArmLink>,
@@ -379,6 +399,8 @@ impl CheckBroker {
             submitted: 0,
             cull_postures: false,
             culled: 0,
+            hull_checks: false,
+            hull_proofs: 0,
             suspect: None,
             spare_samples: Vec::new(),
         }
@@ -406,6 +428,24 @@ impl CheckBroker {
     /// backend's, whose checks are cheap, 0.98×.
     pub fn set_posture_culling(&mut self, on: bool) {
         self.cull_postures = on;
+    }
+
+    /// Before a motion check samples an interval more finely because its samples' covers do
+    /// not reach across it, ask the backend whether each uncovered link's swept hull (its axis
+    /// at the interval's two ends, grown by the checking radius and by how far the axis can
+    /// stray from the chords between them) is clear of every obstacle
+    /// ([`CollisionBackend::hull_clear`]): where it is, the interval is proven without a check.
+    ///
+    /// A cover is a ball's worth of room around one posture's links, so where a link moves
+    /// farther than the covers of its two ends add up to, the interval is sampled, however the
+    /// link moves. Near an obstacle that is most intervals, yet a link sliding along a face or
+    /// past an edge keeps its distance all the way: the hull, a thin sheet, shows it in one
+    /// query. The hull is grown by the margin too, so an interval proven this way is one whose
+    /// samples would all have been found free: the search decides as before, with fewer
+    /// checks. A backend that shows nothing ([`CollisionBackend::hull_clear`]'s default) is
+    /// sampled as before.
+    pub fn set_hull_checks(&mut self, on: bool) {
+        self.hull_checks = on;
     }
 
     /// How many unknown samples a motion check asks for at once. With a synchronous backend
@@ -741,7 +781,12 @@ impl MotionCheck {
     /// At most [`CheckBroker::request_batch`] unknown samples are asked for per call, the
     /// middle ones first (farthest from the known-free ends, so the likeliest to be blocked).
     /// `bound` is the arm's motion bound (the same for every poll of a check).
-    pub fn poll(&mut self, broker: &mut CheckBroker, bound: &MotionBound) -> MotionState {
+    pub fn poll(
+        &mut self,
+        broker: &mut CheckBroker,
+        bound: &MotionBound,
+        backend: &dyn CollisionBackend,
+    ) -> MotionState {
         if let Some(done) = self.done {
             return done;
         }
@@ -756,7 +801,7 @@ impl MotionCheck {
             }
             self.samples = samples;
         }
-        let state = self.poll_samples(broker, bound);
+        let state = self.poll_samples(broker, bound, backend);
         if state != MotionState::Waiting {
             self.done = Some(state);
             broker.keep_sample_vector(std::mem::take(&mut self.samples));
@@ -764,7 +809,54 @@ impl MotionCheck {
         state
     }
 
-    fn poll_samples(&mut self, broker: &mut CheckBroker, bound: &MotionBound) -> MotionState {
+    /// Whether every link `open` names is proven free over the interval between the samples
+    /// `pair` (a fraction `h` of the motion) by the hull its axis sweeps
+    /// ([`CheckBroker::set_hull_checks`]).
+    ///
+    /// Every point of a link's axis stays within its chord deviation of the chord it moves
+    /// along, and those chords lie in the hull of the axis at the interval's two ends; so the
+    /// hull grown by the checking radius (the link's radius and the margin) and that deviation
+    /// holds the moving capsule, margin included. The hull holds both ends' axes, so it cannot
+    /// be clear where an end's cover falls short of the margin and deviation: such intervals
+    /// are not tested. The link with the least room is tested first, since one failure leaves
+    /// the interval to be sampled anyway.
+    fn hull_proves(
+        &self,
+        backend: &dyn CollisionBackend,
+        broker: &CheckBroker,
+        pair: &[Sample],
+        open: &[bool; 3],
+        h: f64,
+    ) -> bool {
+        let (Some(c0), Some(c1), Some(p0), Some(p1), Some((_, deviation))) = (
+            pair[0].covers,
+            pair[1].covers,
+            pair[0].points,
+            pair[1].points,
+            self.bounds,
+        ) else {
+            return false;
+        };
+        let grow: [f64; 3] =
+            std::array::from_fn(|l| broker.margin + deviation[l] * h * h + HULL_SLACK);
+        let room: [f64; 3] = std::array::from_fn(|l| c0[l].min(c1[l]) - grow[l]);
+        if (0..3).any(|l| open[l] && room[l] <= 0.0) {
+            return false;
+        }
+        let mut links = [0usize, 1, 2];
+        links.sort_by(|&a, &b| room[a].total_cmp(&room[b]));
+        links.into_iter().filter(|&l| open[l]).all(|l| {
+            let points = [p0[l], p0[l + 1], p1[l], p1[l + 1]].map(|p| p.as_vec3());
+            backend.hull_clear(&points, (broker.model.link_radius + grow[l]) as f32)
+        })
+    }
+
+    fn poll_samples(
+        &mut self,
+        broker: &mut CheckBroker,
+        bound: &MotionBound,
+        backend: &dyn CollisionBackend,
+    ) -> MotionState {
         if !self.start_refined {
             self.start_refined = true;
             // A given start cover holds for every link; a link's own cover, where the broker
@@ -890,19 +982,25 @@ impl MotionCheck {
                 let h = t1 - t0;
                 let mut by_cover: f64 = 0.0;
                 let mut by_margin: f64 = 0.0;
+                let mut length = [0.0; 3];
+                let mut open = [false; 3];
                 for l in 0..3 {
                     let chord = p0[l].distance(p1[l]).max(p0[l + 1].distance(p1[l + 1]));
-                    let length = (total[l] * h).min(chord + 2.0 * deviation[l] * h * h);
-                    if c0[l] + c1[l] >= length {
-                        continue;
-                    }
+                    length[l] = (total[l] * h).min(chord + 2.0 * deviation[l] * h * h);
+                    open[l] = c0[l] + c1[l] < length[l];
+                }
+                if open == [false; 3] {
+                    continue;
+                }
+                if broker.hull_checks && self.hull_proves(backend, broker, pair, &open, h) {
+                    broker.hull_proofs += 1;
+                    continue;
+                }
+                for l in (0..3).filter(|&l| open[l]) {
                     // Enough new samples that, were their covers like the ends', the pieces
                     // would certify; never sparser than the margin-only spacing needs.
-                    by_cover = by_cover.max((length / (c0[l] + c1[l]).max(2.0 * margin)).ceil());
-                    by_margin = by_margin.max((length / (2.0 * margin)).ceil());
-                }
-                if by_cover == 0.0 {
-                    continue;
+                    by_cover = by_cover.max((length[l] / (c0[l] + c1[l]).max(2.0 * margin)).ceil());
+                    by_margin = by_margin.max((length[l] / (2.0 * margin)).ceil());
                 }
                 let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9 {
@@ -993,6 +1091,76 @@ mod tests {
     }
 
     #[test]
+    fn hull_checks_prove_motions_with_fewer_checks_and_never_through_an_obstacle() {
+        use crate::collision::ExactBackend;
+        let (model, scene) = arm_with_a_box_behind();
+        let bound = MotionBound::new(&model);
+        let oracle = ExactBackend::new(scene.clone());
+        let clearance = |q: &ArmPosture| {
+            oracle.clearance(&ArmCapsules::from_pose(
+                &model.forward(q),
+                model.link_radius,
+            ))
+        };
+        let mut rng = crate::random::SplitMix64::new(5);
+        let mut motions = Vec::new();
+        while motions.len() < 60 {
+            let a = ArmPosture(std::array::from_fn(|_| rng.range(-0.6, 0.6)));
+            let step = ArmPosture(std::array::from_fn(|_| rng.range(-0.25, 0.25)));
+            let b = ArmPosture(std::array::from_fn(|i| a.0[i] + step.0[i]));
+            if clearance(&a) > 0.02 && clearance(&b) > 0.02 {
+                motions.push((a, b));
+            }
+        }
+        let run = |hull: bool| {
+            let mut backend = ExactBackend::new(scene.clone());
+            let mut broker = CheckBroker::new(model.clone(), 0.01, 8);
+            broker.set_request_batch(1);
+            broker.set_hull_checks(hull);
+            let states: Vec<MotionState> = motions
+                .iter()
+                .map(|(a, b)| {
+                    let mut check = MotionCheck::new(*a, None, *b, true);
+                    for _ in 0..10_000 {
+                        match check.poll(&mut broker, &bound, &backend) {
+                            MotionState::Waiting => {
+                                broker.flush(&mut backend);
+                                broker.collect(&mut backend);
+                            }
+                            state => return state,
+                        }
+                    }
+                    panic!("the motion check never finished");
+                })
+                .collect();
+            (states, broker.submitted, broker.hull_proofs)
+        };
+        let (sampled, sampled_checks, none) = run(false);
+        let (hulled, hulled_checks, proofs) = run(true);
+        assert_eq!(none, 0);
+        assert!(
+            proofs > 0 && hulled_checks < sampled_checks,
+            "{hulled_checks} vs {sampled_checks}"
+        );
+        let mut free = 0;
+        for (((a, b), with), without) in motions.iter().zip(&hulled).zip(&sampled) {
+            assert_eq!(
+                matches!(with, MotionState::Free(_)),
+                matches!(without, MotionState::Free(_)),
+                "{a:?} → {b:?}"
+            );
+            if matches!(with, MotionState::Free(_)) {
+                free += 1;
+                for k in 0..=400 {
+                    let q = a.lerp(b, k as f64 / 400.0);
+                    assert!(clearance(&q) >= 0.0, "{a:?} → {b:?} at {k}");
+                }
+            }
+        }
+        assert!(free > 10, "{free} free motions");
+    }
+
+    #[test]
     fn posture_culling_files_a_posture_blocked_by_the_last_blocked_link_until_a_free_verdict() {
         use crate::collision::ExactBackend;
         use bevy::math::Vec3;
@@ -1047,7 +1215,7 @@ mod tests {
         let run =
             |broker: &mut CheckBroker, backend: &mut ExactBackend, check: &mut MotionCheck| {
                 for _ in 0..10_000 {
-                    match check.poll(broker, &bound) {
+                    match check.poll(broker, &bound, &*backend) {
                         MotionState::Waiting => {
                             broker.flush(backend);
                             broker.collect(backend);
@@ -1068,7 +1236,7 @@ mod tests {
         let state = run(&mut broker, &mut backend, &mut first);
         assert!(matches!(state, MotionState::Free(_)), "{state:?}");
         let submitted = broker.submitted;
-        assert_eq!(first.poll(&mut broker, &bound), state);
+        assert_eq!(first.poll(&mut broker, &bound, &backend), state);
         assert_eq!((broker.submitted, broker.outstanding()), (submitted, 0));
         // The next check takes the finished one's sample vector.
         let mut next = MotionCheck::new(b, None, c, true);
@@ -1098,7 +1266,7 @@ mod tests {
             let mut check = MotionCheck::new(from, Some(cover), to, true);
             let mut meddled = false;
             for _ in 0..10_000 {
-                match check.poll(&mut broker, &bound) {
+                match check.poll(&mut broker, &bound, &backend) {
                     MotionState::Waiting => {
                         let unasked = check.samples.iter().find(|s| s.lookup == Lookup::Unasked);
                         if let (true, false, Some(&Sample { t, .. })) = (meddle, meddled, unasked) {

@@ -104,6 +104,7 @@ impl SearchContext {
     ) -> Self {
         let bound = MotionBound::new(&model).with_coupled_shoulder(config.coupled_shoulder_bound);
         broker.set_posture_culling(config.posture_culling);
+        broker.set_hull_checks(config.hull_checks);
         Self {
             model,
             config,
@@ -431,7 +432,7 @@ impl PaperSearch {
     pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
         if let Some(task) = &mut self.task {
             // Steps 6–7: FK and the three-link check (and the motion, when configured).
-            match task.check.poll(&mut ctx.broker, &ctx.bound) {
+            match task.check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => return Advance::Stalled,
                 MotionState::Free(cover) => {
                     let task = self.task.take().expect("task present");
@@ -917,10 +918,11 @@ impl AStarSearch {
     fn poll_task(
         &mut self,
         ctx: &mut SearchContext,
+        backend: &dyn CollisionBackend,
         task: &mut AStarTask,
     ) -> Option<Option<CoveredPosture>> {
         loop {
-            match task.check.poll(&mut ctx.broker, &ctx.bound) {
+            match task.check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => return None,
                 MotionState::Free(cover) => {
                     return Some(Some(CoveredPosture {
@@ -1014,7 +1016,7 @@ impl AStarSearch {
         let mut tasks = std::mem::take(&mut self.tasks);
         let mut i = 0;
         while i < tasks.len() {
-            match self.poll_task(ctx, &mut tasks[i]) {
+            match self.poll_task(ctx, backend, &mut tasks[i]) {
                 None => i += 1,
                 Some(result) => {
                     progressed = true;
@@ -1063,7 +1065,7 @@ impl AStarSearch {
                 }
                 continue;
             };
-            match self.poll_task(ctx, &mut task) {
+            match self.poll_task(ctx, backend, &mut task) {
                 None => self.tasks.push(task),
                 Some(result) => {
                     let found = self.settle(ctx, &task, result);

@@ -9,6 +9,7 @@
 //! and stops with zero velocity and acceleration, as human reaches do.
 
 use crate::arm::ArmPosture;
+use crate::collision::CollisionBackend;
 
 use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
 use super::search::CoveredPosture;
@@ -87,9 +88,10 @@ impl Shortcutter {
         &mut self,
         broker: &mut CheckBroker,
         bound: &MotionBound,
+        backend: &dyn CollisionBackend,
         progressed: &mut bool,
     ) -> Option<Vec<CoveredPosture>> {
-        match self.step(broker, bound, progressed) {
+        match self.step(broker, bound, backend, progressed) {
             SmoothStep::Pending => None,
             SmoothStep::Done(path) => Some(path),
             SmoothStep::Broken(_) => Some(std::mem::take(&mut self.out)),
@@ -101,6 +103,7 @@ impl Shortcutter {
         &mut self,
         broker: &mut CheckBroker,
         bound: &MotionBound,
+        backend: &dyn CollisionBackend,
         progressed: &mut bool,
     ) -> SmoothStep {
         let last = self.path.len().saturating_sub(1);
@@ -125,7 +128,7 @@ impl Shortcutter {
                 let from = self.path[self.i];
                 MotionCheck::new(from.posture, Some(from.cover), self.path[j].posture, true)
             });
-            match check.poll(broker, bound) {
+            match check.poll(broker, bound, backend) {
                 MotionState::Waiting => return SmoothStep::Pending,
                 MotionState::Free(cover) => {
                     self.attempts += 1;

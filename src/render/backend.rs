@@ -265,6 +265,12 @@ impl CollisionBackend for GpuDepthBackend {
         self.scene()
             .capsule_touches_obstacle(a, b, radius, self.filter)
     }
+
+    /// By exact geometry, as the CPU depth backend's (the views' own link culling trusts the
+    /// same bounds).
+    fn hull_clear(&self, points: &[bevy::math::Vec3; 4], radius: f32) -> bool {
+        self.scene().hull_clear(points, radius, self.filter)
+    }
 }
 
 impl std::fmt::Debug for GpuDepthBackend {

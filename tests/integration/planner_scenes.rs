@@ -227,6 +227,44 @@ fn posture_culling_finds_the_same_path_with_fewer_checks() {
 }
 
 #[test]
+fn hull_checks_find_the_same_path_with_fewer_checks_on_both_cpu_backends() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        for depth in [false, true] {
+            let run = |config: PlannerConfig| {
+                let mut backend: Box<dyn CollisionBackend> = if depth {
+                    Box::new(DepthBackend::new(
+                        task.scene.clone(),
+                        DepthSettings::default(),
+                    ))
+                } else {
+                    Box::new(ExactBackend::new(task.scene.clone()))
+                };
+                let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+                planner.begin(task.start, task.target);
+                let plan = planner.run_to_end(backend.as_mut()).expect("plan").clone();
+                assert_task_plan_valid(name, &task, &plan, config.max_joint_step);
+                (plan, *planner.stats())
+            };
+            let (sampled, sampled_stats) = run(PlannerConfig::improved().with_hull_checks(false));
+            let (hulled, hulled_stats) = run(PlannerConfig::improved().with_hull_checks(true));
+            // A hull is grown by the margin, so what it proves the samples would have found
+            // free: the same search, with fewer motion samples.
+            let what = format!("{name}, depth backend: {depth}");
+            assert_eq!(hulled.waypoints, sampled.waypoints, "{what}");
+            assert_eq!(
+                hulled_stats.visited_nodes, sampled_stats.visited_nodes,
+                "{what}"
+            );
+            assert!(
+                hulled_stats.collision_checks * 10 < sampled_stats.collision_checks * 9,
+                "{what}: {hulled_stats:?} vs {sampled_stats:?}"
+            );
+        }
+    }
+}
+
+#[test]
 fn the_sight_penalty_leaves_the_desks_pocket_sooner_for_the_same_path() {
     let task = shared_task("desk");
     let run = |config: PlannerConfig| {

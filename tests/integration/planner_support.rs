@@ -263,6 +263,11 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
         self.inner.capsule_blocked(a, b, radius)
     }
 
+    /// Forwarded: the motion checks then prove intervals as with the backend itself.
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        self.inner.hull_clear(points, radius)
+    }
+
     fn stats(&self) -> CheckStats {
         self.inner.stats()
     }

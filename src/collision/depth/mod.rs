@@ -513,4 +513,10 @@ impl CollisionBackend for DepthBackend {
         self.scene
             .capsule_touches_obstacle(a, b, radius, self.filter)
     }
+
+    /// By exact geometry, as the link culling of [`DepthBackend::check`] already proves links
+    /// free without drawing them: the depth maps are for what exact bounds cannot clear.
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        self.scene.hull_clear(points, radius, self.filter)
+    }
 }
