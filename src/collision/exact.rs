@@ -458,6 +458,21 @@ mod tests {
         }
     }
 
+    /// A random obstacle of each kind in turn (`kind` 0–3): a box, a sphere, a box mesh and a
+    /// non-convex mesh, all within 0.3 of their centre.
+    fn random_shape(rng: &mut SplitMix64, kind: usize) -> ObstacleShape {
+        match kind {
+            0 => ObstacleShape::Box {
+                half_extents: rv(rng, 0.3).abs() + Vec3::splat(0.01),
+            },
+            1 => ObstacleShape::Sphere {
+                radius: rng.range(0.02, 0.3) as f32,
+            },
+            2 => ObstacleShape::Mesh(Arc::new(box_mesh(rv(rng, 0.3).abs() + Vec3::splat(0.01)))),
+            _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(rng, 0.3))),
+        }
+    }
+
     /// A closed, non-convex (star-shaped) mesh: an icosphere with each vertex pushed to a
     /// random radius.
     fn lumpy_mesh(rng: &mut SplitMix64, radius: f32) -> TriangleMesh {
@@ -657,18 +672,7 @@ mod tests {
         let mut rng = SplitMix64::new(91);
         let mut shown = [0u32; 4];
         for case in 0..800 {
-            let shape = match case % 4 {
-                0 => ObstacleShape::Box {
-                    half_extents: rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
-                },
-                1 => ObstacleShape::Sphere {
-                    radius: rng.range(0.02, 0.3) as f32,
-                },
-                2 => ObstacleShape::Mesh(Arc::new(box_mesh(
-                    rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
-                ))),
-                _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.3))),
-            };
+            let shape = random_shape(&mut rng, case % 4);
             let scene = CollisionScene::from_obstacles([obstacle(
                 shape,
                 rv(&mut rng, 0.2),
@@ -711,18 +715,7 @@ mod tests {
         let mut rng = SplitMix64::new(77);
         let (mut inside, mut apart_boxes) = (0, 0);
         for case in 0..1500 {
-            let shape = match case % 4 {
-                0 => ObstacleShape::Box {
-                    half_extents: rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
-                },
-                1 => ObstacleShape::Sphere {
-                    radius: rng.range(0.02, 0.3) as f32,
-                },
-                2 => ObstacleShape::Mesh(Arc::new(box_mesh(
-                    rv(&mut rng, 0.3).abs() + Vec3::splat(0.01),
-                ))),
-                _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.3))),
-            };
+            let shape = random_shape(&mut rng, case % 4);
             let scene = CollisionScene::from_obstacles([obstacle(
                 shape,
                 rv(&mut rng, 0.2),

@@ -2,12 +2,12 @@
 //! path that cover neither start nor goal, and boards just beyond a goal that the straight
 //! hand would go through), with the exact backend as oracle.
 
-use bevy_reach::collision::{CollisionBackend, DepthBackend, DepthSettings, ExactBackend};
+use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
 use crate::planner_support::{
-    assert_plan_valid, assert_task_plan_valid, plan_checked, random_board_task, random_task,
-    untimed,
+    assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_board_task,
+    random_task, untimed,
 };
 
 const SEEDS: u64 = 40;
@@ -17,14 +17,7 @@ fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
     let mut failures = Vec::new();
     for seed in 0..SEEDS {
         let task = random_task(1000 + seed, 4);
-        let mut backend: Box<dyn CollisionBackend> = if depth {
-            Box::new(DepthBackend::new(
-                task.scene.clone(),
-                DepthSettings::default(),
-            ))
-        } else {
-            Box::new(ExactBackend::new(task.scene.clone()))
-        };
+        let mut backend = cpu_backend(&task.scene, depth);
         let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
         planner.begin(task.start, task.target);
         match planner.run_to_end(backend.as_mut()) {

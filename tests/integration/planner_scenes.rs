@@ -11,8 +11,8 @@ use bevy_reach::planner::search::SearchContext;
 use bevy_reach::planner::{PlanFailure, PlannerConfig, PlannerMode, ReachPlanner};
 
 use crate::planner_support::{
-    Task, assert_task_plan_valid, clearance, overhead_board_task, plan_checked, shared_task,
-    shelf_task, untimed,
+    Task, assert_task_plan_valid, clearance, cpu_backend, overhead_board_task, plan_checked,
+    shared_task, shelf_task, untimed,
 };
 
 /// [`plan_checked`] where the search must have worked: cells visited, checks made.
@@ -232,14 +232,7 @@ fn hull_checks_find_the_same_path_with_fewer_checks_on_both_cpu_backends() {
         let task = shared_task(name);
         for depth in [false, true] {
             let run = |config: PlannerConfig| {
-                let mut backend: Box<dyn CollisionBackend> = if depth {
-                    Box::new(DepthBackend::new(
-                        task.scene.clone(),
-                        DepthSettings::default(),
-                    ))
-                } else {
-                    Box::new(ExactBackend::new(task.scene.clone()))
-                };
+                let mut backend = cpu_backend(&task.scene, depth);
                 let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
                 planner.begin(task.start, task.target);
                 let plan = planner.run_to_end(backend.as_mut()).expect("plan").clone();

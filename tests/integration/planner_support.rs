@@ -5,7 +5,7 @@ use bevy::math::{DVec3, Quat, Vec3};
 use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+    DepthBackend, DepthSettings, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
 };
 use bevy_reach::planner::{
     Plan, PlanStats, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
@@ -157,6 +157,15 @@ impl<B: CollisionBackend> Delayed<B> {
     /// One frame passes.
     pub fn tick(&mut self) {
         self.tick += 1;
+    }
+}
+
+/// One of the CPU backends on `scene`: the depth maps (default settings) or exact geometry.
+pub fn cpu_backend(scene: &CollisionScene, depth: bool) -> Box<dyn CollisionBackend> {
+    if depth {
+        Box::new(DepthBackend::new(scene.clone(), DepthSettings::default()))
+    } else {
+        Box::new(ExactBackend::new(scene.clone()))
     }
 }
 
