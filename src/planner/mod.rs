@@ -158,9 +158,10 @@ pub struct PlannerConfig {
     /// Before a motion interval is sampled more finely, try to prove it free by the convex
     /// hull each link's axis sweeps over it, grown by the checking radius
     /// ([`motion::CheckBroker::set_hull_checks`]; the exact and CPU and GPU depth backends
-    /// answer it by exact geometry, [`CollisionBackend::hull_clear`]). What a hull proves, the
-    /// samples would have found free, so the search decides as without; on the shared scenes
-    /// the checks fall by a tenth to a fifth for the same paths.
+    /// answer it by exact geometry, [`CollisionBackend::hull_clear`]). A hull keeps the
+    /// margin, so the search decides almost always as without: on every committed scene and
+    /// 480 random tasks the paths are the same, with a tenth to a fifth fewer checks on the
+    /// shared scenes.
     pub hull_checks: bool,
     /// For a position goal whose every posture collides with the hand as it starts (the hand
     /// keeps the start's wrist angles, `q4..q6`, all the way), look for a free goal posture

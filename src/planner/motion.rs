@@ -440,10 +440,13 @@ impl CheckBroker {
     /// farther than the covers of its two ends add up to, the interval is sampled, however the
     /// link moves. Near an obstacle that is most intervals, yet a link sliding along a face or
     /// past an edge keeps its distance all the way: the hull, a thin sheet, shows it in one
-    /// query. The hull is grown by the margin too, so an interval proven this way is one whose
-    /// samples would all have been found free: the search decides as before, with fewer
-    /// checks. A backend that shows nothing ([`CollisionBackend::hull_clear`]'s default) is
-    /// sampled as before.
+    /// query. The hull is grown by the margin too, so no sample of the interval could have
+    /// found the tested links blocked. A link its covers proved keeps only its real radius
+    /// clear between samples, so a sample that the other links asked for could in principle
+    /// have found it within the margin and blocked the motion: the search decides as before
+    /// except then, which happened on no committed scene and none of 480 random tasks. A
+    /// backend that shows nothing ([`CollisionBackend::hull_clear`]'s default) is sampled as
+    /// before.
     pub fn set_hull_checks(&mut self, on: bool) {
         self.hull_checks = on;
     }

@@ -241,8 +241,8 @@ fn hull_checks_find_the_same_path_with_fewer_checks_on_both_cpu_backends() {
             };
             let (sampled, sampled_stats) = run(PlannerConfig::improved().with_hull_checks(false));
             let (hulled, hulled_stats) = run(PlannerConfig::improved().with_hull_checks(true));
-            // A hull is grown by the margin, so what it proves the samples would have found
-            // free: the same search, with fewer motion samples.
+            // A hull is grown by the margin, so what it proves no sample would have found
+            // blocked by the links it tested: here the same search, with fewer samples.
             let what = format!("{name}, depth backend: {depth}");
             assert_eq!(hulled.waypoints, sampled.waypoints, "{what}");
             assert_eq!(
