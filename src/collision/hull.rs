@@ -68,19 +68,20 @@ impl Support for CentredBox {
     }
 }
 
-/// How far the convex hull of `hull` is from `shape` beyond `gap`: positive only when shown
-/// (every point of the hull is then farther than `gap` by at least that much); otherwise at
-/// most zero, and, where GJK got that far, how much nearer than `gap` the hull comes (an
-/// estimate: the distance between the nearest points it found, less `gap`; `−gap` for an
-/// overlap).
-fn gap_beyond(hull: &[DVec3], shape: &impl Support, gap: f64) -> f64 {
+/// Whether every point of the convex hull of `hull` is farther than `gap` from `shape`
+/// (`false` also when it could not be shown).
+pub(crate) fn apart_by(hull: &[DVec3], shape: &impl Support, gap: f64) -> bool {
     if hull.is_empty() {
-        return f64::INFINITY;
+        return true;
     }
     let hull_shape = Points(hull);
     // Support of the Minkowski difference hull − shape, whose nearest point to the origin
     // measures the distance between them.
     let lowest = |v: DVec3| hull_shape.support(-v) - shape.support(v);
+    // The separating slab along `d`: nothing of the difference lies nearer the origin than
+    // this (the one inequality a `true` rests on).
+    let slab =
+        |d: DVec3, lowest_point: DVec3| lowest_point.dot(d) / d.length().max(f64::MIN_POSITIVE);
     // The hull's corners: one within `gap` fails it at once, and the nearest corner's
     // direction to the shape is the first to try.
     let mut v = DVec3::ZERO;
@@ -94,14 +95,13 @@ fn gap_beyond(hull: &[DVec3], shape: &impl Support, gap: f64) -> f64 {
         }
     }
     if nearest_sq <= gap * gap {
-        return nearest_sq.sqrt() - gap;
+        return false;
     }
     let centre = hull.iter().copied().sum::<DVec3>() / hull.len() as f64;
     let towards = centre - shape.nearest(centre);
     for d in [v, towards] {
-        let lower = lowest(d).dot(d) / d.length().max(f64::MIN_POSITIVE);
-        if lower > gap {
-            return lower - gap;
+        if slab(d, lowest(d)) > gap {
+            return true;
         }
     }
     v = lowest(towards);
@@ -111,34 +111,24 @@ fn gap_beyond(hull: &[DVec3], shape: &impl Support, gap: f64) -> f64 {
         let vv = v.length_squared();
         if vv <= gap * gap || vv <= f64::MIN_POSITIVE {
             // `v` is a point of the difference: they are no farther apart than |v|.
-            return vv.sqrt() - gap;
+            return false;
         }
         let w = lowest(v);
-        let norm = vv.sqrt();
-        // The separating slab along v: nothing of the difference lies nearer the origin than
-        // this (the one inequality a positive answer rests on).
-        let lower = v.dot(w) / norm;
-        if lower > gap {
-            return lower - gap;
+        if slab(v, w) > gap {
+            return true;
         }
         if vv - v.dot(w) <= 1e-12 * vv {
             // Converged: the distance is |v|, within rounding, and the slab did not clear it.
-            return (norm - gap).min(0.0);
+            return false;
         }
         simplex.push(w);
         match simplex.reduce() {
             Some(nearest) => v = nearest,
             // The origin is inside: they overlap.
-            None => return -gap,
+            None => return false,
         }
     }
-    0.0
-}
-
-/// Whether every point of the convex hull of `hull` is farther than `gap` from `shape`
-/// (`false` also when it could not be shown).
-pub(crate) fn apart_by(hull: &[DVec3], shape: &impl Support, gap: f64) -> bool {
-    gap_beyond(hull, shape, gap) > 0.0
+    false
 }
 
 /// Up to four points of the Minkowski difference.
@@ -188,10 +178,16 @@ impl Simplex {
 struct Keep(u8);
 
 impl Keep {
-    /// This segment's bits (its first and second point) as the bits `first` and `second` of a
-    /// larger simplex.
-    fn spread(self, first: u8, second: u8) -> Keep {
-        Keep((if self.0 & 1 != 0 { first } else { 0 }) | (if self.0 & 2 != 0 { second } else { 0 }))
+    /// A face's own bits (a bit per corner, in order) as the bits `corners` of those corners
+    /// in the larger simplex it is a face of.
+    fn spread(self, corners: &[u8]) -> Keep {
+        let mut bits = 0;
+        for (i, corner) in corners.iter().enumerate() {
+            if self.0 & (1 << i) != 0 {
+                bits |= corner;
+            }
+        }
+        Keep(bits)
     }
 }
 
@@ -251,7 +247,7 @@ fn nearest_on_triangle(a: DVec3, b: DVec3, c: DVec3) -> (DVec3, Keep) {
         .into_iter()
         .map(|(p, q, first, second)| {
             let (v, keep) = nearest_on_segment(p, q);
-            (v, keep.spread(first, second))
+            (v, keep.spread(&[first, second]))
         })
         .min_by(|x, y| x.0.length_squared().total_cmp(&y.0.length_squared()))
         .unwrap_or((a, Keep(0b001)));
@@ -279,14 +275,8 @@ fn nearest_on_tetrahedron(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> Option<(DVe
             continue;
         }
         let (v, keep) = nearest_on_triangle(p, q, r);
-        let mut mask = 0u8;
-        for (i, bit) in bits.iter().enumerate() {
-            if keep.0 & (1 << i) != 0 {
-                mask |= bit;
-            }
-        }
         if best.is_none_or(|(b, _)| v.length_squared() < b.length_squared()) {
-            best = Some((v, Keep(mask)));
+            best = Some((v, keep.spread(&bits)));
         }
     }
     best

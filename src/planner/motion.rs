@@ -812,9 +812,9 @@ impl MotionCheck {
         state
     }
 
-    /// Whether every link `open` names is proven free over the interval between the samples
-    /// `pair` (a fraction `h` of the motion) by the hull its axis sweeps
-    /// ([`CheckBroker::set_hull_checks`]).
+    /// Whether every link `open` names is proven free over an interval (a fraction `h` of the
+    /// motion) by the hull its axis sweeps, from the interval's two end samples' covers and
+    /// joint positions ([`CheckBroker::set_hull_checks`]).
     ///
     /// Every point of a link's axis stays within its chord deviation of the chord it moves
     /// along, and those chords lie in the hull of the axis at the interval's two ends; so the
@@ -824,22 +824,16 @@ impl MotionCheck {
     /// are not tested. The link with the least room is tested first, since one failure leaves
     /// the interval to be sampled anyway.
     fn hull_proves(
-        &self,
         backend: &dyn CollisionBackend,
         broker: &CheckBroker,
-        pair: &[Sample],
+        covers: [[f64; 3]; 2],
+        points: [[DVec3; 4]; 2],
+        deviation: &[f64; 3],
         open: &[bool; 3],
         h: f64,
     ) -> bool {
-        let (Some(c0), Some(c1), Some(p0), Some(p1), Some((_, deviation))) = (
-            pair[0].covers,
-            pair[1].covers,
-            pair[0].points,
-            pair[1].points,
-            self.bounds,
-        ) else {
-            return false;
-        };
+        let [c0, c1] = covers;
+        let [p0, p1] = points;
         let grow: [f64; 3] =
             std::array::from_fn(|l| broker.margin + deviation[l] * h * h + HULL_SLACK);
         let room: [f64; 3] = std::array::from_fn(|l| c0[l].min(c1[l]) - grow[l]);
@@ -995,7 +989,9 @@ impl MotionCheck {
                 if open == [false; 3] {
                     continue;
                 }
-                if broker.hull_checks && self.hull_proves(backend, broker, pair, &open, h) {
+                if broker.hull_checks
+                    && Self::hull_proves(backend, broker, [c0, c1], [p0, p1], &deviation, &open, h)
+                {
                     broker.hull_proofs += 1;
                     continue;
                 }
