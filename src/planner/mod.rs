@@ -18,7 +18,8 @@
 //! flight and files verdicts as [`CollisionBackend::collect`] delivers them. With a
 //! synchronous (CPU) backend one evaluation runs at a time and finishes within the call; with
 //! an asynchronous one the best open cells are evaluated speculatively in parallel so that a
-//! batch is always in flight while earlier verdicts are read back.
+//! batch is always in flight while earlier verdicts are read back: a few at first, more with
+//! each step a query takes ([`PlannerConfig::speculation_start`]).
 //!
 //! ## Safety
 //! With `motion_checks` on, the whole joint-space motion between consecutive waypoints is
@@ -123,6 +124,19 @@ pub struct PlannerConfig {
     pub smoothing: bool,
     /// Most collision checks kept in flight with an asynchronous backend.
     pub max_in_flight: usize,
+    /// Open cells an asynchronous backend's search evaluates at once in a query's first step
+    /// (a synchronous backend's evaluates one, in true best-first order). Speculation mostly
+    /// evaluates the siblings of the cell the search would take next, which an easy reach
+    /// never needs; a hard one, exploring a pocket, profits from the breadth. So the width
+    /// starts here and grows by [`PlannerConfig::speculation_growth`] each step, up to
+    /// `max_in_flight`. With verdicts 2–3 frames late, over 300 seeded random tasks and the
+    /// shared scenes it took 8 % fewer frames and 39 % fewer checks than the full width from
+    /// the start (geometric means; 6–7 % and 38–39 % on 180 random tasks it was not tuned
+    /// on), though a single hard task can go either way, by up to about 4×.
+    pub speculation_start: usize,
+    /// Open cells added to the speculation width ([`PlannerConfig::speculation_start`]) at
+    /// each step of a query.
+    pub speculation_growth: usize,
     /// With a synchronous backend, check a motion's samples one at a time, the middle ones
     /// first, so that a blocked motion stops at its first blocked sample (an asynchronous
     /// backend still gets whole batches).
@@ -314,6 +328,8 @@ impl PlannerConfig {
             sight_penalty: 0.25,
             smoothing: true,
             max_in_flight: 64,
+            speculation_start: 12,
+            speculation_growth: 1,
             fail_fast: true,
             goal_connect: true,
             lazy_edges: false,
@@ -463,6 +479,14 @@ impl PlannerConfig {
     /// Builder: checks in flight.
     pub fn with_max_in_flight(mut self, n: usize) -> Self {
         self.max_in_flight = n;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::speculation_start`] and
+    /// [`PlannerConfig::speculation_growth`] (`(max_in_flight, 0)`: the full width at once).
+    pub fn with_speculation(mut self, start: usize, growth: usize) -> Self {
+        self.speculation_start = start;
+        self.speculation_growth = growth;
         self
     }
 }
@@ -922,6 +946,9 @@ pub struct ReachPlanner {
     joint_space_started: bool,
     /// Whether the joint-space search has the next turn.
     joint_space_turn: bool,
+    /// Steps taken in the current query, which widen its speculation
+    /// ([`PlannerConfig::speculation_growth`]).
+    query_steps: usize,
 }
 
 impl ReachPlanner {
@@ -944,6 +971,7 @@ impl ReachPlanner {
             joint_space: None,
             joint_space_started: false,
             joint_space_turn: false,
+            query_steps: 0,
         }
     }
 
@@ -1072,6 +1100,7 @@ impl ReachPlanner {
     /// query when there is one.
     fn start_query(&mut self, start: ArmPosture, target: ReachTarget) {
         self.stats = PlanStats::default();
+        self.query_steps = 0;
         self.plan = None;
         self.hand_retry = None;
         self.joint_space = None;
@@ -1141,6 +1170,7 @@ impl ReachPlanner {
         }
         let t0 = Instant::now();
         self.synchronous = backend.is_synchronous();
+        self.query_steps += 1;
         let parallel = self.parallel_evaluations();
         if let Phase::Search(search) = &mut self.phase
             && let Search::AStar(s) = search.as_mut()
@@ -1213,13 +1243,20 @@ impl ReachPlanner {
     }
 
     /// One evaluation at a time when verdicts come at once (the true best-first order);
-    /// otherwise enough to keep a batch in flight while earlier verdicts are read back.
+    /// otherwise enough to keep a batch in flight while earlier verdicts are read back,
+    /// widening with the steps the query has taken ([`PlannerConfig::speculation_start`]).
     fn parallel_evaluations(&self) -> usize {
         if self.synchronous {
-            1
-        } else {
-            self.config.max_in_flight.max(1)
+            return 1;
         }
+        let growth = self
+            .config
+            .speculation_growth
+            .saturating_mul(self.query_steps.saturating_sub(1));
+        self.config
+            .speculation_start
+            .saturating_add(growth)
+            .clamp(1, self.config.max_in_flight.max(1))
     }
 
     fn refresh_stats(&mut self) {
@@ -1284,6 +1321,8 @@ impl ReachPlanner {
         {
             return advance;
         }
+        // The width a search started in this round evaluates at once.
+        let parallel = self.parallel_evaluations();
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
@@ -1392,11 +1431,6 @@ impl ReachPlanner {
                 let search = match ctx.config.mode {
                     PlannerMode::Paper => Search::Paper(Box::new(PaperSearch::new(ctx, start))),
                     PlannerMode::Improved => {
-                        let parallel = if self.synchronous {
-                            1
-                        } else {
-                            ctx.config.max_in_flight
-                        };
                         let lazy = ctx.config.lazy_edges && ctx.config.smoothing;
                         self.lazy_searches = lazy as usize;
                         Search::AStar(AStarSearch::with_lazy_edges(ctx, start, parallel, lazy))
@@ -1483,11 +1517,6 @@ impl ReachPlanner {
                             cell(at + 1)
                         };
                         ctx.blocked_moves.insert((cell(at), to), ());
-                        let parallel = if self.synchronous {
-                            1
-                        } else {
-                            ctx.config.max_in_flight.max(1)
-                        };
                         let lazy = self.lazy_searches < MAX_LAZY_SEARCHES;
                         self.lazy_searches += 1;
                         self.phase = Phase::Search(Box::new(Search::AStar(

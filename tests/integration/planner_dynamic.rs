@@ -55,6 +55,37 @@ fn planning_succeeds_when_verdicts_arrive_two_or_three_steps_late() {
 }
 
 #[test]
+fn speculation_starts_narrow_and_widens_so_late_verdicts_cost_fewer_checks_and_no_more_frames() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        // The steps taken and the checks spent.
+        let run = |config: PlannerConfig| {
+            let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+            planner.begin(task.start, task.target);
+            let what = format!("{name} with {config:?}");
+            let frames = step_until_done(
+                &mut planner,
+                &mut backend,
+                StepBudget::UNLIMITED,
+                20_000,
+                &what,
+            );
+            assert_eq!(planner.status(), &PlanStatus::Found, "{what}");
+            assert_task_plan_valid(&what, &task, planner.plan().unwrap(), config.max_joint_step);
+            (frames, planner.stats().collision_checks)
+        };
+        let ramp = PlannerConfig::improved();
+        let (frames, checks) = run(ramp);
+        let (full_frames, full_checks) = run(ramp.with_speculation(ramp.max_in_flight, 0));
+        assert!(
+            checks * 3 < full_checks * 2 && frames <= full_frames,
+            "{name}: {checks} checks in {frames} frames, against {full_checks} in {full_frames} at full width"
+        );
+    }
+}
+
+#[test]
 fn step_does_bounded_work_per_call() {
     let task = shared_task("desk");
     let mut backend = ExactBackend::new(task.scene.clone());
