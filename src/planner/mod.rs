@@ -19,7 +19,8 @@
 //! synchronous (CPU) backend one evaluation runs at a time and finishes within the call; with
 //! an asynchronous one the best open cells are evaluated speculatively in parallel so that a
 //! batch is always in flight while earlier verdicts are read back: a few at first, more with
-//! each step a query takes ([`PlannerConfig::speculation_start`]).
+//! each step a query takes ([`PlannerConfig::speculation_start`]). The smoother then checks
+//! as many shortcut attempts at once ([`smoothing::Shortcutter::set_window`]).
 //!
 //! ## Safety
 //! With `motion_checks` on, the whole joint-space motion between consecutive waypoints is
@@ -949,6 +950,8 @@ pub struct ReachPlanner {
     /// Steps taken in the current query, which widen its speculation
     /// ([`PlannerConfig::speculation_growth`]).
     query_steps: usize,
+    /// This step's speculation width ([`ReachPlanner::parallel_evaluations`]).
+    parallel: usize,
 }
 
 impl ReachPlanner {
@@ -972,6 +975,7 @@ impl ReachPlanner {
             joint_space_started: false,
             joint_space_turn: false,
             query_steps: 0,
+            parallel: 1,
         }
     }
 
@@ -1171,7 +1175,8 @@ impl ReachPlanner {
         let t0 = Instant::now();
         self.synchronous = backend.is_synchronous();
         self.query_steps += 1;
-        let parallel = self.parallel_evaluations();
+        self.parallel = self.parallel_evaluations();
+        let parallel = self.parallel;
         if let Phase::Search(search) = &mut self.phase
             && let Search::AStar(s) = search.as_mut()
         {
@@ -1322,7 +1327,7 @@ impl ReachPlanner {
             return advance;
         }
         // The width a search started in this round evaluates at once.
-        let parallel = self.parallel_evaluations();
+        let parallel = self.parallel;
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
@@ -1495,6 +1500,9 @@ impl ReachPlanner {
             },
             Phase::Smooth(smoother) => {
                 let mut progressed = false;
+                // As many shortcut attempts at once as the search's evaluations: one with a
+                // synchronous backend, so that a blocked attempt stops the run at once.
+                smoother.set_window(parallel);
                 match smoother.step(&mut ctx.broker, &ctx.bound, backend, &mut progressed) {
                     SmoothStep::Done(path) => {
                         self.finish(path);

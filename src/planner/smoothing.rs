@@ -8,6 +8,8 @@
 //! executed motion is unchanged), and [`min_jerk`] times the whole path so that the arm starts
 //! and stops with zero velocity and acceleration, as human reaches do.
 
+use std::collections::VecDeque;
+
 use crate::arm::ArmPosture;
 use crate::collision::CollisionBackend;
 
@@ -20,7 +22,9 @@ use super::search::CoveredPosture;
 ///
 /// Growing the shortcut one waypoint at a time, rather than trying the longest first, keeps
 /// every failed attempt short: a long joint-space shortcut sweeps the arm through much of the
-/// workspace and costs many samples before it is proven blocked.
+/// workspace and costs many samples before it is proven blocked. With an asynchronous
+/// backend the next few attempts from `i` are checked at once ([`Shortcutter::set_window`]),
+/// so that they cost one round trip rather than one each, for the same path.
 #[derive(Clone, Debug)]
 pub struct Shortcutter {
     path: Vec<CoveredPosture>,
@@ -28,7 +32,12 @@ pub struct Shortcutter {
     i: usize,
     /// The furthest waypoint proven reachable from `i` (with the cover of its check).
     reach: (usize, Option<f64>),
+    /// The check of the path's own segment from `i` (certifying).
     check: Option<MotionCheck>,
+    /// The shortcut attempts from `i` in progress, to consecutive waypoints past `reach`.
+    attempts_open: VecDeque<(usize, MotionCheck)>,
+    /// How many shortcut attempts from `i` are kept going at once ([`Shortcutter::set_window`]).
+    window: usize,
     /// Whether the path's own segments are unproven (a lazy search's), so that every taken
     /// segment must be proven here, not only the shortcuts.
     certify: bool,
@@ -60,6 +69,8 @@ impl Shortcutter {
             i: 0,
             reach: (1, None),
             check: None,
+            attempts_open: VecDeque::new(),
+            window: 1,
             certify: false,
             settle: false,
             attempts: 0,
@@ -79,6 +90,15 @@ impl Shortcutter {
     /// The path being smoothed.
     pub fn path(&self) -> &[CoveredPosture] {
         &self.path
+    }
+
+    /// Keeps up to `window` shortcut attempts from a waypoint going at once (at least one):
+    /// with an asynchronous backend they then cost one round trip between them instead of
+    /// one each. The path is the same for any window, since the furthest attempt taken is
+    /// still the last of the unbroken run of free ones; the attempts past the first blocked
+    /// one are the price.
+    pub fn set_window(&mut self, window: usize) {
+        self.window = window.max(1);
     }
 
     /// Advances; `Some(path)` when done. `None` means waiting on verdicts (or more to do, when
@@ -111,38 +131,65 @@ impl Shortcutter {
             if self.i >= last {
                 return SmoothStep::Done(std::mem::take(&mut self.out));
             }
+            let from = self.path[self.i];
             let settling = self.settle || self.reach.0 + 1 > last;
-            if settling && (!self.certify || self.reach.1.is_some()) {
-                self.accept();
-                *progressed = true;
+            if settling {
+                if !self.certify || self.reach.1.is_some() {
+                    self.accept();
+                    *progressed = true;
+                    continue;
+                }
+                // Certifying, nothing proven yet from `i`: the path's own next segment.
+                let j = self.reach.0;
+                let check = self.check.get_or_insert_with(|| {
+                    MotionCheck::new(from.posture, Some(from.cover), self.path[j].posture, true)
+                });
+                match check.poll(broker, bound, backend) {
+                    MotionState::Waiting => return SmoothStep::Pending,
+                    MotionState::Free(cover) => {
+                        self.attempts += 1;
+                        self.check = None;
+                        self.reach = (j, Some(cover));
+                        *progressed = true;
+                    }
+                    MotionState::Blocked => {
+                        self.check = None;
+                        return SmoothStep::Broken(self.i);
+                    }
+                }
                 continue;
             }
-            // Either the next shortcut, or (certifying, nothing proven yet from `i`) the
-            // path's own next segment.
-            let j = if settling {
-                self.reach.0
-            } else {
-                self.reach.0 + 1
-            };
-            let check = self.check.get_or_insert_with(|| {
-                let from = self.path[self.i];
-                MotionCheck::new(from.posture, Some(from.cover), self.path[j].posture, true)
-            });
-            match check.poll(broker, bound, backend) {
+            // The next shortcuts, `reach + 1` onwards, as many at once as the window allows.
+            let end = (self.reach.0 + 1 + self.window).min(last + 1);
+            let mut j = self
+                .attempts_open
+                .back()
+                .map_or(self.reach.0 + 1, |(j, _)| j + 1);
+            while j < end {
+                let to = self.path[j].posture;
+                let check = MotionCheck::new(from.posture, Some(from.cover), to, true);
+                self.attempts_open.push_back((j, check));
+                j += 1;
+            }
+            let mut front = MotionState::Waiting;
+            for (k, (_, check)) in self.attempts_open.iter_mut().enumerate() {
+                let state = check.poll(broker, bound, backend);
+                if k == 0 {
+                    front = state;
+                }
+            }
+            match front {
                 MotionState::Waiting => return SmoothStep::Pending,
                 MotionState::Free(cover) => {
                     self.attempts += 1;
-                    self.check = None;
-                    self.reach = (j, Some(cover));
+                    if let Some((j, _)) = self.attempts_open.pop_front() {
+                        self.reach = (j, Some(cover));
+                    }
                     *progressed = true;
-                }
-                MotionState::Blocked if settling => {
-                    self.check = None;
-                    return SmoothStep::Broken(self.i);
                 }
                 MotionState::Blocked => {
                     self.attempts += 1;
-                    self.check = None;
+                    self.attempts_open.clear();
                     self.settle = true;
                     *progressed = true;
                 }
@@ -161,6 +208,7 @@ impl Shortcutter {
         self.i = j;
         self.reach = (j + 1, None);
         self.check = None;
+        self.attempts_open.clear();
         self.settle = false;
     }
 }

@@ -5,6 +5,9 @@ use bevy::math::{DVec3, Quat};
 use bevy_reach::collision::{
     CollisionBackend, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
 };
+use bevy_reach::planner::motion::{CheckBroker, MotionBound};
+use bevy_reach::planner::search::CoveredPosture;
+use bevy_reach::planner::smoothing::{Shortcutter, SmoothStep};
 use bevy_reach::planner::{
     PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, ReachTarget, StepBudget,
 };
@@ -81,6 +84,57 @@ fn speculation_starts_narrow_and_widens_so_late_verdicts_cost_fewer_checks_and_n
         assert!(
             checks * 3 < full_checks * 2 && frames <= full_frames,
             "{name}: {checks} checks in {frames} frames, against {full_checks} in {full_frames} at full width"
+        );
+    }
+}
+
+#[test]
+fn shortcut_attempts_kept_going_together_take_fewer_round_trips_for_the_same_path() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = untimed(PlannerConfig::improved().with_smoothing(false));
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        planner.begin(task.start, task.target);
+        let mut exact = ExactBackend::new(task.scene.clone());
+        let raw = planner.run_to_end(&mut exact).unwrap().waypoints.clone();
+        let path: Vec<CoveredPosture> = raw
+            .iter()
+            .map(|&posture| CoveredPosture {
+                posture,
+                cover: 0.0,
+            })
+            .collect();
+        let bound = MotionBound::new(&task.model);
+        // The shortcut path and the frames it took with verdicts 2–3 frames late.
+        let smooth = |window: usize| {
+            let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+            let mut broker = CheckBroker::new(task.model.clone(), config.safety_margin, 64);
+            let mut smoother = Shortcutter::new(path.clone());
+            smoother.set_window(window);
+            let mut frames = 0;
+            loop {
+                broker.collect(&mut backend);
+                let mut progressed = false;
+                match smoother.step(&mut broker, &bound, &backend, &mut progressed) {
+                    SmoothStep::Done(out) => {
+                        return (out.iter().map(|c| c.posture).collect::<Vec<_>>(), frames);
+                    }
+                    SmoothStep::Broken(at) => panic!("{name}: a found path broke at {at}"),
+                    SmoothStep::Pending => {}
+                }
+                broker.flush(&mut backend);
+                backend.tick();
+                frames += 1;
+                assert!(frames < 10_000, "{name}: smoothing never finishes");
+            }
+        };
+        let (one, one_frames) = smooth(1);
+        let (eight, eight_frames) = smooth(8);
+        assert!(one.len() < path.len(), "{name}: no shortcut was taken");
+        assert_eq!(one, eight, "{name}: the window changed the path");
+        assert!(
+            eight_frames * 3 < one_frames * 2,
+            "{name}: {eight_frames} frames with 8 attempts at once, {one_frames} one at a time"
         );
     }
 }
