@@ -950,8 +950,6 @@ pub struct ReachPlanner {
     /// Steps taken in the current query, which widen its speculation
     /// ([`PlannerConfig::speculation_growth`]).
     query_steps: usize,
-    /// This step's speculation width ([`ReachPlanner::parallel_evaluations`]).
-    parallel: usize,
 }
 
 impl ReachPlanner {
@@ -975,7 +973,6 @@ impl ReachPlanner {
             joint_space_started: false,
             joint_space_turn: false,
             query_steps: 0,
-            parallel: 1,
         }
     }
 
@@ -1175,8 +1172,7 @@ impl ReachPlanner {
         let t0 = Instant::now();
         self.synchronous = backend.is_synchronous();
         self.query_steps += 1;
-        self.parallel = self.parallel_evaluations();
-        let parallel = self.parallel;
+        let parallel = self.parallel_evaluations();
         if let Phase::Search(search) = &mut self.phase
             && let Search::AStar(s) = search.as_mut()
         {
@@ -1327,7 +1323,7 @@ impl ReachPlanner {
             return advance;
         }
         // The width a search started in this round evaluates at once.
-        let parallel = self.parallel;
+        let parallel = self.parallel_evaluations();
         let Some(ctx) = self.ctx.as_mut() else {
             return Advance::Stalled;
         };
