@@ -947,6 +947,11 @@ pub struct ReachPlanner {
     joint_space_started: bool,
     /// Whether the joint-space search has the next turn.
     joint_space_turn: bool,
+    /// Turns owed to the joint-space search for candidate postures the workspace search
+    /// culled without a round of their own ([`CheckBroker::culled_unasked`]), and how many
+    /// such culls were counted so far.
+    joint_space_debt: usize,
+    joint_space_culls_seen: usize,
     /// Steps taken in the current query, which widen its speculation
     /// ([`PlannerConfig::speculation_growth`]).
     query_steps: usize,
@@ -972,6 +977,8 @@ impl ReachPlanner {
             joint_space: None,
             joint_space_started: false,
             joint_space_turn: false,
+            joint_space_debt: 0,
+            joint_space_culls_seen: 0,
             query_steps: 0,
         }
     }
@@ -1032,13 +1039,24 @@ impl ReachPlanner {
             if ctx.visited_nodes < ctx.config.joint_space_after {
                 return None;
             }
+            (self.joint_space_debt, self.joint_space_culls_seen) = (0, ctx.broker.culled_unasked);
             self.joint_space = Some(self.start_joint_space(PlanFailure::NoPath)?);
             return Some(Advance::Progressed);
         };
         // Turns alternate: this round is the joint-space search's if the last one was not.
+        // A candidate posture that the workspace search culled before its motion check took
+        // no round of its own; the joint-space search gets the turn it would have had, so
+        // that its share stays a round per candidate evaluated.
+        let culls = ctx.broker.culled_unasked;
+        self.joint_space_debt += culls.saturating_sub(self.joint_space_culls_seen);
+        self.joint_space_culls_seen = culls;
         self.joint_space_turn = !self.joint_space_turn;
         if self.joint_space_turn {
-            return None;
+            if self.joint_space_debt == 0 {
+                return None;
+            }
+            self.joint_space_debt -= 1;
+            self.joint_space_turn = false;
         }
         match joint_space.advance(ctx, backend) {
             Advance::Found(path) => {

@@ -369,6 +369,8 @@ pub struct CheckBroker {
     cull_postures: bool,
     /// Postures filed as blocked by that test so far.
     pub culled: usize,
+    /// Of those, the ones filed by [`CheckBroker::cull_unasked`], before any request.
+    pub culled_unasked: usize,
     /// Whether motion checks ask the backend to prove an interval free by the hull its links
     /// sweep (see [`CheckBroker::set_hull_checks`]).
     hull_checks: bool,
@@ -377,6 +379,9 @@ pub struct CheckBroker {
     /// The link the last arrived verdict found blocked, while no free verdict has arrived
     /// since (posture culling tests its capsule first).
     suspect: Option<ArmLink>,
+    /// The joint positions [`CheckBroker::cull_unasked`] computed for a posture it did not
+    /// cull, for the flush that submits that posture's check next.
+    prefetched: Option<(CacheKey, [DVec3; 4])>,
     /// Sample vectors that motion checks have finished with (a check's when it ends, the one
     /// it leaves when it refines into another), which the next checks and refinements take:
     /// a search starts a check or two per cell, and most end at their first verdict.
@@ -399,9 +404,11 @@ impl CheckBroker {
             submitted: 0,
             cull_postures: false,
             culled: 0,
+            culled_unasked: 0,
             hull_checks: false,
             hull_proofs: 0,
             suspect: None,
+            prefetched: None,
             spare_samples: Vec::new(),
         }
     }
@@ -572,17 +579,11 @@ impl CheckBroker {
                 CheckRadius::Inflated => self.model.link_radius + self.margin,
                 CheckRadius::Real => self.model.link_radius,
             };
-            let points = self.model.joint_positions(&q);
-            let culled = self.cull_postures
-                && (self.suspect.is_some_and(|link| {
-                    let l = link as usize;
-                    backend.capsule_blocked(
-                        points[l].as_vec3(),
-                        points[l + 1].as_vec3(),
-                        radius as f32,
-                    )
-                }) || backend.ball_blocked(points[3].as_vec3(), radius as f32));
-            if culled {
+            let points = match self.prefetched.take() {
+                Some((prefetched, points)) if prefetched == key => points,
+                _ => self.model.joint_positions(&q),
+            };
+            if self.culls(&points, radius, backend) {
                 self.cache
                     .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
                 self.culled += 1;
@@ -594,6 +595,48 @@ impl CheckBroker {
             self.in_flight.insert(id, (key, points));
         }
         filed
+    }
+
+    /// Whether posture culling files the posture with these joint positions as blocked at
+    /// the checking `radius`: its hand-tip ball, or the capsule of the link found blocked
+    /// last, surely overlaps an obstacle ([`CheckBroker::set_posture_culling`]).
+    fn culls(&self, points: &[DVec3; 4], radius: f64, backend: &dyn CollisionBackend) -> bool {
+        self.cull_postures
+            && (self.suspect.is_some_and(|link| {
+                let l = link as usize;
+                backend.capsule_blocked(points[l].as_vec3(), points[l + 1].as_vec3(), radius as f32)
+            }) || backend.ball_blocked(points[3].as_vec3(), radius as f32))
+    }
+
+    /// Files `q` as blocked at the inflated radius, and returns `true`, if posture culling
+    /// would file it so when it is asked for; `false` (and nothing filed) when culling does
+    /// not catch it or the broker already knows of it.
+    ///
+    /// A search that is about to start a motion check towards a candidate posture asks this
+    /// first, so that a culled candidate costs its forward kinematics and the culling tests
+    /// only, not a motion check, a queued request and a round of the planner. It gives the
+    /// verdict [`CheckBroker::flush`] would give only while nothing is collected before that
+    /// flush (the culling test of the link found blocked last depends on the verdicts
+    /// collected so far), which holds for a synchronous backend's one-at-a-time requests.
+    pub fn cull_unasked(&mut self, q: &ArmPosture, backend: &dyn CollisionBackend) -> bool {
+        if !self.cull_postures {
+            return false;
+        }
+        let key = CacheKey::new(q, CheckRadius::Inflated);
+        if self.cache.contains_key(&key) {
+            return false;
+        }
+        let points = self.model.joint_positions(q);
+        if !self.culls(&points, self.model.link_radius + self.margin, backend) {
+            // Its check is likely the next one asked for: keep what its flush would compute.
+            self.prefetched = Some((key, points));
+            return false;
+        }
+        self.cache
+            .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
+        self.culled += 1;
+        self.culled_unasked += 1;
+        true
     }
 
     /// An empty sample vector for a motion check, a spare one if there is one.
@@ -1186,6 +1229,60 @@ mod tests {
         assert!(ask(&mut broker, &raised).0.is_free());
         assert_eq!(ask(&mut broker, &hand_turned(0.6)), (Verdict::Blocked, 3));
         assert_eq!(broker.culled, 1);
+    }
+
+    #[test]
+    fn a_candidate_culled_before_it_is_asked_for_is_filed_as_a_flush_would_file_it() {
+        use crate::collision::ExactBackend;
+        use bevy::math::Vec3;
+        // A hanging arm's hand tip (z 0.64) is inside a small box; raised forward it is
+        // clear of it.
+        let (model, scene) = hanging_arm_and_a_box(Vec3::splat(0.03), Vec3::new(0.1, -0.2, 0.65));
+        let hanging = ArmPosture::ZERO;
+        let raised = ArmPosture([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let mut backend = ExactBackend::new(scene);
+        let fresh = |culling: bool| {
+            let mut broker = CheckBroker::new(model.clone(), 0.01, 8);
+            broker.set_posture_culling(culling);
+            broker
+        };
+        // What asking and flushing files.
+        let mut asked = fresh(true);
+        assert!(asked.request(&hanging).is_none());
+        asked.flush(&mut backend);
+        assert_eq!(
+            (asked.known(&hanging), asked.culled),
+            (Some(Verdict::Blocked), 1)
+        );
+
+        // Culled before it is asked for: the same verdict, no check, nothing queued.
+        let mut broker = fresh(true);
+        assert!(broker.cull_unasked(&hanging, &backend));
+        assert_eq!(broker.known(&hanging), Some(Verdict::Blocked));
+        assert_eq!((broker.culled, broker.culled_unasked), (1, 1));
+        assert_eq!((broker.submitted, broker.outstanding()), (0, 0));
+        // Known already: left to the usual request.
+        assert!(!broker.cull_unasked(&hanging, &backend));
+        assert_eq!(broker.culled_unasked, 1);
+
+        // Not culled: nothing filed, and the joint positions wait for the flush that
+        // submits its check, which files them with the verdict.
+        assert!(!broker.cull_unasked(&raised, &backend));
+        assert_eq!(broker.known(&raised), None);
+        assert!(broker.prefetched.is_some());
+        assert!(broker.request(&raised).is_none());
+        broker.flush(&mut backend);
+        assert!(broker.prefetched.is_none());
+        broker.collect(&mut backend);
+        assert!(broker.known(&raised).is_some_and(|v| v.is_free()));
+        assert_eq!(broker.submitted, 1);
+        let filed = broker.known_with_links(&raised).expect("filed").2;
+        assert_eq!(filed, model.joint_positions(&raised));
+
+        // Without posture culling nothing is culled early either.
+        let mut plain = fresh(false);
+        assert!(!plain.cull_unasked(&hanging, &backend));
+        assert_eq!(plain.known(&hanging), None);
     }
 
     #[test]

@@ -898,22 +898,61 @@ impl AStarSearch {
             }
             return None;
         }
-        let check = MotionCheck::new(
-            parent.posture,
-            Some(parent.cover),
-            candidates[0],
-            ctx.checks_motion() && !self.lazy,
-        );
-        Some(AStarTask {
+        let mut task = AStarTask {
             entry,
             ik_goal: goal,
             // A connection attempt tries its one posture only.
             expanded: entry.connect,
             candidates,
-            next: 1,
-            check,
+            next: 0,
+            check: MotionCheck::posture(parent.posture),
             any_node_free: false,
-        })
+        };
+        if !self.next_candidate(ctx, backend, &mut task) {
+            // Every candidate culled: blocked, as a settled evaluation of them would be.
+            let found = self.settle(ctx, &task, None);
+            debug_assert!(found.is_none());
+            ctx.recycle_postures(task.candidates);
+            return None;
+        }
+        Some(task)
+    }
+
+    /// Moves `task` on to its next candidate posture, asking for the swivel alternatives once
+    /// the first ones are spent, and starts its motion check; `false` when none is left.
+    ///
+    /// With a synchronous backend a candidate that posture culling files as blocked is
+    /// skipped here, before any motion check: the broker files it as its flush would, and
+    /// the search goes on as if its check had come back blocked, with less work.
+    fn next_candidate(
+        &self,
+        ctx: &mut SearchContext,
+        backend: &dyn CollisionBackend,
+        task: &mut AStarTask,
+    ) -> bool {
+        let parent = self.nodes[task.entry.parent as usize].at;
+        let early_culling = backend.is_synchronous();
+        loop {
+            if task.next >= task.candidates.len() && !task.expanded {
+                task.expanded = true;
+                let goal = task.ik_goal;
+                ctx.more_postures(&goal, &parent.posture, &mut task.candidates);
+            }
+            let Some(q) = task.candidates.get(task.next).copied() else {
+                return false;
+            };
+            task.next += 1;
+            if early_culling && ctx.broker.cull_unasked(&q, backend) {
+                continue;
+            }
+            task.check = MotionCheck::new(
+                parent.posture,
+                Some(parent.cover),
+                q,
+                ctx.checks_motion() && !self.lazy,
+            );
+            return true;
+        }
     }
 
     /// Polls one task; `Some(result)` when it is settled.
@@ -940,22 +979,9 @@ impl AStarSearch {
                     {
                         task.any_node_free = true;
                     }
-                    let parent = self.nodes[task.entry.parent as usize].at;
-                    if task.next >= task.candidates.len() && !task.expanded {
-                        task.expanded = true;
-                        let goal = task.ik_goal;
-                        ctx.more_postures(&goal, &parent.posture, &mut task.candidates);
-                    }
-                    let Some(q) = task.candidates.get(task.next).copied() else {
+                    if !self.next_candidate(ctx, backend, task) {
                         return Some(None);
-                    };
-                    task.next += 1;
-                    task.check = MotionCheck::new(
-                        parent.posture,
-                        Some(parent.cover),
-                        q,
-                        ctx.checks_motion() && !self.lazy,
-                    );
+                    }
                 }
             }
         }
