@@ -575,18 +575,12 @@ impl CheckBroker {
             let Some((key, q)) = self.queue.pop_front() else {
                 break;
             };
-            let radius = match key.radius {
-                CheckRadius::Inflated => self.model.link_radius + self.margin,
-                CheckRadius::Real => self.model.link_radius,
-            };
+            let radius = self.checking_radius(key.radius);
             let points = match self.prefetched.take() {
                 Some((prefetched, points)) if prefetched == key => points,
                 _ => self.model.joint_positions(&q),
             };
-            if self.culls(&points, radius, backend) {
-                self.cache
-                    .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
-                self.culled += 1;
+            if self.file_if_culled(key, &points, backend) {
                 filed += 1;
                 continue;
             }
@@ -597,15 +591,37 @@ impl CheckBroker {
         filed
     }
 
-    /// Whether posture culling files the posture with these joint positions as blocked at
-    /// the checking `radius`: its hand-tip ball, or the capsule of the link found blocked
-    /// last, surely overlaps an obstacle ([`CheckBroker::set_posture_culling`]).
-    fn culls(&self, points: &[DVec3; 4], radius: f64, backend: &dyn CollisionBackend) -> bool {
-        self.cull_postures
+    /// The capsule radius a check at `radius` is made with.
+    fn checking_radius(&self, radius: CheckRadius) -> f64 {
+        match radius {
+            CheckRadius::Inflated => self.model.link_radius + self.margin,
+            CheckRadius::Real => self.model.link_radius,
+        }
+    }
+
+    /// Files the posture of `key`, with these joint positions, as blocked, and returns
+    /// `true`, if posture culling catches it: its hand-tip ball, or the capsule of the link
+    /// found blocked last, surely overlaps an obstacle ([`CheckBroker::set_posture_culling`]).
+    // Both callers are on every posture's path; left out of line it cost 0.7 % of a query.
+    #[inline]
+    fn file_if_culled(
+        &mut self,
+        key: CacheKey,
+        points: &[DVec3; 4],
+        backend: &dyn CollisionBackend,
+    ) -> bool {
+        let radius = self.checking_radius(key.radius) as f32;
+        let culled = self.cull_postures
             && (self.suspect.is_some_and(|link| {
                 let l = link as usize;
-                backend.capsule_blocked(points[l].as_vec3(), points[l + 1].as_vec3(), radius as f32)
-            }) || backend.ball_blocked(points[3].as_vec3(), radius as f32))
+                backend.capsule_blocked(points[l].as_vec3(), points[l + 1].as_vec3(), radius)
+            }) || backend.ball_blocked(points[3].as_vec3(), radius));
+        if culled {
+            self.cache
+                .insert(key, Some((Verdict::Blocked, [0.0; 3], *points)));
+            self.culled += 1;
+        }
+        culled
     }
 
     /// Files `q` as blocked at the inflated radius, and returns `true`, if posture culling
@@ -627,14 +643,11 @@ impl CheckBroker {
             return false;
         }
         let points = self.model.joint_positions(q);
-        if !self.culls(&points, self.model.link_radius + self.margin, backend) {
+        if !self.file_if_culled(key, &points, backend) {
             // Its check is likely the next one asked for: keep what its flush would compute.
             self.prefetched = Some((key, points));
             return false;
         }
-        self.cache
-            .insert(key, Some((Verdict::Blocked, [0.0; 3], points)));
-        self.culled += 1;
         self.culled_unasked += 1;
         true
     }
