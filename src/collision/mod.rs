@@ -234,18 +234,33 @@ pub trait CollisionBackend: Send + Sync {
     /// Zeroes the counters.
     fn reset_stats(&mut self);
 
+    /// The obstacle kinds under which this backend's [`CollisionBackend::scene`] answers its
+    /// exact queries ([`CollisionBackend::ball_blocked`], [`CollisionBackend::capsule_blocked`]
+    /// and [`CollisionBackend::hull_clear`]) by exact geometry; `None`, the default, for a
+    /// backend whose verdicts exact geometry cannot stand in for, so that each query shows
+    /// nothing.
+    ///
+    /// A backend whose verdicts agree with its scene's geometry (the exact one, and the depth
+    /// backends, whose link culling trusts the same bounds) names its kind filter here once,
+    /// rather than answering each query itself, so the three never disagree on which obstacles
+    /// count. A backend that wraps another forwards the queries themselves, since the inner
+    /// one may answer them otherwise.
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        None
+    }
+
     /// Whether the ball of `radius` around `centre` surely overlaps an obstacle this backend
     /// checks against, by exact geometry.
     ///
     /// A cheap sufficient condition for a collision, not a verdict: a planner skips a wrist
     /// position for which it holds, and files a posture whose hand tip it holds for as blocked,
-    /// since every capsule of that radius ending there collides. Backends that check
-    /// against their [`CollisionBackend::scene`] answer it from the scene
-    /// ([`CollisionScene::ball_touches_obstacle`]) with their own kind filter; the default,
-    /// `false`, skips nothing.
+    /// since every capsule of that radius ending there collides. The default asks the scene
+    /// ([`CollisionScene::ball_touches_obstacle`]) under the
+    /// [`CollisionBackend::exact_geometry_filter`], and without one is `false`, skipping
+    /// nothing.
     fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
-        let _ = (centre, radius);
-        false
+        self.exact_geometry_filter()
+            .is_some_and(|filter| self.scene().ball_touches_obstacle(centre, radius, filter))
     }
 
     /// Whether the capsule of `radius` around the segment `a`–`b` surely overlaps an
@@ -254,10 +269,15 @@ pub trait CollisionBackend: Send + Sync {
     /// a verdict). A planner asks it of the wrist's straight line before trying a long
     /// motion that moves the wrist near that line.
     ///
-    /// The default tests balls along the segment at most `radius` apart, so a backend that
-    /// answers `ball_blocked` answers this too; backends with a scene answer it in one query
-    /// per obstacle ([`CollisionScene::capsule_touches_obstacle`]).
+    /// The default asks the scene in one query per obstacle
+    /// ([`CollisionScene::capsule_touches_obstacle`]) under the
+    /// [`CollisionBackend::exact_geometry_filter`]; without one it tests balls along the
+    /// segment at most `radius` apart, so that a backend answering only `ball_blocked`
+    /// answers this too.
     fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        if let Some(filter) = self.exact_geometry_filter() {
+            return self.scene().capsule_touches_obstacle(a, b, radius, filter);
+        }
         let n = (a.distance(b) / radius.max(1e-3)).ceil().max(1.0) as usize;
         (0..=n).any(|i| self.ball_blocked(a.lerp(b, i as f32 / n as f32), radius))
     }
@@ -268,12 +288,12 @@ pub trait CollisionBackend: Send + Sync {
     /// check asks it of an interval that its samples' covers leave unproven, before it samples
     /// the interval more finely (see `planner::motion`).
     ///
-    /// The default shows nothing, so that a backend without exact geometry keeps its motions
-    /// proven by its own verdicts; the exact and depth backends answer it
-    /// ([`CollisionScene::hull_clear`]).
+    /// The default asks the scene ([`CollisionScene::hull_clear`]) under the
+    /// [`CollisionBackend::exact_geometry_filter`]; without one it shows nothing, so that a
+    /// backend without exact geometry keeps its motions proven by its own verdicts.
     fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
-        let _ = (points, radius);
-        false
+        self.exact_geometry_filter()
+            .is_some_and(|filter| self.scene().hull_clear(points, radius, filter))
     }
 
     /// Submits one check and returns its verdict if the backend answers at once.

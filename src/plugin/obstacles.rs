@@ -19,7 +19,7 @@ use bevy::prelude::*;
 
 use crate::collision::{
     self, ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
+    KindFilter, ObstacleId, ObstacleKind, ObstacleShape, TriangleMesh,
 };
 
 use super::config::{BackendFactory, BackendSharing, ReachBackend};
@@ -653,11 +653,78 @@ impl CollisionBackend for RoutedBackend<'_> {
         self.inner.reset_stats();
     }
 
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        self.inner.exact_geometry_filter()
+    }
+
     fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
         self.inner.ball_blocked(centre, radius)
     }
 
     fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
         self.inner.capsule_blocked(a, b, radius)
+    }
+
+    /// Forwarded like the other exact queries: without it a shared backend's motion checks
+    /// would lose the hull proofs and sample every interval their covers leave open.
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        self.inner.hull_clear(points, radius)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::collision::{ExactBackend, Obstacle};
+    use crate::random::SplitMix64;
+
+    fn random_point(rng: &mut SplitMix64) -> Vec3 {
+        Vec3::new(
+            rng.range(-0.4, 0.4) as f32,
+            rng.range(-0.4, 0.4) as f32,
+            rng.range(-0.4, 0.4) as f32,
+        )
+    }
+
+    #[test]
+    fn a_routed_view_answers_every_exact_query_as_its_backend_does() {
+        let scene = CollisionScene::from_obstacles([Obstacle {
+            name: "box".into(),
+            kind: ObstacleKind::Environment,
+            shape: ObstacleShape::Box {
+                half_extents: Vec3::new(0.2, 0.1, 0.15),
+            },
+            translation: Vec3::new(0.05, 0.0, -0.1),
+            rotation: Quat::from_rotation_z(0.4),
+        }]);
+        let mut backend = ExactBackend::new(scene);
+        let reference = backend.clone();
+        let mut router = VerdictRouter::default();
+        let view = router.view(&mut backend, Entity::from_raw_u32(7).unwrap());
+        assert_eq!(view.exact_geometry_filter(), Some(KindFilter::All));
+        let mut rng = SplitMix64::new(11);
+        let (mut blocked, mut clear) = (0, 0);
+        for _ in 0..400 {
+            let [a, b, c, d] = std::array::from_fn(|_| random_point(&mut rng));
+            let r = rng.range(0.01, 0.08) as f32;
+            let ball = reference.ball_blocked(a, r);
+            assert_eq!(view.ball_blocked(a, r), ball);
+            assert_eq!(
+                view.capsule_blocked(a, b, r),
+                reference.capsule_blocked(a, b, r)
+            );
+            // Short hulls, as a motion check asks them, so that some are clear.
+            let near = |p: Vec3| a + (p - a) * 0.15;
+            let hull = [a, near(b), near(c), near(d)];
+            let free = reference.hull_clear(&hull, r);
+            assert_eq!(view.hull_clear(&hull, r), free);
+            blocked += ball as u32;
+            clear += free as u32;
+        }
+        // Both answers occur, so the comparison is not of defaults.
+        assert!(
+            blocked > 20 && clear > 20,
+            "{blocked} blocked, {clear} clear"
+        );
     }
 }

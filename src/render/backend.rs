@@ -256,20 +256,10 @@ impl CollisionBackend for GpuDepthBackend {
         }
     }
 
-    fn ball_blocked(&self, centre: bevy::math::Vec3, radius: f32) -> bool {
-        self.scene()
-            .ball_touches_obstacle(centre, radius, self.filter)
-    }
-
-    fn capsule_blocked(&self, a: bevy::math::Vec3, b: bevy::math::Vec3, radius: f32) -> bool {
-        self.scene()
-            .capsule_touches_obstacle(a, b, radius, self.filter)
-    }
-
-    /// By exact geometry, as the CPU depth backend's (the views' own link culling trusts the
+    /// Exact geometry, as the CPU depth backend's (the views' own link culling trusts the
     /// same bounds).
-    fn hull_clear(&self, points: &[bevy::math::Vec3; 4], radius: f32) -> bool {
-        self.scene().hull_clear(points, radius, self.filter)
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        Some(self.filter)
     }
 }
 

@@ -5,7 +5,7 @@ use bevy::math::{DVec3, Quat, Vec3};
 use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
-    DepthBackend, DepthSettings, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
+    DepthBackend, DepthSettings, ExactBackend, KindFilter, Obstacle, ObstacleKind, ObstacleShape,
 };
 use bevy_reach::planner::{
     Plan, PlanStats, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
@@ -260,6 +260,10 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
 
     fn is_synchronous(&self) -> bool {
         false
+    }
+
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        self.inner.exact_geometry_filter()
     }
 
     /// Forwarded, so that the asynchronous tests run with wrist culling as a GPU backend does.

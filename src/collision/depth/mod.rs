@@ -504,19 +504,9 @@ impl CollisionBackend for DepthBackend {
         self.stats = CheckStats::default();
     }
 
-    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
-        self.scene
-            .ball_touches_obstacle(centre, radius, self.filter)
-    }
-
-    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
-        self.scene
-            .capsule_touches_obstacle(a, b, radius, self.filter)
-    }
-
-    /// By exact geometry, as the link culling of [`DepthBackend::check`] already proves links
+    /// Exact geometry, as the link culling of [`DepthBackend::check`] already proves links
     /// free without drawing them: the depth maps are for what exact bounds cannot clear.
-    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
-        self.scene.hull_clear(points, radius, self.filter)
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        Some(self.filter)
     }
 }
