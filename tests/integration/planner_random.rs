@@ -7,7 +7,7 @@ use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
 use crate::planner_support::{
     assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_board_task,
-    random_task, untimed,
+    random_task, untimed, worst_clearance,
 };
 
 const SEEDS: u64 = 40;
@@ -149,4 +149,35 @@ fn goals_just_before_random_boards_are_reached_with_the_hand_turned_and_rarely_a
         given_up <= 6,
         "{given_up} of {found} gave a goal hand up first"
     );
+}
+
+#[test]
+fn improved_motions_keep_nearly_the_safety_margin_not_only_clear_of_obstacles() {
+    // Between its samples a motion check proves only the real radius free, and a looser
+    // proof would still give collision-free paths; yet the margin is what an application
+    // asks for, and sampling as dense as the covers need keeps 96 % of it or more on 480
+    // random tasks (9.64 mm of 1 cm at the least). These seeds hold the tasks whose paths
+    // came within 5.5–8.8 mm when the swept hulls were tried at the real radius.
+    let config = PlannerConfig::improved();
+    let tasks = (1150..1360)
+        .map(|seed| random_task(seed, 4))
+        .chain((2000..2080).map(random_board_task));
+    let mut found = 0;
+    for task in tasks {
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+        planner.begin(task.start, task.target);
+        let Ok(plan) = planner.run_to_end(&mut backend) else {
+            continue;
+        };
+        found += 1;
+        let worst = worst_clearance(&task.model, &task.scene, plan);
+        assert!(
+            f64::from(worst) >= 0.9 * config.safety_margin,
+            "{}: the motion comes within {:.2} mm of an obstacle",
+            task.name,
+            worst * 1000.0
+        );
+    }
+    assert!(found >= 280, "only {found} of 290 planned");
 }
