@@ -1348,8 +1348,15 @@ impl ReachPlanner {
         match &mut self.phase {
             Phase::Idle | Phase::Done => Advance::Stalled,
             Phase::Prepare(prep) => {
-                let real = ctx.broker.request_at(&self.start, CheckRadius::Real);
                 let inflated = ctx.broker.request(&self.start);
+                // A start that keeps the margin is free at the real radius too, so a
+                // synchronous backend checks the real radius only where the inflated check is
+                // blocked; late verdicts are asked for both at once, a round trip fewer.
+                let real = match inflated {
+                    Some(v @ Verdict::Free { .. }) => Some(v),
+                    None if self.synchronous => None,
+                    _ => ctx.broker.request_at(&self.start, CheckRadius::Real),
+                };
                 if real == Some(Verdict::Blocked) {
                     self.fail(PlanFailure::StartInCollision);
                     return Advance::Progressed;

@@ -1,18 +1,22 @@
 //! The planner on the shared scenes, in both modes and with both CPU backends, checked by the
 //! exact-backend oracle along the whole executed motion.
 
+use bevy::math::Quat;
 use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
-    CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend,
+    CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend, Obstacle,
+    ObstacleKind, ObstacleShape,
 };
 use bevy_reach::planner::grid::WorkspaceGrid;
 use bevy_reach::planner::motion::CheckBroker;
 use bevy_reach::planner::search::SearchContext;
-use bevy_reach::planner::{PlanFailure, PlannerConfig, PlannerMode, ReachPlanner};
+use bevy_reach::planner::{
+    PlanFailure, PlanStatus, PlannerConfig, PlannerMode, ReachPlanner, StepBudget,
+};
 
 use crate::planner_support::{
-    Task, assert_task_plan_valid, clearance, cpu_backend, overhead_board_task, plan_checked,
-    shared_task, shelf_task, untimed,
+    Delayed, Task, assert_task_plan_valid, clearance, cpu_backend, overhead_board_task,
+    plan_checked, shared_task, shelf_task, step_until_done, untimed,
 };
 
 /// [`plan_checked`] where the search must have worked: cells visited, checks made.
@@ -482,4 +486,53 @@ fn a_goal_within_the_margin_of_the_desk_top_is_reached_within_its_tolerance() {
     let mut touching = task.clone();
     touching.target.position.z = 0.784;
     assert_eq!(fails(&touching), Some(PlanFailure::GoalInCollision));
+}
+
+#[test]
+fn a_start_within_the_margin_of_an_obstacle_but_clear_of_it_plans_away() {
+    // A ball 5 mm beyond the cube start's hand tip: the start breaks the 1 cm margin but
+    // not the arm, so the planner moves it away by its real clearance rather than failing.
+    let config = PlannerConfig::improved();
+    let mut task = shared_task("cube");
+    let pose = task.model.forward(&task.start);
+    let along = (pose.hand_tip - pose.wrist).normalize();
+    let ball = 0.02;
+    let centre =
+        pose.hand_tip + along * (task.model.link_radius + 0.5 * config.safety_margin + ball);
+    task.scene.insert(Obstacle {
+        name: "ball by the hand".into(),
+        kind: ObstacleKind::Environment,
+        shape: ObstacleShape::Sphere {
+            radius: ball as f32,
+        },
+        translation: centre.as_vec3(),
+        rotation: Quat::IDENTITY,
+    });
+    let oracle = ExactBackend::new(task.scene.clone());
+    let start_clearance = f64::from(clearance(&oracle, &task.model, &task.start));
+    assert!(
+        start_clearance > 0.0 && start_clearance < config.safety_margin,
+        "{start_clearance}"
+    );
+    for depth in [false, true] {
+        plan_checked(&task, config, cpu_backend(&task.scene, depth).as_mut());
+    }
+    // With late verdicts too, whose real-radius check is asked for with the inflated one.
+    let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+    planner.begin(task.start, task.target);
+    step_until_done(
+        &mut planner,
+        &mut backend,
+        StepBudget::UNLIMITED,
+        20_000,
+        "late",
+    );
+    assert_eq!(planner.status(), &PlanStatus::Found);
+    assert_task_plan_valid(
+        "late",
+        &task,
+        planner.plan().unwrap(),
+        config.max_joint_step,
+    );
 }
