@@ -16,7 +16,7 @@ use bevy_reach::planner::{
 
 use crate::planner_support::{
     Delayed, Task, assert_task_plan_valid, clearance, cpu_backend, overhead_board_task,
-    plan_checked, shared_task, shelf_task, step_until_done, untimed,
+    plan_checked, plan_found, shared_task, shelf_task, step_until_done, untimed,
 };
 
 /// [`plan_checked`] where the search must have worked: cells visited, checks made.
@@ -160,12 +160,10 @@ fn min_jerk_timing_follows_the_planned_path_from_rest_to_rest() {
 fn fail_fast_motion_checks_find_the_same_path_with_no_more_checks() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);
-        let run = |config: PlannerConfig| {
-            let mut backend = ExactBackend::new(task.scene.clone());
-            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-            planner.begin(task.start, task.target);
-            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
-            (plan, planner.stats().collision_checks)
+        let run = |config| {
+            let (plan, stats) =
+                plan_found(&task, config, &mut ExactBackend::new(task.scene.clone()));
+            (plan, stats.collision_checks)
         };
         let (batched, batched_checks) = run(PlannerConfig::improved().with_fail_fast(false));
         let (fast, fast_checks) = run(PlannerConfig::improved().with_fail_fast(true));
@@ -183,13 +181,7 @@ fn fail_fast_motion_checks_find_the_same_path_with_no_more_checks() {
 fn wrist_culling_finds_the_same_path_with_fewer_ik_solves_and_checks() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);
-        let run = |config: PlannerConfig| {
-            let mut backend = ExactBackend::new(task.scene.clone());
-            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-            planner.begin(task.start, task.target);
-            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
-            (plan, *planner.stats())
-        };
+        let run = |config| plan_found(&task, config, &mut ExactBackend::new(task.scene.clone()));
         let (plain, plain_stats) = run(PlannerConfig::improved().with_wrist_culling(false));
         let (culled, culled_stats) = run(PlannerConfig::improved().with_wrist_culling(true));
         // A culled cell is one whose every posture the exact backend would have found blocked,
@@ -207,13 +199,7 @@ fn wrist_culling_finds_the_same_path_with_fewer_ik_solves_and_checks() {
 fn posture_culling_finds_the_same_path_with_fewer_checks() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);
-        let run = |config: PlannerConfig| {
-            let mut backend = ExactBackend::new(task.scene.clone());
-            let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-            planner.begin(task.start, task.target);
-            let plan = planner.run_to_end(&mut backend).expect("plan").clone();
-            (plan, *planner.stats())
-        };
+        let run = |config| plan_found(&task, config, &mut ExactBackend::new(task.scene.clone()));
         let (plain, plain_stats) = run(PlannerConfig::improved().with_posture_culling(false));
         let (culled, culled_stats) = run(PlannerConfig::improved().with_posture_culling(true));
         // A culled posture is one the exact backend would have found blocked: same search,
@@ -236,12 +222,9 @@ fn hull_checks_find_the_same_path_with_fewer_checks_on_both_cpu_backends() {
         let task = shared_task(name);
         for depth in [false, true] {
             let run = |config: PlannerConfig| {
-                let mut backend = cpu_backend(&task.scene, depth);
-                let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-                planner.begin(task.start, task.target);
-                let plan = planner.run_to_end(backend.as_mut()).expect("plan").clone();
-                assert_task_plan_valid(name, &task, &plan, config.max_joint_step);
-                (plan, *planner.stats())
+                let found = plan_found(&task, config, cpu_backend(&task.scene, depth).as_mut());
+                assert_task_plan_valid(name, &task, &found.0, config.max_joint_step);
+                found
             };
             let (sampled, sampled_stats) = run(PlannerConfig::improved().with_hull_checks(false));
             let (hulled, hulled_stats) = run(PlannerConfig::improved().with_hull_checks(true));

@@ -187,6 +187,19 @@ pub fn plan_checked(
     *planner.stats()
 }
 
+/// Plans `task` with `config` (untimed) on `backend`, expecting a path: the plan and the
+/// statistics, for tests that compare two settings (the oracle is theirs to ask).
+pub fn plan_found(
+    task: &Task,
+    config: PlannerConfig,
+    backend: &mut dyn CollisionBackend,
+) -> (Plan, PlanStats) {
+    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
+    planner.begin(task.start, task.target);
+    let plan = planner.run_to_end(backend).expect("plan").clone();
+    (plan, *planner.stats())
+}
+
 /// Steps `planner` a frame at a time, with `budget` per step, until it is no longer
 /// searching, checking each frame that it never keeps more checks in flight than its
 /// `max_in_flight`; the frames it took. Panics after `max_frames`.
