@@ -19,7 +19,7 @@ use bevy::math::{Vec3, Vec3A};
 use super::distance::{SegmentBox, mesh_segment_signed_distance, segment_box, segment_box_signed};
 use super::scene::{EntrySimd, SceneEntry};
 use super::{
-    ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    ArmCapsules, ArmLink, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     ImmediateVerdicts, KindFilter, LinkSegment, ObstacleShape,
 };
 
@@ -359,44 +359,7 @@ impl CollisionBackend for ExactBackend {
         "exact"
     }
 
-    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
-        let verdict = self.check(capsules);
-        self.verdicts.push(verdict)
-    }
-
-    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
-        self.verdicts.drain_into(verdicts);
-    }
-
-    /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
-    /// alone.
-    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
-        Some(self.check(capsules))
-    }
-
-    fn in_flight(&self) -> usize {
-        self.verdicts.len()
-    }
-
-    fn scene(&self) -> &CollisionScene {
-        &self.scene
-    }
-
-    fn scene_mut(&mut self) -> &mut CollisionScene {
-        &mut self.scene
-    }
-
-    fn is_synchronous(&self) -> bool {
-        true
-    }
-
-    fn stats(&self) -> CheckStats {
-        self.stats
-    }
-
-    fn reset_stats(&mut self) {
-        self.stats = CheckStats::default();
-    }
+    crate::collision::immediate_backend_methods!();
 
     fn exact_geometry_filter(&self) -> Option<KindFilter> {
         Some(self.filter)

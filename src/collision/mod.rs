@@ -194,6 +194,67 @@ impl ImmediateVerdicts {
     }
 }
 
+/// The [`CollisionBackend`] methods of a backend that answers every check as it is submitted
+/// (the CPU backends), written once: the backend's inherent `check` gives each verdict, its
+/// `verdicts` field ([`ImmediateVerdicts`]) keeps them until collected, and its `scene` and
+/// `stats` fields are what it reports. The exact and depth backends differ only in their
+/// check, their name and their exact queries, which each writes itself.
+macro_rules! immediate_backend_methods {
+    () => {
+        fn submit(
+            &mut self,
+            capsules: &$crate::collision::ArmCapsules,
+        ) -> $crate::collision::CheckId {
+            let verdict = self.check(capsules);
+            self.verdicts.push(verdict)
+        }
+
+        fn collect(
+            &mut self,
+            verdicts: &mut Vec<(
+                $crate::collision::CheckId,
+                $crate::collision::CollisionVerdict,
+            )>,
+        ) {
+            self.verdicts.drain_into(verdicts);
+        }
+
+        /// Answers directly, leaving the queue (a planner's verdicts waiting for its next
+        /// step) alone.
+        fn check_now(
+            &mut self,
+            capsules: &$crate::collision::ArmCapsules,
+        ) -> Option<$crate::collision::CollisionVerdict> {
+            Some(self.check(capsules))
+        }
+
+        fn in_flight(&self) -> usize {
+            self.verdicts.len()
+        }
+
+        fn scene(&self) -> &$crate::collision::CollisionScene {
+            &self.scene
+        }
+
+        fn scene_mut(&mut self) -> &mut $crate::collision::CollisionScene {
+            &mut self.scene
+        }
+
+        fn is_synchronous(&self) -> bool {
+            true
+        }
+
+        fn stats(&self) -> $crate::collision::CheckStats {
+            self.stats
+        }
+
+        fn reset_stats(&mut self) {
+            self.stats = $crate::collision::CheckStats::default();
+        }
+    };
+}
+pub(crate) use immediate_backend_methods;
+
 /// The one collision interface of the crate.
 ///
 /// Backends own the obstacle scene they check against (so a GPU backend can mirror it into

@@ -47,8 +47,8 @@ pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_dep
 
 use super::exact::link_lower_bound;
 use super::{
-    Aabb, ArmCapsules, ArmLink, CheckId, CheckStats, CollisionBackend, CollisionScene,
-    CollisionVerdict, ImmediateVerdicts, KindFilter, ObstacleShape,
+    Aabb, ArmCapsules, ArmLink, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    ImmediateVerdicts, KindFilter, ObstacleShape,
 };
 use crate::random::SplitMix64;
 use raster::{Projection, Scissor, draw_triangle};
@@ -465,44 +465,7 @@ impl CollisionBackend for DepthBackend {
         "depth"
     }
 
-    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
-        let verdict = self.check(capsules);
-        self.verdicts.push(verdict)
-    }
-
-    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
-        self.verdicts.drain_into(verdicts);
-    }
-
-    /// Answers directly, leaving the queue (a planner's verdicts waiting for its next step)
-    /// alone.
-    fn check_now(&mut self, capsules: &ArmCapsules) -> Option<CollisionVerdict> {
-        Some(self.check(capsules))
-    }
-
-    fn in_flight(&self) -> usize {
-        self.verdicts.len()
-    }
-
-    fn scene(&self) -> &CollisionScene {
-        &self.scene
-    }
-
-    fn scene_mut(&mut self) -> &mut CollisionScene {
-        &mut self.scene
-    }
-
-    fn is_synchronous(&self) -> bool {
-        true
-    }
-
-    fn stats(&self) -> CheckStats {
-        self.stats
-    }
-
-    fn reset_stats(&mut self) {
-        self.stats = CheckStats::default();
-    }
+    crate::collision::immediate_backend_methods!();
 
     /// Exact geometry, as the link culling of [`DepthBackend::check`] already proves links
     /// free without drawing them: the depth maps are for what exact bounds cannot clear.
