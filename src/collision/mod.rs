@@ -198,7 +198,7 @@ impl ImmediateVerdicts {
 /// (the CPU backends), written once: the backend's inherent `check` gives each verdict, its
 /// `verdicts` field ([`ImmediateVerdicts`]) keeps them until collected, and its `scene` and
 /// `stats` fields are what it reports. The exact and depth backends differ only in their
-/// check, their name and their exact queries, which each writes itself.
+/// check, their name and the kind filter of their exact queries, which each writes itself.
 macro_rules! immediate_backend_methods {
     () => {
         fn submit(

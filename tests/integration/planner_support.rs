@@ -176,15 +176,9 @@ pub fn plan_checked(
     backend: &mut dyn CollisionBackend,
 ) -> PlanStats {
     let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
-    let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
-    planner.begin(task.start, task.target);
-    let plan = match planner.run_to_end(backend) {
-        Ok(plan) => plan.clone(),
-        Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
-    };
-    assert_eq!(planner.status(), &PlanStatus::Found);
+    let (plan, stats) = plan_found(task, config, backend);
     assert_task_plan_valid(&what, task, &plan, config.max_joint_step);
-    *planner.stats()
+    stats
 }
 
 /// Plans `task` with `config` (untimed) on `backend`, expecting a path: the plan and the
@@ -194,9 +188,14 @@ pub fn plan_found(
     config: PlannerConfig,
     backend: &mut dyn CollisionBackend,
 ) -> (Plan, PlanStats) {
+    let what = format!("{} / {:?} / {}", task.name, config.mode, backend.name());
     let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
     planner.begin(task.start, task.target);
-    let plan = planner.run_to_end(backend).expect("plan").clone();
+    let plan = match planner.run_to_end(backend) {
+        Ok(plan) => plan.clone(),
+        Err(e) => panic!("{what}: planning failed: {e} ({:?})", planner.stats()),
+    };
+    assert_eq!(planner.status(), &PlanStatus::Found, "{what}");
     (plan, *planner.stats())
 }
 
