@@ -461,10 +461,10 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
 
 #[cfg(test)]
 mod tests {
-    use bevy::math::{Quat, Vec3};
+    use bevy::math::Vec3;
 
     use super::*;
-    use crate::collision::{Obstacle, ObstacleKind, ObstacleShape};
+    use crate::collision::Obstacle;
 
     const CUBE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/cube.json");
 
@@ -523,13 +523,13 @@ mod tests {
         assert!(check.is_valid(goal_error));
 
         let mut blocked = cube();
-        blocked.obstacles.push(Obstacle {
-            name: "blob on the elbow".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Sphere { radius: 0.05 },
-            translation: free.model.forward(&start).elbow.as_vec3() + Vec3::new(0.0, 0.0, 0.01),
-            rotation: Quat::IDENTITY,
-        });
+        blocked.obstacles.push(
+            Obstacle::sphere(0.05)
+                .with_name("blob on the elbow")
+                .with_translation(
+                    free.model.forward(&start).elbow.as_vec3() + Vec3::new(0.0, 0.0, 0.01),
+                ),
+        );
         let blocked = BenchScene::from_file("blocked".into(), blocked);
         let check = check_motion(&blocked, &still);
         assert!(check.min_clearance_m < -0.05, "{}", check.min_clearance_m);

@@ -519,14 +519,6 @@ mod tests {
     use super::*;
     use crate::random::SplitMix64;
 
-    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
-        Vec3::new(
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-        )
-    }
-
     fn sampled<F: Fn(Vec3) -> f32>(a: Vec3, b: Vec3, f: F) -> f32 {
         (0..=4000)
             .map(|i| f(a.lerp(b, i as f32 / 4000.0)))
@@ -542,8 +534,8 @@ mod tests {
                 rng.range(0.01, 0.5) as f32,
                 rng.range(0.01, 0.5) as f32,
             );
-            let a = rv(&mut rng, 0.8);
-            let b = rv(&mut rng, 0.8);
+            let a = rng.vec3(0.8);
+            let b = rng.vec3(0.8);
             let exact = segment_box_signed_distance(a, b - a, h);
             let brute = sampled(a, b, |p| point_box_signed_distance(p, h));
             // Sampling overestimates the minimum by at most half the sample spacing.
@@ -564,8 +556,8 @@ mod tests {
                     rng.range(0.01, 0.5) as f32,
                     rng.range(0.01, 0.5) as f32,
                 );
-                let o = rv(&mut rng, 0.8);
-                let mut d = rv(&mut rng, 1.2);
+                let o = rng.vec3(0.8);
+                let mut d = rng.vec3(1.2);
                 match i % 9 {
                     0 => d.x = 0.0,
                     1 => (d.y, d.z) = (0.0, 0.0),
@@ -607,9 +599,9 @@ mod tests {
     fn segment_triangle_distance_matches_dense_sampling() {
         let mut rng = SplitMix64::new(5);
         for _ in 0..2000 {
-            let tri = [rv(&mut rng, 0.5), rv(&mut rng, 0.5), rv(&mut rng, 0.5)];
-            let a = rv(&mut rng, 0.8);
-            let b = rv(&mut rng, 0.8);
+            let tri = [rng.vec3(0.5), rng.vec3(0.5), rng.vec3(0.5)];
+            let a = rng.vec3(0.8);
+            let b = rng.vec3(0.8);
             let exact = segment_triangle_distance_squared(a, b, &tri).sqrt();
             let brute = sampled(a, b, |p| {
                 (closest_point_on_triangle(p, tri[0], tri[1], tri[2]) - p).length()
@@ -624,8 +616,8 @@ mod tests {
     fn closest_point_on_triangle_is_no_farther_than_any_sampled_triangle_point() {
         let mut rng = SplitMix64::new(9);
         for _ in 0..300 {
-            let tri = [rv(&mut rng, 0.5), rv(&mut rng, 0.5), rv(&mut rng, 0.5)];
-            let p = rv(&mut rng, 1.0);
+            let tri = [rng.vec3(0.5), rng.vec3(0.5), rng.vec3(0.5)];
+            let p = rng.vec3(1.0);
             let c = (closest_point_on_triangle(p, tri[0], tri[1], tri[2]) - p).length();
             for i in 0..=30 {
                 for j in 0..=(30 - i) {

@@ -380,35 +380,14 @@ mod tests {
         mesh_contains, mesh_point_distance_squared, point_box_signed_distance,
         point_segment_distance_squared,
     };
-    use crate::collision::{Obstacle, ObstacleKind, TriangleMesh, box_mesh, icosphere};
+    use crate::collision::{Obstacle, TriangleMesh, box_mesh, icosphere};
     use crate::random::SplitMix64;
     use crate::scene::{SceneFile, SceneFrame};
 
-    fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
-        Vec3::new(
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-            rng.range(-s, s) as f32,
-        )
-    }
-
-    fn random_rotation(rng: &mut SplitMix64) -> Quat {
-        Quat::from_euler(
-            bevy::math::EulerRot::XYZ,
-            rng.range(-3.2, 3.2) as f32,
-            rng.range(-3.2, 3.2) as f32,
-            rng.range(-3.2, 3.2) as f32,
-        )
-    }
-
     fn obstacle(shape: ObstacleShape, translation: Vec3, rotation: Quat) -> Obstacle {
-        Obstacle {
-            name: "o".into(),
-            kind: ObstacleKind::Environment,
-            shape,
-            translation,
-            rotation,
-        }
+        Obstacle::shape(shape)
+            .with_translation(translation)
+            .with_rotation(rotation)
     }
 
     /// A random obstacle of each kind in turn (`kind` 0–3): a box, a sphere, a box mesh and a
@@ -416,12 +395,12 @@ mod tests {
     fn random_shape(rng: &mut SplitMix64, kind: usize) -> ObstacleShape {
         match kind {
             0 => ObstacleShape::Box {
-                half_extents: rv(rng, 0.3).abs() + Vec3::splat(0.01),
+                half_extents: rng.vec3(0.3).abs() + Vec3::splat(0.01),
             },
             1 => ObstacleShape::Sphere {
                 radius: rng.range(0.02, 0.3) as f32,
             },
-            2 => ObstacleShape::Mesh(Arc::new(box_mesh(rv(rng, 0.3).abs() + Vec3::splat(0.01)))),
+            2 => ObstacleShape::Mesh(Arc::new(box_mesh(rng.vec3(0.3).abs() + Vec3::splat(0.01)))),
             _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(rng, 0.3))),
         }
     }
@@ -528,7 +507,7 @@ mod tests {
         scene.insert(obstacle(
             ObstacleShape::Mesh(Arc::new(lumpy_mesh(rng, 0.12))),
             Vec3::new(0.45, -0.3, 0.95),
-            random_rotation(rng),
+            rng.rotation(),
         ));
         scene.insert(obstacle(
             ObstacleShape::Sphere { radius: 0.07 },
@@ -626,17 +605,14 @@ mod tests {
         let mut shown = [0u32; 4];
         for case in 0..800 {
             let shape = random_shape(&mut rng, case % 4);
-            let scene = CollisionScene::from_obstacles([obstacle(
-                shape,
-                rv(&mut rng, 0.2),
-                random_rotation(&mut rng),
-            )]);
+            let scene =
+                CollisionScene::from_obstacles([obstacle(shape, rng.vec3(0.2), rng.rotation())]);
             let backend = ExactBackend::new(scene.clone());
             // A link's axis at both ends of a short motion, somewhere near the shape.
-            let c = rv(&mut rng, 0.6);
-            let d = rv(&mut rng, 0.15);
-            let m = rv(&mut rng, 0.06);
-            let points = [c - d, c + d, c - d + m, c + d + m + rv(&mut rng, 0.02)];
+            let c = rng.vec3(0.6);
+            let d = rng.vec3(0.15);
+            let m = rng.vec3(0.06);
+            let points = [c - d, c + d, c - d + m, c + d + m + rng.vec3(0.02)];
             let radius = rng.range(0.0, 0.06) as f32;
             if !backend.hull_clear(&points, radius) {
                 continue;
@@ -669,15 +645,12 @@ mod tests {
         let (mut inside, mut apart_boxes) = (0, 0);
         for case in 0..1500 {
             let shape = random_shape(&mut rng, case % 4);
-            let scene = CollisionScene::from_obstacles([obstacle(
-                shape,
-                rv(&mut rng, 0.2),
-                random_rotation(&mut rng),
-            )]);
+            let scene =
+                CollisionScene::from_obstacles([obstacle(shape, rng.vec3(0.2), rng.rotation())]);
             let e = &scene.entries()[0];
             // Half the segments short, often inside the shape.
-            let c = rv(&mut rng, 0.4);
-            let d = rv(&mut rng, if case % 2 == 0 { 0.08 } else { 0.5 });
+            let c = rng.vec3(0.4);
+            let d = rng.vec3(if case % 2 == 0 { 0.08 } else { 0.5 });
             let seg = LinkSegment {
                 start: c - d,
                 end: c + d,
@@ -716,19 +689,19 @@ mod tests {
                 .map(|k| {
                     let shape = match (case + k) % 3 {
                         0 => ObstacleShape::Box {
-                            half_extents: rv(&mut rng, 0.2).abs() + Vec3::splat(0.01),
+                            half_extents: rng.vec3(0.2).abs() + Vec3::splat(0.01),
                         },
                         1 => ObstacleShape::Sphere {
                             radius: rng.range(0.02, 0.2) as f32,
                         },
                         _ => ObstacleShape::Mesh(Arc::new(lumpy_mesh(&mut rng, 0.2))),
                     };
-                    obstacle(shape, rv(&mut rng, 0.6), random_rotation(&mut rng))
+                    obstacle(shape, rng.vec3(0.6), rng.rotation())
                 })
                 .collect();
             let scene = CollisionScene::from_obstacles(obstacles);
-            let c = rv(&mut rng, 0.5);
-            let d = rv(&mut rng, 0.2);
+            let c = rng.vec3(0.5);
+            let d = rng.vec3(0.2);
             let seg = LinkSegment {
                 start: c - d,
                 end: c + d,

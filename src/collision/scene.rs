@@ -89,6 +89,67 @@ pub struct Obstacle {
     pub rotation: Quat,
 }
 
+/// Builders in the manner of the plugin's [`crate::plugin::Obstacle`] component, so that a
+/// scene written in code reads as shape, then placement: an unnamed environment obstacle at
+/// the origin, unrotated, until told otherwise.
+impl Obstacle {
+    /// `shape`, centred on the origin, unrotated, unnamed, part of the environment.
+    pub fn shape(shape: ObstacleShape) -> Self {
+        Self {
+            name: String::new(),
+            kind: ObstacleKind::Environment,
+            shape,
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+        }
+    }
+
+    /// A box of `half_extents` (see [`Obstacle::shape`]).
+    pub fn cuboid(half_extents: Vec3) -> Self {
+        Self::shape(ObstacleShape::Box { half_extents })
+    }
+
+    /// A sphere of `radius` (see [`Obstacle::shape`]).
+    pub fn sphere(radius: f32) -> Self {
+        Self::shape(ObstacleShape::Sphere { radius })
+    }
+
+    /// A triangle mesh, shared with every other obstacle that holds the same `Arc` (see
+    /// [`Obstacle::shape`]).
+    pub fn mesh(mesh: Arc<TriangleMesh>) -> Self {
+        Self::shape(ObstacleShape::Mesh(mesh))
+    }
+
+    /// Builder: the name reports and debugging show.
+    pub fn with_name(mut self, name: impl Into<String>) -> Self {
+        self.name = name.into();
+        self
+    }
+
+    /// Builder: where the local origin is, in the world.
+    pub fn with_translation(mut self, translation: Vec3) -> Self {
+        self.translation = translation;
+        self
+    }
+
+    /// Builder: the local frame's world rotation.
+    pub fn with_rotation(mut self, rotation: Quat) -> Self {
+        self.rotation = rotation;
+        self
+    }
+
+    /// Builder: the kind.
+    pub fn with_kind(mut self, kind: ObstacleKind) -> Self {
+        self.kind = kind;
+        self
+    }
+
+    /// Builder: part of the character's own body (torso, head).
+    pub fn body(self) -> Self {
+        self.with_kind(ObstacleKind::Body)
+    }
+}
+
 /// Names an obstacle in a [`CollisionScene`]; stays valid while the obstacle exists.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ObstacleId(pub u32);
@@ -633,15 +694,7 @@ mod tests {
     }
 
     fn cube(x: f32) -> Obstacle {
-        Obstacle {
-            name: "cube".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::splat(0.1),
-            },
-            translation: Vec3::new(x, 0.0, 0.0),
-            rotation: Quat::IDENTITY,
-        }
+        Obstacle::cuboid(Vec3::splat(0.1)).with_translation(Vec3::new(x, 0.0, 0.0))
     }
 
     /// The tilted box's half extents and the rotation of every obstacle of [`placed`].
@@ -653,13 +706,10 @@ mod tests {
 
     /// An obstacle at `translation`, rotated by [`tilt`].
     fn placed(shape: ObstacleShape, translation: Vec3, kind: ObstacleKind) -> Obstacle {
-        Obstacle {
-            name: "o".into(),
-            kind,
-            shape,
-            translation,
-            rotation: tilt(),
-        }
+        Obstacle::shape(shape)
+            .with_kind(kind)
+            .with_translation(translation)
+            .with_rotation(tilt())
     }
 
     /// A solid box at x = 0.5, the same box as a mesh at `mesh_at` and a body ball at
@@ -682,6 +732,40 @@ mod tests {
                 ObstacleKind::Body,
             ),
         ]
+    }
+
+    #[test]
+    fn obstacle_builders_start_unnamed_in_the_environment_at_the_origin_and_set_each_field() {
+        let plain = Obstacle::sphere(0.2);
+        assert!(plain.name.is_empty());
+        assert_eq!(plain.kind, ObstacleKind::Environment);
+        assert_eq!(
+            (plain.translation, plain.rotation),
+            (Vec3::ZERO, Quat::IDENTITY)
+        );
+        assert!(matches!(plain.shape, ObstacleShape::Sphere { radius } if radius == 0.2));
+
+        let placed = Obstacle::cuboid(Vec3::new(0.1, 0.2, 0.3))
+            .with_name("shelf")
+            .with_translation(Vec3::new(1.0, 2.0, 3.0))
+            .with_rotation(tilt())
+            .body();
+        assert_eq!(placed.name, "shelf");
+        assert_eq!(placed.kind, ObstacleKind::Body);
+        assert_eq!(
+            (placed.translation, placed.rotation),
+            (Vec3::new(1.0, 2.0, 3.0), tilt())
+        );
+        assert!(matches!(
+            placed.shape,
+            ObstacleShape::Box { half_extents } if half_extents == Vec3::new(0.1, 0.2, 0.3)
+        ));
+        let back = placed.with_kind(ObstacleKind::Environment);
+        assert_eq!(back.kind, ObstacleKind::Environment);
+
+        let mesh = Arc::new(box_mesh(Vec3::splat(0.1)));
+        let shared = Obstacle::mesh(mesh.clone());
+        assert!(matches!(&shared.shape, ObstacleShape::Mesh(m) if Arc::ptr_eq(m, &mesh)));
     }
 
     #[test]
@@ -837,25 +921,13 @@ mod tests {
     fn moving_a_mesh_shares_its_geometry_and_moves_its_world_box() {
         let mesh = Arc::new(icosphere(0.5, 3));
         let mut s = CollisionScene::new();
-        let id = s.insert(Obstacle {
-            name: "ball".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Mesh(mesh.clone()),
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        });
+        let id = s.insert(Obstacle::mesh(mesh.clone()));
         let before = s.entries()[0].geometry.clone();
         s.set_pose(id, Vec3::new(0.0, 0.0, 2.0), Quat::from_rotation_x(0.3));
         assert!(Arc::ptr_eq(&before, &s.entries()[0].geometry));
         let b = s.world_aabb(id).unwrap();
         assert!((b.center() - Vec3::new(0.0, 0.0, 2.0)).length() < 0.05);
-        let copy = s.insert(Obstacle {
-            name: "ball2".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Mesh(mesh),
-            translation: Vec3::X,
-            rotation: Quat::IDENTITY,
-        });
+        let copy = s.insert(Obstacle::mesh(mesh).with_translation(Vec3::X));
         assert!(Arc::ptr_eq(&before, &s.entries()[1].geometry));
         assert!(s.render_mesh(copy).is_some());
     }

@@ -1108,16 +1108,10 @@ mod tests {
         half_extents: bevy::math::Vec3,
         centre: bevy::math::Vec3,
     ) -> (ArmModel, crate::collision::CollisionScene) {
-        use crate::collision::{CollisionScene, Obstacle, ObstacleKind, ObstacleShape};
+        use crate::collision::{CollisionScene, Obstacle};
         let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
         let mut scene = CollisionScene::new();
-        scene.insert(Obstacle {
-            name: "box".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box { half_extents },
-            translation: centre,
-            rotation: bevy::math::Quat::IDENTITY,
-        });
+        scene.insert(Obstacle::cuboid(half_extents).with_translation(centre));
         (model, scene)
     }
 

@@ -688,15 +688,9 @@ mod tests {
 
     #[test]
     fn a_routed_view_answers_every_exact_query_as_its_backend_does() {
-        let scene = CollisionScene::from_obstacles([Obstacle {
-            name: "box".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::new(0.2, 0.1, 0.15),
-            },
-            translation: Vec3::new(0.05, 0.0, -0.1),
-            rotation: Quat::from_rotation_z(0.4),
-        }]);
+        let scene = CollisionScene::from_obstacles([Obstacle::cuboid(Vec3::new(0.2, 0.1, 0.15))
+            .with_translation(Vec3::new(0.05, 0.0, -0.1))
+            .with_rotation(Quat::from_rotation_z(0.4))]);
         let mut backend = ExactBackend::new(scene);
         let reference = backend.clone();
         let mut router = VerdictRouter::default();

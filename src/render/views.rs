@@ -343,13 +343,12 @@ mod tests {
 
     #[test]
     fn culling_draws_only_what_may_touch_the_link_and_skips_links_proved_clear() {
-        use crate::collision::{Obstacle, ObstacleKind, ObstacleShape};
-        let ball = |name: &str, kind, at: Vec3| Obstacle {
-            name: name.into(),
-            kind,
-            shape: ObstacleShape::Sphere { radius: 0.05 },
-            translation: at,
-            rotation: bevy::math::Quat::IDENTITY,
+        use crate::collision::{Obstacle, ObstacleKind};
+        let ball = |name: &str, kind, at: Vec3| {
+            Obstacle::sphere(0.05)
+                .with_name(name)
+                .with_kind(kind)
+                .with_translation(at)
         };
         // A body ball beside the upper arm, an environment ball far from everything.
         let scene = CollisionScene::from_obstacles([

@@ -19,7 +19,7 @@ use bevy::math::{DVec3, Quat, Vec3};
 use super::{SceneFile, SceneGoal};
 use crate::arm::{ArmModel, ArmPosture, ArmSide, IkGoal, ReachIk};
 use crate::collision::{
-    ArmCapsules, CollisionScene, ExactBackend, Obstacle, ObstacleKind, ObstacleShape, TriangleMesh,
+    ArmCapsules, CollisionScene, ExactBackend, Obstacle, ObstacleKind, TriangleMesh,
 };
 
 /// The arm's shoulder, as in `desk.json`.
@@ -200,27 +200,20 @@ impl MeshBuilder {
     }
 
     fn obstacle(self, name: &str, kind: ObstacleKind) -> Obstacle {
-        Obstacle {
-            name: name.to_string(),
-            kind,
-            shape: ObstacleShape::Mesh(Arc::new(
-                TriangleMesh::new(self.vertices, self.triangles)
-                    .expect("generated indices are in range"),
-            )),
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        }
+        Obstacle::mesh(Arc::new(
+            TriangleMesh::new(self.vertices, self.triangles)
+                .expect("generated indices are in range"),
+        ))
+        .with_name(name)
+        .with_kind(kind)
     }
 }
 
 fn primitive_box(name: &str, kind: ObstacleKind, center: Vec3, half: Vec3) -> Obstacle {
-    Obstacle {
-        name: name.to_string(),
-        kind,
-        shape: ObstacleShape::Box { half_extents: half },
-        translation: center,
-        rotation: Quat::IDENTITY,
-    }
+    Obstacle::cuboid(half)
+        .with_name(name)
+        .with_kind(kind)
+        .with_translation(center)
 }
 
 /// The obstacles of the Figure 4 scene, in the file's frame.
@@ -233,13 +226,10 @@ pub fn obstacles() -> Vec<Obstacle> {
             Vec3::new(-0.02, 0.0, 0.8),
             Vec3::new(0.1, 0.12, 0.3),
         ),
-        Obstacle {
-            name: "head".into(),
-            kind: Body,
-            shape: ObstacleShape::Sphere { radius: 0.1 },
-            translation: Vec3::new(-0.01, 0.0, 1.3),
-            rotation: Quat::IDENTITY,
-        },
+        Obstacle::sphere(0.1)
+            .with_name("head")
+            .body()
+            .with_translation(Vec3::new(-0.01, 0.0, 1.3)),
         primitive_box(
             "desk_top",
             Env,
@@ -601,6 +591,7 @@ pub fn desk30k_task_b(start: ArmPosture) -> SceneFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::collision::ObstacleShape;
 
     #[test]
     fn scene_has_thirty_thousand_triangles_and_is_deterministic() {

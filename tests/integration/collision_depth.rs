@@ -7,29 +7,22 @@ use bevy::math::{Quat, Vec3};
 use bevy_reach::collision::depth::blind_zone_fraction;
 use bevy_reach::collision::{
     ArmCapsules, ArmLink, CollisionBackend, CollisionScene, DepthBackend, DepthSettings,
-    LinkDepthMap, LinkSegment, LinkView, Obstacle, ObstacleKind, ObstacleShape,
-    SPHERE_SUBDIVISIONS, TriangleMesh, box_mesh, circumscribed_icosphere, icosphere,
+    LinkDepthMap, LinkSegment, LinkView, Obstacle, SPHERE_SUBDIVISIONS, TriangleMesh, box_mesh,
+    circumscribed_icosphere, icosphere,
 };
 use bevy_reach::random::SplitMix64;
 
 fn sphere(center: Vec3, radius: f32) -> Obstacle {
-    Obstacle {
-        name: "ball".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Sphere { radius },
-        translation: center,
-        rotation: Quat::IDENTITY,
-    }
+    Obstacle::sphere(radius)
+        .with_name("ball")
+        .with_translation(center)
 }
 
 fn cuboid(center: Vec3, half: Vec3, rotation: Quat) -> Obstacle {
-    Obstacle {
-        name: "box".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Box { half_extents: half },
-        translation: center,
-        rotation,
-    }
+    Obstacle::cuboid(half)
+        .with_name("box")
+        .with_translation(center)
+        .with_rotation(rotation)
 }
 
 /// An L-shaped arm: upper arm down −z, forearm along +x, hand along +x.
@@ -127,13 +120,7 @@ fn paper_setup_misses_the_blind_zone_and_the_fix_sees_it() {
 fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
     let mesh = Arc::new(icosphere(0.08, 3));
     let mut scene = CollisionScene::new();
-    let ball = scene.insert(Obstacle {
-        name: "mesh ball".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Mesh(mesh),
-        translation: Vec3::ZERO,
-        rotation: Quat::IDENTITY,
-    });
+    let ball = scene.insert(Obstacle::mesh(mesh).with_name("mesh ball"));
     scene.insert(cuboid(
         Vec3::new(0.2, 0.1, -0.35),
         Vec3::new(0.1, 0.04, 0.02),
@@ -183,12 +170,11 @@ fn boxes_and_spheres_drawn_without_back_faces_give_the_depths_of_their_whole_tes
     let (half, radius) = (Vec3::new(0.12, 0.05, 0.08), 0.07);
     let rotation = Quat::from_rotation_y(0.5) * Quat::from_rotation_x(0.3);
     let (box_at, ball_at) = (Vec3::new(0.2, 0.0, -0.3), Vec3::new(-0.1, 0.15, -0.35));
-    let mesh = |m: TriangleMesh, translation: Vec3, rotation: Quat| Obstacle {
-        name: "mesh".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Mesh(Arc::new(m)),
-        translation,
-        rotation,
+    let mesh = |m: TriangleMesh, translation: Vec3, rotation: Quat| {
+        Obstacle::mesh(Arc::new(m))
+            .with_name("mesh")
+            .with_translation(translation)
+            .with_rotation(rotation)
     };
     let n = 64;
     let settings = DepthSettings::default().with_resolution(n);

@@ -10,31 +10,8 @@ use bevy_reach::collision::{
 };
 use bevy_reach::random::SplitMix64;
 
-fn rv(rng: &mut SplitMix64, s: f64) -> Vec3 {
-    Vec3::new(
-        rng.range(-s, s) as f32,
-        rng.range(-s, s) as f32,
-        rng.range(-s, s) as f32,
-    )
-}
-
-fn random_rotation(rng: &mut SplitMix64) -> Quat {
-    Quat::from_euler(
-        bevy::math::EulerRot::XYZ,
-        rng.range(-3.2, 3.2) as f32,
-        rng.range(-3.2, 3.2) as f32,
-        rng.range(-3.2, 3.2) as f32,
-    )
-}
-
 fn obstacle(shape: ObstacleShape, t: Vec3, r: Quat) -> Obstacle {
-    Obstacle {
-        name: "o".into(),
-        kind: ObstacleKind::Environment,
-        shape,
-        translation: t,
-        rotation: r,
-    }
+    Obstacle::shape(shape).with_translation(t).with_rotation(r)
 }
 
 fn box_sdf(p: Vec3, h: Vec3) -> f32 {
@@ -54,8 +31,8 @@ fn brute(seg: LinkSegment, radius: f32, f: impl Fn(Vec3) -> f32) -> f32 {
 fn capsule_box_and_sphere_clearances_match_brute_force_sampling() {
     let mut rng = SplitMix64::new(42);
     for case in 0..1500 {
-        let t = rv(&mut rng, 0.3);
-        let r = random_rotation(&mut rng);
+        let t = rng.vec3(0.3);
+        let r = rng.rotation();
         let sphere = case % 3 == 0;
         let h = Vec3::new(
             rng.range(0.02, 0.3) as f32,
@@ -69,8 +46,8 @@ fn capsule_box_and_sphere_clearances_match_brute_force_sampling() {
         };
         let backend = ExactBackend::new(CollisionScene::from_obstacles([obstacle(shape, t, r)]));
         let seg = LinkSegment {
-            start: rv(&mut rng, 0.6),
-            end: rv(&mut rng, 0.6),
+            start: rng.vec3(0.6),
+            end: rng.vec3(0.6),
         };
         let radius = 0.045;
         let exact = backend.link_clearance(seg, radius);
@@ -95,8 +72,8 @@ fn capsule_mesh_clearance_matches_brute_force_outside_and_is_negative_inside() {
     let mut rng = SplitMix64::new(7);
     let mut inside_cases = 0;
     for case in 0..600 {
-        let t = rv(&mut rng, 0.2);
-        let r = random_rotation(&mut rng);
+        let t = rng.vec3(0.2);
+        let r = rng.rotation();
         let h = Vec3::new(
             rng.range(0.05, 0.3) as f32,
             rng.range(0.05, 0.3) as f32,
@@ -109,8 +86,8 @@ fn capsule_mesh_clearance_matches_brute_force_outside_and_is_negative_inside() {
             r,
         )]));
         // Half the cases: short segments, often entirely inside the box.
-        let c = rv(&mut rng, 0.4);
-        let d = rv(&mut rng, if case % 2 == 0 { 0.05 } else { 0.4 });
+        let c = rng.vec3(0.4);
+        let d = rng.vec3(if case % 2 == 0 { 0.05 } else { 0.4 });
         let seg = LinkSegment {
             start: c - d,
             end: c + d,
@@ -251,17 +228,17 @@ fn verdicts_carry_each_links_clearance_with_the_minimum_as_the_clearance() {
         let scene = CollisionScene::from_obstacles((0..4).map(|_| {
             obstacle(
                 ObstacleShape::Box {
-                    half_extents: Vec3::splat(0.1) + rv(&mut rng, 0.05).abs(),
+                    half_extents: Vec3::splat(0.1) + rng.vec3(0.05).abs(),
                 },
-                rv(&mut rng, 0.6),
-                random_rotation(&mut rng),
+                rng.vec3(0.6),
+                rng.rotation(),
             )
         }));
         let mut backend = ExactBackend::new(scene);
-        let start = rv(&mut rng, 0.3);
-        let e = start + rv(&mut rng, 0.3);
-        let w = e + rv(&mut rng, 0.3);
-        let h = w + rv(&mut rng, 0.2);
+        let start = rng.vec3(0.3);
+        let e = start + rng.vec3(0.3);
+        let w = e + rng.vec3(0.3);
+        let h = w + rng.vec3(0.2);
         let caps = ArmCapsules {
             links: [
                 LinkSegment { start, end: e },

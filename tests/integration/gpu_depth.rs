@@ -9,7 +9,7 @@ use bevy::render::settings::{RenderCreation, WgpuSettings};
 use bevy_reach::collision::accuracy::{AccuracyReport, exact_samples};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CollisionBackend, CollisionScene, CollisionVerdict, DepthBackend,
-    DepthSettings, KindFilter, LinkSegment, Obstacle, ObstacleKind, ObstacleShape,
+    DepthSettings, KindFilter, LinkSegment, Obstacle,
 };
 use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
 use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
@@ -170,13 +170,9 @@ fn gpu_verdicts_agree_with_the_cpu_depth_backend_on_1000_random_postures_per_sha
 }
 
 fn ball(at: Vec3) -> Obstacle {
-    Obstacle {
-        name: "ball".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Sphere { radius: 0.06 },
-        translation: at,
-        rotation: Quat::IDENTITY,
-    }
+    Obstacle::sphere(0.06)
+        .with_name("ball")
+        .with_translation(at)
 }
 
 /// An arm along -z from the origin: upper arm to z = -0.3, forearm to -0.55, hand to -0.7.
@@ -197,10 +193,7 @@ fn a_kind_filter_leaves_body_obstacles_out_of_the_gpu_views_as_on_the_cpu() {
     let gpu = app.world().resource::<GpuCollision>().clone();
     let mut scene = CollisionScene::new();
     // A body obstacle on the upper arm, an environment one on the hand.
-    scene.insert(Obstacle {
-        kind: ObstacleKind::Body,
-        ..ball(Vec3::new(0.0, 0.03, -0.15))
-    });
+    scene.insert(ball(Vec3::new(0.0, 0.03, -0.15)).body());
     let env = scene.insert(ball(Vec3::new(0.0, 0.07, -0.68)));
     let arm = straight_arm();
     let mut verdicts = Vec::new();

@@ -1,10 +1,8 @@
 //! Incremental, asynchronous and dynamic planning: verdicts that arrive frames late, a goal
 //! changed mid-plan and mid-motion, an obstacle moved across the remaining path.
 
-use bevy::math::{DVec3, Quat};
-use bevy_reach::collision::{
-    CollisionBackend, ExactBackend, Obstacle, ObstacleKind, ObstacleShape,
-};
+use bevy::math::DVec3;
+use bevy_reach::collision::{CollisionBackend, ExactBackend, Obstacle};
 use bevy_reach::planner::motion::{CheckBroker, MotionBound};
 use bevy_reach::planner::search::CoveredPosture;
 use bevy_reach::planner::smoothing::{Shortcutter, SmoothStep};
@@ -268,13 +266,9 @@ fn an_obstacle_moved_across_the_remaining_path_is_detected_and_the_path_repaired
             .map(|q| task.model.forward(&q))
             .find(|p| p.wrist.distance(here) > 0.15 && p.wrist.distance(task.target.position) > 0.2)
             .expect("a later stretch away from arm and goal");
-        let ball = Obstacle {
-            name: "ball".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Sphere { radius: 0.03 },
-            translation: later.wrist.as_vec3(),
-            rotation: Quat::IDENTITY,
-        };
+        let ball = Obstacle::sphere(0.03)
+            .with_name("ball")
+            .with_translation(later.wrist.as_vec3());
         assert_eq!(planner.checked_epoch(), Some(exact.epoch()));
         exact.scene_mut().insert(ball);
         // The planner can tell that its plan was checked against an older scene.
@@ -326,13 +320,11 @@ fn revalidation_keeps_a_path_the_moved_obstacle_does_not_touch() {
     let mut planner = ReachPlanner::new(task.model.clone(), untimed(PlannerConfig::improved()));
     planner.begin(task.start, task.target);
     let plan = planner.run_to_end(&mut backend).expect("plan").clone();
-    backend.scene_mut().insert(Obstacle {
-        name: "far away".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Sphere { radius: 0.05 },
-        translation: bevy::math::Vec3::new(-1.0, 1.0, 0.0),
-        rotation: Quat::IDENTITY,
-    });
+    backend.scene_mut().insert(
+        Obstacle::sphere(0.05)
+            .with_name("far away")
+            .with_translation(bevy::math::Vec3::new(-1.0, 1.0, 0.0)),
+    );
     assert!(planner.revalidate(plan.waypoints[0], 1, &mut backend));
     assert_eq!(planner.status(), &PlanStatus::Found);
     assert_eq!(planner.plan(), Some(&plan));

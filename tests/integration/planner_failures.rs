@@ -2,9 +2,9 @@
 
 use std::time::Duration;
 
-use bevy::math::{DQuat, DVec3, Quat, Vec3};
+use bevy::math::{DQuat, DVec3, Vec3};
 use bevy_reach::arm::{ArmPosture, IkError};
-use bevy_reach::collision::{ExactBackend, Obstacle, ObstacleKind, ObstacleShape};
+use bevy_reach::collision::{ExactBackend, Obstacle};
 use bevy_reach::planner::{
     PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
 };
@@ -113,13 +113,11 @@ fn a_start_in_collision_fails_as_such() {
     let task = shared_task("cube");
     let mut scene = task.scene.clone();
     let elbow = task.model.forward(&task.start).elbow;
-    scene.insert(Obstacle {
-        name: "on the elbow".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Sphere { radius: 0.05 },
-        translation: elbow.as_vec3(),
-        rotation: Quat::IDENTITY,
-    });
+    scene.insert(
+        Obstacle::sphere(0.05)
+            .with_name("on the elbow")
+            .with_translation(elbow.as_vec3()),
+    );
     let mut backend = ExactBackend::new(scene);
     let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
     let f = failure_of(&mut planner, &mut backend, task.start, task.target);
@@ -158,15 +156,11 @@ fn an_enclosed_goal_runs_out_of_budget_or_time_with_statistics() {
             offset[axis] = sign * half;
             let mut extents = Vec3::splat(half + wall);
             extents[axis] = wall;
-            scene.insert(Obstacle {
-                name: format!("wall{axis}{sign}"),
-                kind: ObstacleKind::Environment,
-                shape: ObstacleShape::Box {
-                    half_extents: extents,
-                },
-                translation: g + offset,
-                rotation: Quat::IDENTITY,
-            });
+            scene.insert(
+                Obstacle::cuboid(extents)
+                    .with_name(format!("wall{axis}{sign}"))
+                    .with_translation(g + offset),
+            );
         }
     }
     let mut backend = ExactBackend::new(scene);

@@ -1,11 +1,9 @@
 //! The planner on the shared scenes, in both modes and with both CPU backends, checked by the
 //! exact-backend oracle along the whole executed motion.
 
-use bevy::math::Quat;
 use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
     CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend, Obstacle,
-    ObstacleKind, ObstacleShape,
 };
 use bevy_reach::planner::grid::WorkspaceGrid;
 use bevy_reach::planner::motion::CheckBroker;
@@ -482,15 +480,11 @@ fn a_start_within_the_margin_of_an_obstacle_but_clear_of_it_plans_away() {
     let ball = 0.02;
     let centre =
         pose.hand_tip + along * (task.model.link_radius + 0.5 * config.safety_margin + ball);
-    task.scene.insert(Obstacle {
-        name: "ball by the hand".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Sphere {
-            radius: ball as f32,
-        },
-        translation: centre.as_vec3(),
-        rotation: Quat::IDENTITY,
-    });
+    task.scene.insert(
+        Obstacle::sphere(ball as f32)
+            .with_name("ball by the hand")
+            .with_translation(centre.as_vec3()),
+    );
     let oracle = ExactBackend::new(task.scene.clone());
     let start_clearance = f64::from(clearance(&oracle, &task.model, &task.start));
     assert!(

@@ -383,13 +383,10 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
                 radius: rng.range(0.02, 0.07) as f32,
             }
         };
-        let obstacle = Obstacle {
-            name: format!("random{placed}"),
-            kind: ObstacleKind::Environment,
-            shape,
-            translation: centre.as_vec3(),
-            rotation: Quat::from_rotation_z(rng.range(0.0, 3.0) as f32),
-        };
+        let obstacle = Obstacle::shape(shape)
+            .with_name(format!("random{placed}"))
+            .with_translation(centre.as_vec3())
+            .with_rotation(Quat::from_rotation_z(rng.range(0.0, 3.0) as f32));
         let mut trial = scene.clone();
         trial.insert(obstacle.clone());
         if free(&trial, &start, 0.02) && free(&trial, &goal_posture, 0.02) {
@@ -417,15 +414,11 @@ pub fn boards_task(name: &str, boards: &[(&str, [f32; 3], [f32; 3])], goal: DVec
         }
     }
     for (name, centre, half) in boards {
-        scene.insert(Obstacle {
-            name: name.to_string(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::from(*half),
-            },
-            translation: Vec3::from(*centre),
-            rotation: Quat::IDENTITY,
-        });
+        scene.insert(
+            Obstacle::cuboid(Vec3::from(*half))
+                .with_name(*name)
+                .with_translation(Vec3::from(*centre)),
+        );
     }
     Task {
         name: name.to_string(),
@@ -465,19 +458,14 @@ pub fn random_board_task(seed: u64) -> Task {
                 rng.range(-0.4, 0.4),
             ))
         .normalize();
-        let board = Obstacle {
-            name: "board".into(),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::new(
-                    rng.range(0.08, 0.3) as f32,
-                    rng.range(0.08, 0.3) as f32,
-                    0.01,
-                ),
-            },
-            translation: (goal + rng.range(0.09, 0.14) * normal).as_vec3(),
-            rotation: Quat::from_rotation_arc(Vec3::Z, normal.as_vec3()),
-        };
+        let board = Obstacle::cuboid(Vec3::new(
+            rng.range(0.08, 0.3) as f32,
+            rng.range(0.08, 0.3) as f32,
+            0.01,
+        ))
+        .with_name("board")
+        .with_translation((goal + rng.range(0.09, 0.14) * normal).as_vec3())
+        .with_rotation(Quat::from_rotation_arc(Vec3::Z, normal.as_vec3()));
         if goal.x >= 0.12 && clear_of_start(&task, &board) {
             break (goal, board);
         }
@@ -491,19 +479,13 @@ pub fn random_board_task(seed: u64) -> Task {
                 rng.range(-0.3, 0.3),
                 rng.range(-0.3, 0.3),
             );
-        let clutter = Obstacle {
-            name: format!("clutter {k}"),
-            kind: ObstacleKind::Environment,
-            shape: ObstacleShape::Box {
-                half_extents: Vec3::new(
-                    rng.range(0.03, 0.1) as f32,
-                    rng.range(0.03, 0.1) as f32,
-                    rng.range(0.03, 0.1) as f32,
-                ),
-            },
-            translation: centre.as_vec3(),
-            rotation: Quat::IDENTITY,
-        };
+        let clutter = Obstacle::cuboid(Vec3::new(
+            rng.range(0.03, 0.1) as f32,
+            rng.range(0.03, 0.1) as f32,
+            rng.range(0.03, 0.1) as f32,
+        ))
+        .with_name(format!("clutter {k}"))
+        .with_translation(centre.as_vec3());
         if centre.distance(goal) >= 0.2 && clear_of_start(&task, &clutter) {
             task.scene.insert(clutter);
         }

@@ -143,29 +143,21 @@ fn written_scene_reads_back_identically() {
         vec![[0, 1, 2], [0, 2, 3], [1, 3, 2], [0, 3, 1]],
     )
     .unwrap();
-    scene.obstacles.push(Obstacle {
-        name: "tetra \"quoted\"".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Mesh(Arc::new(mesh)),
-        translation: Vec3::ZERO,
-        rotation: Quat::IDENTITY,
-    });
-    scene.obstacles.push(Obstacle {
-        name: "ball".into(),
-        kind: ObstacleKind::Body,
-        shape: ObstacleShape::Sphere { radius: 0.123 },
-        translation: Vec3::new(0.3, 0.1, 1.7),
-        rotation: Quat::IDENTITY,
-    });
-    scene.obstacles.push(Obstacle {
-        name: "tilted".into(),
-        kind: ObstacleKind::Environment,
-        shape: ObstacleShape::Box {
-            half_extents: Vec3::new(0.1, 0.2, 0.3),
-        },
-        translation: Vec3::new(0.5, 0.0, 1.0),
-        rotation: Quat::from_rotation_z(0.7) * Quat::from_rotation_x(0.2),
-    });
+    scene
+        .obstacles
+        .push(Obstacle::mesh(Arc::new(mesh)).with_name("tetra \"quoted\""));
+    scene.obstacles.push(
+        Obstacle::sphere(0.123)
+            .with_name("ball")
+            .body()
+            .with_translation(Vec3::new(0.3, 0.1, 1.7)),
+    );
+    scene.obstacles.push(
+        Obstacle::cuboid(Vec3::new(0.1, 0.2, 0.3))
+            .with_name("tilted")
+            .with_translation(Vec3::new(0.5, 0.0, 1.0))
+            .with_rotation(Quat::from_rotation_z(0.7) * Quat::from_rotation_x(0.2)),
+    );
     scene.goal.orientation = Some(DQuat::from_rotation_y(1.1) * DQuat::from_rotation_x(0.3));
     scene.start = ArmPosture([0.1, 0.2, 0.3, 0.4, 0.5, -0.6, 0.1 / 3.0]);
 
