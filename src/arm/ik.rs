@@ -769,6 +769,13 @@ impl<'a> ReachIk<'a> {
     /// Builder for position goals: the hand angles `q4..q6` to use instead of zero (clamped
     /// into the limits). Pose goals ignore them.
     pub fn with_hand_angles(mut self, hand: [f64; 3]) -> Self {
+        self.set_hand_angles(hand);
+        self
+    }
+
+    /// [`ReachIk::with_hand_angles`] in place, for the search's cells: the solver is some
+    /// 600 bytes, which the builder would move.
+    pub fn set_hand_angles(&mut self, hand: [f64; 3]) {
         self.hand = std::array::from_fn(|i| {
             let l = self.model.limits[4 + i];
             if hand[i].is_finite() {
@@ -777,7 +784,6 @@ impl<'a> ReachIk<'a> {
                 0.0_f64.clamp(l.lower, l.upper)
             }
         });
-        self
     }
 
     /// The elbow circle in world coordinates.

@@ -248,13 +248,18 @@ impl SearchContext {
         nearest_known: bool,
         out: &mut Vec<ArmPosture>,
     ) {
-        let Ok(ik) = ReachIk::new(&self.model, goal) else {
+        // Used where it lies: moved out of the `Result`, the solver would be copied.
+        let mut solver = ReachIk::new(&self.model, goal);
+        let Ok(ik) = solver.as_mut() else {
             return;
         };
         let turned = self.hand_reference(previous, self.config.max_joint_step);
-        let (ik, reference) = match &turned {
-            Some(q) => (ik.with_hand_angles(q.wrist_angles()), q),
-            None => (ik, previous),
+        let reference = match &turned {
+            Some(q) => {
+                ik.set_hand_angles(q.wrist_angles());
+                q
+            }
+            None => previous,
         };
         let wanted = self.config.postures_per_cell.max(1);
         let max_step = self.config.max_joint_step;
