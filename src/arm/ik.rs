@@ -1310,19 +1310,33 @@ fn offset_pieces(iv: &SwivelInterval, reference: f64) -> [(f64, f64); 2] {
 /// The feasible swivel nearest `phi` (circularly): `phi` itself when inside an interval, else
 /// the nearest interval end.
 fn nearest_feasible(intervals: &[SwivelInterval], phi: f64) -> Option<f64> {
+    nearest_feasible_within(intervals, phi, 0.0)
+}
+
+/// `phi` if it lies in one of `intervals`, or else the feasible swivel nearest it moved
+/// `inset` into its interval (at most to the interval's middle), so that a posture made
+/// there keeps clear of the joint limit that ends the interval; `None` when no swivel is
+/// feasible.
+pub(crate) fn nearest_feasible_within(
+    intervals: &[SwivelInterval],
+    phi: f64,
+    inset: f64,
+) -> Option<f64> {
+    let phi = wrap_angle(phi);
     let mut best: Option<(f64, f64)> = None;
     for iv in intervals {
         if iv.contains(phi, 0.0) {
             return Some(phi);
         }
-        for end in [iv.start, iv.end] {
+        let inset = inset.min(0.5 * iv.width());
+        for (end, inside) in [(iv.start, iv.start + inset), (iv.end, iv.end - inset)] {
             let d = angle_diff(end, phi).abs();
             if best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, end));
+                best = Some((d, inside));
             }
         }
     }
-    best.map(|(_, e)| e)
+    best.map(|(_, inside)| inside)
 }
 
 impl ArmModel {
@@ -1377,6 +1391,34 @@ mod tests {
             assert!(w > -PI && w <= PI, "{a} -> {w}");
             assert!(((a - w) / TAU - ((a - w) / TAU).round()).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn a_swivel_outside_every_interval_moves_inside_the_nearest_by_the_inset() {
+        let intervals = [
+            SwivelInterval {
+                start: -2.0,
+                end: -1.0,
+            },
+            SwivelInterval {
+                start: 0.5,
+                end: 0.52,
+            },
+        ];
+        // Inside: unchanged, also when given unwrapped.
+        assert_eq!(nearest_feasible_within(&intervals, -1.5, 0.05), Some(-1.5));
+        assert!(
+            (nearest_feasible_within(&intervals, -1.5 + TAU, 0.05).unwrap() + 1.5).abs() < 1e-12
+        );
+        // Nearest end -1.0, moved 0.05 inside.
+        assert_eq!(nearest_feasible_within(&intervals, -0.8, 0.05), Some(-1.05));
+        // Nearest end 0.52 of an interval 0.02 wide: to its middle, not past it.
+        assert!((nearest_feasible_within(&intervals, 1.0, 0.05).unwrap() - 0.51).abs() < 1e-12);
+        // Across ±π: 3.0 is 1.28 from -2.0 the short way round, nearer than 0.52 (2.48).
+        assert_eq!(nearest_feasible_within(&intervals, 3.0, 0.05), Some(-1.95));
+        // No inset: the end itself, as `nearest_feasible` gives it.
+        assert_eq!(nearest_feasible(&intervals, -0.8), Some(-1.0));
+        assert_eq!(nearest_feasible_within(&[], 0.3, 0.05), None);
     }
 
     #[test]

@@ -17,6 +17,7 @@
 
 use std::f64::consts::TAU;
 
+use crate::arm::ik::nearest_feasible_within;
 use crate::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
 use crate::random::SplitMix64;
@@ -47,6 +48,9 @@ pub struct JointSpaceSearch {
     /// The goal's natural swivel, and how many swivels' postures have been made.
     goal_swivel: f64,
     swivels_made: usize,
+    /// The swivels whose goal postures have been made: sampled swivels moved to the same
+    /// feasible one make theirs once.
+    swivels_tried: Vec<f64>,
     rng: SplitMix64,
     /// Which tree grows towards the next random posture.
     grow: usize,
@@ -116,6 +120,7 @@ impl JointSpaceSearch {
             goal_hands,
             goal_swivel,
             swivels_made: 0,
+            swivels_tried: Vec::new(),
             // Seeded by the query so that the same query plans the same path.
             rng: SplitMix64::new(seed_of(&start.posture, ctx.target.position.to_array())),
             grow: 0,
@@ -269,9 +274,21 @@ impl JointSpaceSearch {
             self.swivels_made = GOAL_SWIVELS;
             return;
         };
+        let intervals = ik.feasible_intervals();
         while self.goal_candidates.is_empty() && self.swivels_made < GOAL_SWIVELS {
-            let phi = self.goal_swivel + TAU * van_der_corput(self.swivels_made);
+            let sampled = self.goal_swivel + TAU * van_der_corput(self.swivels_made);
             self.swivels_made += 1;
+            // A goal that fixes the hand's orientation is often within the wrist's limits
+            // over a few degrees of swivel only, between the sampled ones: a sampled swivel
+            // outside every feasible interval stands for the nearest one instead.
+            let Some(phi) = nearest_feasible_within(&intervals, sampled, FEASIBLE_INSET) else {
+                self.swivels_made = GOAL_SWIVELS;
+                return;
+            };
+            if self.swivels_tried.contains(&phi) {
+                continue;
+            }
+            self.swivels_tried.push(phi);
             for hand in self.goal_hands.iter().rev() {
                 ctx.ik_solves += 1;
                 if let Some(q) = ik.clone().with_hand_angles(*hand).feasible_posture(phi) {
@@ -353,6 +370,10 @@ fn goal_hands(
     }
     (hands, ik.natural_swivel())
 }
+
+/// How far inside a feasible interval (rad) a goal root's swivel moved there is put, where
+/// the interval is that wide: at its very end the posture meets a joint limit.
+const FEASIBLE_INSET: f64 = 0.05;
 
 /// The `j`-th term of the base-2 van der Corput sequence in `[0, 1)`.
 fn van_der_corput(mut j: usize) -> f64 {

@@ -147,7 +147,13 @@ fn draw_reach_debug(
         if settings.frusta {
             for link in ArmLink::ALL {
                 let segment = capsules.link(link);
-                draw_frustum(&mut gizmos, segment.start, segment.end, &depth);
+                draw_frustum(
+                    &mut gizmos,
+                    segment.start,
+                    segment.end,
+                    capsules.radius,
+                    &depth,
+                );
                 drawn += 1;
             }
         }
@@ -157,13 +163,20 @@ fn draw_reach_debug(
 
 /// The square frustum of a link camera at `start` looking at `end`, as the depth backends set
 /// it up: camera moved back by the set-back, far plane at the distal joint.
-fn draw_frustum(gizmos: &mut Gizmos<ReachGizmos>, start: Vec3, end: Vec3, depth: &DepthSettings) {
+fn draw_frustum(
+    gizmos: &mut Gizmos<ReachGizmos>,
+    start: Vec3,
+    end: Vec3,
+    radius: f32,
+    depth: &DepthSettings,
+) {
     let Some(axis) = (end - start).try_normalize() else {
         return;
     };
-    let eye = start - axis * depth.camera_setback;
+    let eye = start - axis * depth.effective_setback(radius);
     let far = (end - eye).length();
-    let half = (depth.fov * 0.5).tan() * far;
+    let fov = depth.effective_fov((end - start).length(), radius);
+    let half = (fov * 0.5).tan() * far;
     let helper = if axis.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
     let right = axis.cross(helper).normalize() * half;
     let up = right.cross(axis).normalize() * half;

@@ -188,7 +188,7 @@ impl LinkMaps {
                 key.0 as f32 * 1e-4,
                 radius,
                 settings.resolution,
-                settings.fov,
+                settings.effective_fov(key.0 as f32 * 1e-4, radius),
                 settings.effective_setback(radius),
             )
             .depths(),
@@ -721,7 +721,6 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
     frame.view_bytes.reserve(views * VIEW_BYTES);
     let (w, h) = ((cols * res) as f32, (rows * res) as f32);
     let n = res as f32;
-    let prism_scale = 1.0 / (settings.fov * 0.5).tan();
     for (k, (id, radius, posture)) in culled.into_iter().enumerate() {
         frame.checks.push(id);
         frame.link_clearance.push(posture.link_clearance);
@@ -741,6 +740,9 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
                 (n + 2.0 * tx as f32) / w - 1.0,
                 1.0 - (n + 2.0 * ty as f32) / h,
             ];
+            // The prism's half-width in image units at depth 1: the radius over the view's
+            // `tan(fov / 2)`, which is per link ([`DepthSettings::effective_fov`]).
+            let prism_scale = 1.0 / (settings.effective_fov(cv.view.length, radius) * 0.5).tan();
             for f in [cam.near, cam.far, n, radius * prism_scale]
                 .into_iter()
                 .chain(atlas)

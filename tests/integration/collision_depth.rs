@@ -117,6 +117,53 @@ fn paper_setup_misses_the_blind_zone_and_the_fix_sees_it() {
 }
 
 #[test]
+fn short_thick_links_are_seen_whole_through_a_wider_field_of_view() {
+    let s = DepthSettings::default();
+    // Links from a fingertip-short hand to a long upper arm, from thin to thick (the radius
+    // includes the planner's 1 cm margin): no part of any is left unseen.
+    for length in [0.08, 0.1, 0.13, 0.157, 0.19, 0.27, 0.4] {
+        for radius in [0.03, 0.045, 0.055, 0.069, 0.08] {
+            let blind = blind_zone_fraction(length, radius, &s, 20_000);
+            assert!(blind == 0.0, "{blind} of {length} m at {radius} m unseen");
+        }
+    }
+    // The shared scenes' arm keeps the set 45° (hand 0.19 m at 4.5 cm, 5.5 cm at the margin).
+    for length in [0.3, 0.27, 0.19] {
+        for radius in [0.045, 0.055] {
+            assert_eq!(s.effective_fov(length, radius), s.fov);
+        }
+    }
+    // A hand 0.157 m long at 6.9 cm: at 45° each view saw its whole cross-section only from
+    // 12.7 cm past its camera's joint on. A ball poking 5 mm into the middle of it from below
+    // was in neither view.
+    let (length, radius) = (0.157, 0.069);
+    assert!(s.effective_fov(length, radius) > 50f32.to_radians());
+    let hand = LinkSegment {
+        start: Vec3::ZERO,
+        end: Vec3::new(length, 0.0, 0.0),
+    };
+    let caps = ArmCapsules {
+        links: [
+            LinkSegment {
+                start: Vec3::new(-0.4, 0.0, 0.3),
+                end: Vec3::new(-0.3, 0.0, 0.15),
+            },
+            LinkSegment {
+                start: Vec3::new(-0.3, 0.0, 0.15),
+                end: Vec3::new(-0.2, 0.0, 0.3),
+            },
+            hand,
+        ],
+        radius,
+    };
+    let ball = sphere(Vec3::new(0.08, 0.0, -(radius - 0.005) - 0.01), 0.01);
+    let mut d = DepthBackend::new(CollisionScene::from_obstacles([ball]), s);
+    let verdict = d.check(&caps);
+    assert!(verdict.colliding, "{verdict:?}");
+    assert_eq!(verdict.link, Some(ArmLink::Hand));
+}
+
+#[test]
 fn comparing_while_drawing_agrees_with_a_full_z_buffer() {
     let mesh = Arc::new(icosphere(0.08, 3));
     let mut scene = CollisionScene::new();

@@ -2,14 +2,16 @@
 //! workspace search reports as having no path, found by RRT-Connect over the joints, with the
 //! exact backend as oracle; and a reach with truly no way there still failing with its reason.
 
+use std::f64::consts::TAU;
+
 use bevy::math::DVec3;
-use bevy_reach::arm::ArmPosture;
+use bevy_reach::arm::{ArmPosture, ReachIk};
 use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, StepBudget};
 
 use crate::planner_support::{
-    Delayed, assert_task_plan_valid, boards_task, overhead_board_task, plan_checked,
-    random_board_task, step_until_done, untimed,
+    Delayed, assert_task_plan_valid, asset_task, boards_task, cpu_backend, overhead_board_task,
+    plan_checked, random_board_task, step_until_done, untimed,
 };
 
 /// Seeded boards before a goal where the workspace search tries every cell it can reach
@@ -40,6 +42,34 @@ fn reaches_the_workspace_search_finds_no_path_to_are_found_in_joint_space() {
             task.name,
             stats.joint_space_samples
         );
+    }
+}
+
+#[test]
+fn an_oriented_goal_feasible_over_a_narrow_swivel_range_is_reached_in_joint_space() {
+    // The goal fixes the hand's orientation, which the wrist's limits admit over 30° of
+    // swivel: the twelve swivels the goal tree's roots were made at leave gaps of an eighth
+    // of a turn, and here all fell outside it, so the tree had no root and the reach failed
+    // although it has a path.
+    let task = asset_task("varied_arms/oriented_goal_narrow_swivel");
+    let ik = ReachIk::new(&task.model, &task.target.ik_goal()).expect("the goal is in reach");
+    let feasible = ik.feasible_intervals();
+    let widest = feasible.iter().map(|iv| iv.width()).fold(0.0, f64::max);
+    assert!(widest > 0.0 && widest < TAU / 8.0, "{feasible:?}");
+
+    let config = untimed(PlannerConfig::improved());
+    let mut alone = ReachPlanner::new(task.model.clone(), config.with_joint_space_samples(0));
+    alone.begin(task.start, task.target);
+    assert_eq!(
+        alone
+            .run_to_end(&mut ExactBackend::new(task.scene.clone()))
+            .err(),
+        Some(PlanFailure::NoPath),
+        "the workspace search alone"
+    );
+    for depth in [false, true] {
+        let stats = plan_checked(&task, config, &mut *cpu_backend(&task.scene, depth));
+        assert!(stats.joint_space_path, "depth {depth}: {stats:?}");
     }
 }
 

@@ -6,8 +6,8 @@ use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
 use crate::planner_support::{
-    assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_board_task,
-    random_task, untimed, worst_clearance,
+    assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_arm_task,
+    random_board_task, random_task, untimed, worst_clearance,
 };
 
 const SEEDS: u64 = 40;
@@ -60,6 +60,47 @@ fn improved_paths_on_random_scenes_are_valid_with_the_depth_backend() {
         found as u64 * 10 >= SEEDS * 7,
         "only {found}/{SEEDS} found: {failures:?}"
     );
+}
+
+#[test]
+fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
+    // Arms unlike the shared scenes' (other lengths, thicknesses, shoulders, joint ranges),
+    // half of them with the goal's hand orientation given, among rotated boxes, spheres and
+    // box meshes: what other scene files may hold. Every path found is valid along the
+    // whole motion, and every reach not found ends in a search failure. Among these seeds:
+    // 5079, where the CPU depth backend passed a hand 6 mm deep in a box (its two views at
+    // 45° left the middle of the short, thick hand unseen), and 5100 and 5108, oriented goals
+    // that the joint-space search's goal tree found no root for (their feasible swivels lay
+    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin.
+    const FIRST_SEED: u64 = 5076;
+    const ARM_SEEDS: u64 = 36;
+    for depth in [false, true] {
+        let mut found = 0;
+        for seed in 0..ARM_SEEDS {
+            let task = random_arm_task(FIRST_SEED + seed);
+            let config = untimed(PlannerConfig::improved());
+            let mut backend = cpu_backend(&task.scene, depth);
+            let mut planner = ReachPlanner::new(task.model.clone(), config);
+            planner.begin(task.start, task.target);
+            match planner.run_to_end(backend.as_mut()) {
+                Ok(plan) => {
+                    let plan = plan.clone();
+                    let what = format!("{} depth={depth}", task.name);
+                    assert_task_plan_valid(&what, &task, &plan, config.max_joint_step);
+                    found += 1;
+                }
+                Err(f) => assert!(
+                    matches!(f, PlanFailure::NoPath | PlanFailure::NodeBudget),
+                    "{} depth={depth}: {f:?}",
+                    task.name
+                ),
+            }
+        }
+        assert!(
+            found >= ARM_SEEDS - 2,
+            "depth={depth}: {found}/{ARM_SEEDS} found"
+        );
+    }
 }
 
 #[test]

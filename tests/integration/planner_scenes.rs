@@ -13,7 +13,7 @@ use bevy_reach::planner::{
 };
 
 use crate::planner_support::{
-    Delayed, Task, assert_task_plan_valid, clearance, cpu_backend, overhead_board_task,
+    Delayed, Task, assert_task_plan_valid, asset_task, clearance, cpu_backend, overhead_board_task,
     plan_checked, plan_found, shared_task, shelf_task, step_until_done, untimed,
 };
 
@@ -46,6 +46,26 @@ fn improved_planner_finds_valid_paths_on_shared_scenes_with_the_exact_backend() 
         let task = shared_task(name);
         let mut backend = ExactBackend::new(task.scene.clone());
         plan_with(&task, PlannerConfig::improved(), &mut backend);
+    }
+}
+
+#[test]
+fn arms_unlike_the_shared_scenes_plan_valid_paths_with_both_cpu_backends() {
+    // Generated scene files with other link lengths, radii and shoulders: a hand short and
+    // thick enough that depth views at 45° left part of it unseen, and an oriented goal
+    // that only the joint-space search reaches.
+    for name in [
+        "varied_arms/short_thick_hand",
+        "varied_arms/oriented_goal_narrow_swivel",
+    ] {
+        let task = asset_task(name);
+        for depth in [false, true] {
+            plan_checked(
+                &task,
+                untimed(PlannerConfig::improved()),
+                &mut *cpu_backend(&task.scene, depth),
+            );
+        }
     }
 }
 

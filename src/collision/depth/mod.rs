@@ -27,7 +27,12 @@
 //! part of the shared arm's links unchecked (setback alone still leaves 15–22 %, the reverse
 //! view alone 0.45 % of the hand). Over 100,000 random postures per scene the fixed set-up at
 //! 100×100 misses no contact deeper than 2 mm, the paper's misses contacts up to 19 mm deep
-//! (`examples/collision_report.rs`).
+//! (`examples/collision_report.rs`). The two views meet only where a link is long for its
+//! thickness: each sees the whole cross-section from `r / tan(fov / 2) − setback` along the
+//! axis on, so a short, thick link (a hand 0.16 m long at a 7 cm radius, say, as another
+//! scene file's arm may have) kept a band in its middle unseen at 45°. With the reverse view
+//! on, such a link is seen through a field of view as much wider as it needs
+//! ([`DepthSettings::effective_fov`]); the shared scenes' arm keeps 45°.
 //!
 //! Drawing is also scissored: each triangle is clipped to the capsule's square prism before it
 //! is projected, and each row's span to the pixels where a fragment at that row's depths can
@@ -102,6 +107,28 @@ impl DepthSettings {
         self.camera_setback.clamp(0.0, radius.max(0.0))
     }
 
+    /// The field of view a link of `length` and `radius` is seen with: [`DepthSettings::fov`],
+    /// or, with the reverse view on, as much wider as that link needs for its two views to
+    /// leave none of it unseen.
+    ///
+    /// A view sees the capsule's whole cross-section from `radius / tan(fov / 2) − setback`
+    /// along the axis on, so the two views leave a band in the middle unseen where that is
+    /// more than half the link: at 45° a hand 0.16 m long and 6 cm thick (7 cm at a 1 cm
+    /// safety margin) kept 5 % of its volume unchecked, and the CPU depth backend passed a
+    /// posture 5 mm deep in a box. The paper's set-up has no reverse view and is left as the
+    /// paper had it. The length is taken in the link maps' 0.1 mm steps, so that a link's map
+    /// and its views agree on the angle to the bit.
+    pub fn effective_fov(&self, length: f32, radius: f32) -> f32 {
+        if !self.reverse_view || radius.is_nan() || radius <= 0.0 {
+            return self.fov;
+        }
+        let length = map_key(length, radius).0 as f32 * 1e-4;
+        let setback = self.effective_setback(radius);
+        let needed = 2.0 * (COVER_SLACK * 2.0 * radius / (length + 2.0 * setback)).atan();
+        // Also where `needed` is NaN: the set angle.
+        if needed > self.fov { needed } else { self.fov }
+    }
+
     /// Views drawn per link.
     pub fn views_per_link(&self) -> u32 {
         1 + self.reverse_view as u32
@@ -147,6 +174,11 @@ pub fn blind_zone_fraction(
     blind as f32 / samples.max(1) as f32
 }
 
+/// How much wider than the two views' bare meeting point [`DepthSettings::effective_fov`]
+/// makes them meet, for rounding: at 1 % the shared scenes' arm (its hand 0.19 m long, 5.5 cm
+/// thick at the margin) keeps the set 45°.
+const COVER_SLACK: f32 = 1.01;
+
 /// Key of a cached link map: the link length in 0.1 mm steps and the radius's bits. Lengths
 /// computed from posed joints wobble in the last float bits; 0.1 mm buckets absorb that.
 type MapKey = (u32, u32);
@@ -171,21 +203,18 @@ static SHARED_MAPS: LazyLock<Mutex<HashMap<SharedMapKey, Arc<LinkDepthMap>>>> =
 fn shared_link_map(key: MapKey, settings: &DepthSettings) -> Arc<LinkDepthMap> {
     let radius = f32::from_bits(key.1);
     let setback = settings.effective_setback(radius);
-    let shared_key = (
-        key,
-        settings.resolution,
-        settings.fov.to_bits(),
-        setback.to_bits(),
-    );
+    let length = key.0 as f32 * 1e-4;
+    let fov = settings.effective_fov(length, radius);
+    let shared_key = (key, settings.resolution, fov.to_bits(), setback.to_bits());
     let lock = || SHARED_MAPS.lock().unwrap_or_else(|e| e.into_inner());
     if let Some(map) = lock().get(&shared_key) {
         return map.clone();
     }
     let map = Arc::new(LinkDepthMap::new(
-        key.0 as f32 * 1e-4,
+        length,
         radius,
         settings.resolution,
-        settings.fov,
+        fov,
         setback,
     ));
     let mut maps = lock();

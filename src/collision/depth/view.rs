@@ -62,7 +62,7 @@ impl LinkView {
             up,
             near: NEAR_OFFSET,
             far: setback + length + radius + FAR_MARGIN,
-            fov: settings.fov,
+            fov: settings.effective_fov(length, radius),
             setback,
         })
     }
