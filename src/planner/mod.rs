@@ -202,6 +202,14 @@ pub struct PlannerConfig {
     /// with the joint space searched beside them after 300 cells, the 99th percentile of the
     /// plan time fell from 21–24 ms to 6–9 ms (docs/performance.md); sooner gained little.
     pub joint_space_after: usize,
+    /// Treat the safety margin as a preference: a query that finds no path keeping it (no
+    /// path, the node budget spent, or every goal posture within the margin of an obstacle)
+    /// is planned once more at the bare radius (the motion checks' 1 mm floor kept), and its
+    /// statistics say so ([`PlanStats::margin_relaxed`]). Other planners succeed wherever the
+    /// arm merely clears the obstacles; without this, a reach through a gap a little wider
+    /// than the arm, or to a goal in a tight spot, fails although a collision-free motion
+    /// exists. The time limit covers both attempts; each has its own node budget.
+    pub margin_fallback: bool,
 }
 
 /// How many wrist-angle sets [`goal_hand_angles`] gives.
@@ -283,6 +291,7 @@ impl PlannerConfig {
             hand_turning: false,
             joint_space_samples: 0,
             sight_penalty: 0.0,
+            margin_fallback: false,
             ..Self::improved()
         }
     }
@@ -341,7 +350,14 @@ impl PlannerConfig {
             hand_turning: true,
             joint_space_samples: 2_000,
             joint_space_after: 300,
+            margin_fallback: true,
         }
+    }
+
+    /// Builder: [`PlannerConfig::margin_fallback`].
+    pub fn with_margin_fallback(mut self, on: bool) -> Self {
+        self.margin_fallback = on;
+        self
     }
 
     /// Builder: [`PlannerConfig::joint_space_samples`].
@@ -597,6 +613,9 @@ pub struct PlanStats {
     pub joint_space_samples: usize,
     /// Whether the path came from the joint-space search rather than the workspace search.
     pub joint_space_path: bool,
+    /// Whether no path kept the safety margin and the query was planned again at the bare
+    /// radius ([`PlannerConfig::margin_fallback`]); the counts include both attempts.
+    pub margin_relaxed: bool,
     /// Planning time so far.
     pub elapsed: Duration,
 }
@@ -955,6 +974,13 @@ pub struct ReachPlanner {
     /// Steps taken in the current query, which widen its speculation
     /// ([`PlannerConfig::speculation_growth`]).
     query_steps: usize,
+    /// The target of the last [`ReachPlanner::begin`] or [`ReachPlanner::retarget`], which a
+    /// query planned again at the bare radius aims at ([`PlannerConfig::margin_fallback`]).
+    query_target: ReachTarget,
+    /// Whether the current query plans at the bare radius, and the counts of its attempt
+    /// that kept the margin.
+    margin_relaxed: bool,
+    carried: PlanStats,
 }
 
 impl ReachPlanner {
@@ -980,6 +1006,9 @@ impl ReachPlanner {
             joint_space_debt: 0,
             joint_space_culls_seen: 0,
             query_steps: 0,
+            query_target: ReachTarget::point(DVec3::ZERO),
+            margin_relaxed: false,
+            carried: PlanStats::default(),
         }
     }
 
@@ -1001,7 +1030,7 @@ impl ReachPlanner {
     /// Starts a new query from `start` to `target`, dropping any earlier one.
     pub fn begin(&mut self, start: ArmPosture, target: ReachTarget) {
         self.ctx = None;
-        self.start_query(start, target);
+        self.new_query(start, target);
     }
 
     /// The goal changed mid-plan (or mid-motion): continue at once from `current` toward
@@ -1011,7 +1040,15 @@ impl ReachPlanner {
     /// and every collision verdict cached while the backend's epoch is unchanged is reused, as
     /// is the obstacle knowledge of the heuristic.
     pub fn retarget(&mut self, current: ArmPosture, target: ReachTarget) {
-        self.start_query(current, target);
+        self.new_query(current, target);
+    }
+
+    /// A query asked for by the caller, which tries to keep the margin first.
+    fn new_query(&mut self, start: ArmPosture, target: ReachTarget) {
+        self.query_target = target;
+        self.margin_relaxed = false;
+        self.carried = PlanStats::default();
+        self.start_query(start, target);
     }
 
     /// A joint-space search from the current search's start, if this query may have one
@@ -1110,6 +1147,25 @@ impl ReachPlanner {
     }
 
     fn fail(&mut self, failure: PlanFailure) {
+        let no_path_keeps_the_margin = matches!(
+            failure,
+            PlanFailure::NoPath | PlanFailure::NodeBudget | PlanFailure::GoalInCollision
+        );
+        if no_path_keeps_the_margin
+            && self.config.margin_fallback
+            && !self.margin_relaxed
+            && sanitized(self.config).safety_margin > 0.0
+        {
+            // Plan again at the bare radius, from the same start towards the asked target,
+            // the counts so far carried over (the time so far is the step's to add).
+            self.refresh_stats();
+            self.carried = self.stats;
+            self.margin_relaxed = true;
+            let (start, target) = (self.start, self.query_target);
+            self.start_query(start, target);
+            self.refresh_stats();
+            return;
+        }
         self.status = PlanStatus::Failed(failure);
         self.phase = Phase::Done;
         self.plan = None;
@@ -1125,7 +1181,10 @@ impl ReachPlanner {
         self.joint_space = None;
         self.joint_space_started = false;
         self.start = start;
-        let config = sanitized(self.config);
+        let mut config = sanitized(self.config);
+        if self.margin_relaxed {
+            config.safety_margin = 0.0;
+        }
         if let Err(e) = self.model.validate() {
             return self.fail(PlanFailure::InvalidModel(e));
         }
@@ -1279,11 +1338,14 @@ impl ReachPlanner {
     }
 
     fn refresh_stats(&mut self) {
+        let carried = self.carried;
+        self.stats.margin_relaxed = self.margin_relaxed;
         if let Some(ctx) = &self.ctx {
-            self.stats.visited_nodes = ctx.visited_nodes;
-            self.stats.joint_space_samples = ctx.joint_space_samples;
-            self.stats.ik_solves = ctx.ik_solves;
-            self.stats.collision_checks = ctx.broker.submitted - self.checks_base;
+            self.stats.visited_nodes = carried.visited_nodes + ctx.visited_nodes;
+            self.stats.joint_space_samples = carried.joint_space_samples + ctx.joint_space_samples;
+            self.stats.ik_solves = carried.ik_solves + ctx.ik_solves;
+            self.stats.collision_checks =
+                carried.collision_checks + ctx.broker.submitted - self.checks_base;
         }
     }
 

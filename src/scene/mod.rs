@@ -11,6 +11,7 @@
 //! other tools and people, and a precise message is what makes a bad one quick to fix.
 
 pub mod figure4;
+pub mod random_arm;
 mod read;
 mod write;
 

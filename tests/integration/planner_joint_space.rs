@@ -120,7 +120,9 @@ fn an_arm_walled_into_a_tube_still_fails_with_no_path_after_the_joint_space_fall
     );
     let stats = planner.stats();
     assert!(stats.visited_nodes > 0, "the workspace search ran first");
-    assert_eq!(stats.joint_space_samples, samples);
+    // Both attempts, keeping the margin and at the bare radius, drew all their samples.
+    assert!(stats.margin_relaxed);
+    assert_eq!(stats.joint_space_samples, 2 * samples);
 }
 
 #[test]

@@ -71,7 +71,9 @@ fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
     // 5079, where the CPU depth backend passed a hand 6 mm deep in a box (its two views at
     // 45° left the middle of the short, thick hand unseen), and 5100 and 5108, oriented goals
     // that the joint-space search's goal tree found no root for (their feasible swivels lay
-    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin.
+    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin:
+    // 5093's is planned at the bare radius (`PlannerConfig::margin_fallback`); 5095's took
+    // the joint-space search 7,000 samples there, more than its 2,000.
     const FIRST_SEED: u64 = 5076;
     const ARM_SEEDS: u64 = 36;
     for depth in [false, true] {
@@ -96,10 +98,7 @@ fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
                 ),
             }
         }
-        assert!(
-            found >= ARM_SEEDS - 2,
-            "depth={depth}: {found}/{ARM_SEEDS} found"
-        );
+        assert_eq!(found, ARM_SEEDS - 1, "depth={depth}");
     }
 }
 
@@ -208,11 +207,15 @@ fn improved_motions_keep_nearly_the_safety_margin_not_only_clear_of_obstacles() 
         let mut backend = ExactBackend::new(task.scene.clone());
         let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
         planner.begin(task.start, task.target);
-        let Ok(plan) = planner.run_to_end(&mut backend) else {
+        let Ok(plan) = planner.run_to_end(&mut backend).cloned() else {
             continue;
         };
         found += 1;
-        let worst = worst_clearance(&task.model, &task.scene, plan);
+        // A reach with no path keeping the margin is planned without it, and says so.
+        if planner.stats().margin_relaxed {
+            continue;
+        }
+        let worst = worst_clearance(&task.model, &task.scene, &plan);
         assert!(
             f64::from(worst) >= 0.9 * config.safety_margin,
             "{}: the motion comes within {:.2} mm of an obstacle",

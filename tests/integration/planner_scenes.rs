@@ -14,7 +14,8 @@ use bevy_reach::planner::{
 
 use crate::planner_support::{
     Delayed, Task, assert_task_plan_valid, asset_task, clearance, cpu_backend, overhead_board_task,
-    plan_checked, plan_found, shared_task, shelf_task, step_until_done, untimed,
+    plan_checked, plan_found, random_arm_task, shared_task, shelf_task, step_until_done, untimed,
+    worst_clearance,
 };
 
 /// [`plan_checked`] where the search must have worked: cells visited, checks made.
@@ -474,19 +475,65 @@ fn a_goal_within_the_margin_of_the_desk_top_is_reached_within_its_tolerance() {
     task.target.position = bevy::math::DVec3::new(0.33, -0.55, 0.79);
     let mut backend = ExactBackend::new(task.scene.clone());
     plan_checked(&task, PlannerConfig::improved(), &mut backend);
-    let fails = |task: &Task| {
-        let mut planner = ReachPlanner::new(task.model.clone(), untimed(PlannerConfig::improved()));
+    let keeping_the_margin = untimed(PlannerConfig::improved()).with_margin_fallback(false);
+    let fails = |task: &Task, config: PlannerConfig| {
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
         planner.begin(task.start, task.target);
         planner.run_to_end(&mut backend.clone()).err()
     };
-    // No tolerance to move within: inside the margin stays unreachable.
+    // No tolerance to move within: inside the margin, reached only at the bare radius.
     let mut exact = task.clone();
     exact.target.tolerance = 0.0;
-    assert_eq!(fails(&exact), Some(PlanFailure::GoalInCollision));
+    assert_eq!(
+        fails(&exact, keeping_the_margin),
+        Some(PlanFailure::GoalInCollision)
+    );
+    let stats = plan_checked(&exact, PlannerConfig::improved(), &mut backend.clone());
+    assert!(stats.margin_relaxed, "{stats:?}");
     // 4.4 cm above the top the wrist itself touches it.
     let mut touching = task.clone();
     touching.target.position.z = 0.784;
-    assert_eq!(fails(&touching), Some(PlanFailure::GoalInCollision));
+    assert_eq!(
+        fails(&touching, untimed(PlannerConfig::improved())),
+        Some(PlanFailure::GoalInCollision)
+    );
+}
+
+#[test]
+fn a_reach_whose_only_way_passes_closer_than_the_margin_is_planned_at_the_bare_radius() {
+    // A generated arm among boxes where every way to the goal passes within 1 cm of one:
+    // keeping the margin, both searches give up; the query planned again at the bare radius
+    // finds a collision-free path, and says it did.
+    let task = random_arm_task(5093);
+    let config = untimed(PlannerConfig::improved());
+    let mut strict = ReachPlanner::new(task.model.clone(), config.with_margin_fallback(false));
+    strict.begin(task.start, task.target);
+    let mut backend = ExactBackend::new(task.scene.clone());
+    assert_eq!(
+        strict.run_to_end(&mut backend).err(),
+        Some(PlanFailure::NoPath)
+    );
+    assert!(!strict.stats().margin_relaxed);
+    let strict_checks = strict.stats().collision_checks;
+
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let plan = planner.run_to_end(&mut backend).expect("planned").clone();
+    assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
+    let stats = planner.stats();
+    assert!(stats.margin_relaxed, "{stats:?}");
+    // The counts are both attempts'.
+    assert!(stats.collision_checks > strict_checks, "{stats:?}");
+    let worst = worst_clearance(&task.model, &task.scene, &plan);
+    assert!((0.0..0.01).contains(&worst), "{worst}");
+    // The next query keeps the margin again: the shared desk reach, as always.
+    let desk = shared_task("desk");
+    let mut planner = ReachPlanner::new(desk.model.clone(), config);
+    planner.begin(desk.start, desk.target);
+    planner
+        .run_to_end(&mut ExactBackend::new(desk.scene.clone()))
+        .expect("planned");
+    assert!(!planner.stats().margin_relaxed);
 }
 
 #[test]

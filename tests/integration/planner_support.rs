@@ -1,19 +1,17 @@
 //! Shared helpers of the planner tests: scene loading, the exact-backend oracle, a delayed
 //! (GPU-like) backend and seeded random scenes.
 
-use std::sync::Arc;
-
 use bevy::math::{DVec3, Quat, Vec3};
 use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     DepthBackend, DepthSettings, ExactBackend, KindFilter, Obstacle, ObstacleKind, ObstacleShape,
-    box_mesh,
 };
 use bevy_reach::planner::{
     Plan, PlanStats, PlanStatus, PlannerConfig, ReachPlanner, ReachTarget, StepBudget,
 };
 use bevy_reach::random::SplitMix64;
+use bevy_reach::scene::random_arm::random_arm_scene;
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
 /// `config` with a time limit for debug builds: tests pin behaviour, benchmarks pin speed.
@@ -55,6 +53,11 @@ pub fn asset_task(relative: &str) -> Task {
 
 fn scene_file_task(name: &str, path: &str) -> Task {
     let file = SceneFile::load(path).unwrap_or_else(|e| panic!("{path} loads: {e}"));
+    file_task(name, &file)
+}
+
+/// A scene file's task, in the file's frame.
+fn file_task(name: &str, file: &SceneFile) -> Task {
     Task {
         name: name.to_string(),
         model: file.arm_model(SceneFrame::File),
@@ -427,93 +430,10 @@ pub fn random_task(seed: u64, obstacles: usize) -> Task {
     }
 }
 
-/// A seeded random task on an arm unlike the shared scenes' (link lengths, thickness,
-/// shoulder and joint ranges drawn afresh), as other scene files may hold: a torso beside the
-/// shoulder, a free start, a goal at the wrist of another free posture (with that posture's
-/// hand orientation for about half the seeds), and rotated boxes, spheres and box meshes
-/// about the straight wrist path, each keeping 2.5 cm off both postures.
+/// [`random_arm_scene`]'s task of `seed`: an arm unlike the shared scenes' among random
+/// obstacles, as other scene files may hold.
 pub fn random_arm_task(seed: u64) -> Task {
-    let mut rng = SplitMix64::new(seed);
-    let mut model = shared_task("desk").model;
-    model.shoulder = DVec3::new(
-        rng.range(-0.1, 0.1),
-        rng.range(-0.35, 0.0),
-        rng.range(0.9, 1.5),
-    );
-    model.upper_arm = rng.range(0.24, 0.36);
-    model.forearm = rng.range(0.22, 0.32);
-    model.hand = rng.range(0.09, 0.22);
-    model.link_radius = rng.range(0.03, 0.07);
-    for limit in &mut model.limits {
-        let width = limit.upper - limit.lower;
-        limit.lower += rng.range(0.0, 0.1) * width;
-        limit.upper -= rng.range(0.0, 0.1) * width;
-    }
-    let s = model.shoulder;
-    let mut scene = CollisionScene::new();
-    // Its near side 5.5 cm beyond the shoulder's capsule, as the shared scenes' torso is.
-    let torso_y = s.y + 0.12 + model.link_radius + 0.055;
-    scene.insert(
-        Obstacle::cuboid(Vec3::new(0.1, 0.12, 0.3))
-            .with_name("torso")
-            .with_translation(DVec3::new(s.x - 0.02, torso_y, s.z - 0.25).as_vec3())
-            .body(),
-    );
-    let free = |scene: &CollisionScene, q: &ArmPosture, extra: f32| {
-        clearance(&ExactBackend::new(scene.clone()), &model, q) >= extra
-    };
-    let pick = |rng: &mut SplitMix64, scene: &CollisionScene| loop {
-        let q = random_posture(&model, rng);
-        if model.wrist_position(&q).x - s.x > 0.05 && free(scene, &q, 0.04) {
-            break q;
-        }
-    };
-    let start = pick(&mut rng, &scene);
-    let a = model.wrist_position(&start);
-    let goal = loop {
-        let q = pick(&mut rng, &scene);
-        if model.wrist_position(&q).distance(a) > 0.3 {
-            break q;
-        }
-    };
-    let b = model.wrist_position(&goal);
-    let obstacles = 1 + (rng.next_f64() * 6.0) as usize;
-    let (mut placed, mut tries) = (0, 0);
-    while placed < obstacles && tries < 300 {
-        tries += 1;
-        let centre = a.lerp(b, rng.range(0.2, 0.8)).as_vec3() + rng.vec3(0.12);
-        let half = Vec3::new(
-            rng.range(0.02, 0.08) as f32,
-            rng.range(0.02, 0.08) as f32,
-            rng.range(0.02, 0.08) as f32,
-        );
-        let obstacle = match (rng.next_f64() * 4.0) as usize {
-            0 => Obstacle::sphere(rng.range(0.02, 0.07) as f32),
-            1 => Obstacle::mesh(Arc::new(box_mesh(half))),
-            _ => Obstacle::cuboid(half),
-        }
-        .with_name(format!("random{placed}"))
-        .with_translation(centre)
-        .with_rotation(rng.rotation());
-        let mut trial = scene.clone();
-        trial.insert(obstacle.clone());
-        if free(&trial, &start, 0.025) && free(&trial, &goal, 0.025) {
-            scene.insert(obstacle);
-            placed += 1;
-        }
-    }
-    let orientation = (rng.next_f64() < 0.5).then(|| model.forward(&goal).hand_rotation);
-    Task {
-        name: format!("random arm {seed}"),
-        model,
-        scene,
-        start,
-        target: ReachTarget {
-            position: b,
-            orientation,
-            tolerance: 0.01,
-        },
-    }
+    file_task(&format!("random arm {seed}"), &random_arm_scene(seed))
 }
 
 /// The desk scene's arm and torso among `boards` (name, centre, half extents; axis-aligned),
