@@ -302,6 +302,9 @@ pub struct CaseReport {
     pub valid_successes: usize,
     /// Failure reasons and how many runs ended with each.
     pub failures: BTreeMap<String, usize>,
+    /// Runs that found no path keeping the planner's safety margin and were planned again at
+    /// the bare radius (`PlannerConfig::margin_fallback`), whether they then succeeded or not.
+    pub margin_relaxed_runs: usize,
     /// Median planning time (ms), goal IK included.
     pub plan_ms_median: f64,
     /// 95th-percentile planning time (ms).
@@ -423,6 +426,7 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
             .filter(|(_, c)| c.is_valid(scene.target.tolerance))
             .count(),
         failures,
+        margin_relaxed_runs: records.iter().filter(|r| r.stats.margin_relaxed).count(),
         plan_ms_median: stats::median(&plan_ms).unwrap_or(f64::NAN),
         plan_ms_p95: stats::percentile(&plan_ms, 95.0).unwrap_or(f64::NAN),
         plan_ms_min: worst(plan_ms.clone(), f64::min).unwrap_or(f64::NAN),
@@ -552,5 +556,23 @@ mod tests {
         assert!(r.min_clearance_m.is_some_and(|c| c >= 0.0));
         let motion = result.first_motion.expect("first run found a plan");
         assert_eq!(motion.first(), Some(&scene.file.start));
+        assert_eq!(r.margin_relaxed_runs, 0);
+    }
+
+    #[test]
+    fn runs_planned_at_the_bare_radius_are_counted_and_judged_like_the_others() {
+        // A generated reach whose every way passes within the 1 cm margin of a box.
+        let file = crate::scene::random_arm::random_arm_scene(5093);
+        let scene = BenchScene::from_file("random arm".into(), file);
+        let case = BenchCase {
+            backend: BenchBackend::Exact,
+            config: PlannerConfig::improved().with_time_limit(std::time::Duration::from_secs(60)),
+        };
+        let r = run_case(&scene, &case, 1, 0).report;
+        assert_eq!(
+            (r.successes, r.valid_successes, r.margin_relaxed_runs),
+            (1, 1, 1)
+        );
+        assert!(r.min_clearance_m.is_some_and(|c| (0.0..0.01).contains(&c)));
     }
 }

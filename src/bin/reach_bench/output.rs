@@ -77,6 +77,13 @@ pub fn print_failures(results: &[CaseResult]) {
                 r.backend, r.mode, r.step_size, r.runs
             );
         }
+        if r.margin_relaxed_runs > 0 {
+            println!(
+                "   {} {} step {}: {}/{} runs found no path keeping the safety margin and were \
+                 planned again at the bare radius",
+                r.backend, r.mode, r.step_size, r.margin_relaxed_runs, r.runs
+            );
+        }
     }
 }
 
