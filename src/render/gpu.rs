@@ -741,9 +741,8 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
                 1.0 - (n + 2.0 * ty as f32) / h,
             ];
             // The prism's half-width in image units at depth 1: the radius over the view's
-            // `tan(fov / 2)`, which is per link ([`DepthSettings::effective_fov`]).
-            let prism_scale = 1.0 / (settings.effective_fov(cv.view.length, radius) * 0.5).tan();
-            for f in [cam.near, cam.far, n, radius * prism_scale]
+            // own `tan(fov / 2)`, which is per link.
+            for f in [cam.near, cam.far, n, radius * (1.0 / cam.tan_half_fov)]
                 .into_iter()
                 .chain(atlas)
             {

@@ -31,6 +31,9 @@ pub struct LinkCamera {
     pub near: f32,
     /// Far plane depth.
     pub far: f32,
+    /// `tan(fov / 2)` of the view: the image's half-width at depth 1, per link
+    /// ([`DepthSettings::effective_fov`]).
+    pub tan_half_fov: f32,
 }
 
 impl LinkCamera {
@@ -49,6 +52,7 @@ impl LinkCamera {
             clip_from_view: Mat4::perspective_rh(view.fov, 1.0, view.near, view.far),
             near: view.near,
             far: view.far,
+            tan_half_fov: view.tan_half_fov(),
         }
     }
 

@@ -12,6 +12,7 @@ use bevy::math::{DVec3, Vec3};
 
 use super::{SceneFile, SceneGoal};
 use crate::arm::{ArmModel, ArmPosture, ArmSide};
+use crate::collision::accuracy::random_posture;
 use crate::collision::{ArmCapsules, CollisionScene, ExactBackend, Obstacle, box_mesh};
 use crate::random::SplitMix64;
 
@@ -51,19 +52,22 @@ pub fn random_arm_scene(seed: u64) -> SceneFile {
             .with_translation(DVec3::new(s.x - 0.02, torso_y, s.z - 0.25).as_vec3())
             .body(),
     );
-    let free = |obstacles: &[Obstacle], q: &ArmPosture, extra: f32| {
-        let oracle = ExactBackend::new(CollisionScene::from_obstacles(obstacles.iter().cloned()));
+    let oracle = |obstacles: &[Obstacle]| {
+        ExactBackend::new(CollisionScene::from_obstacles(obstacles.iter().cloned()))
+    };
+    let clear = |oracle: &ExactBackend, q: &ArmPosture, extra: f32| {
         oracle.clearance(&ArmCapsules::from_pose(
             &model.forward(q),
             model.link_radius,
         )) >= extra
     };
-    let pick = |rng: &mut SplitMix64, obstacles: &[Obstacle]| loop {
-        let q = ArmPosture(std::array::from_fn(|i| {
-            rng.range(model.limits[i].lower, model.limits[i].upper)
-        }));
-        if model.wrist_position(&q).x - s.x > 0.05 && free(obstacles, &q, 0.04) {
-            break q;
+    let pick = |rng: &mut SplitMix64, obstacles: &[Obstacle]| {
+        let oracle = oracle(obstacles);
+        loop {
+            let q = random_posture(&model, rng);
+            if model.wrist_position(&q).x - s.x > 0.05 && clear(&oracle, &q, 0.04) {
+                break q;
+            }
         }
     };
     let start = pick(&mut rng, &obstacles);
@@ -94,7 +98,8 @@ pub fn random_arm_scene(seed: u64) -> SceneFile {
         .with_translation(centre)
         .with_rotation(rng.rotation());
         obstacles.push(obstacle);
-        if free(&obstacles, &start, 0.025) && free(&obstacles, &goal, 0.025) {
+        let oracle = oracle(&obstacles);
+        if clear(&oracle, &start, 0.025) && clear(&oracle, &goal, 0.025) {
             placed += 1;
         } else {
             obstacles.pop();

@@ -8,13 +8,8 @@ use bevy::math::{DQuat, DVec3};
 use bevy_reach::arm::{
     ArmModel, ArmPosture, ArmSide, FILE_TO_BEVY, IkError, IkGoal, MIN_WALK_SPACING, ReachIk,
 };
+use bevy_reach::collision::accuracy::random_posture;
 use bevy_reach::random::SplitMix64;
-
-fn random_posture(arm: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
-    ArmPosture(std::array::from_fn(|i| {
-        rng.range(arm.limits[i].lower, arm.limits[i].upper)
-    }))
-}
 
 fn scene_arm() -> ArmModel {
     ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.0, -0.2, 1.4))

@@ -6,17 +6,31 @@ use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlannerConfig, ReachPlanner};
 
 use crate::planner_support::{
-    assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_arm_task,
+    Task, assert_plan_valid, assert_task_plan_valid, cpu_backend, plan_checked, random_arm_task,
     random_board_task, random_task, untimed, worst_clearance,
 };
 
 const SEEDS: u64 = 40;
 
 fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
-    let mut found = 0;
+    run_tasks(
+        config,
+        depth,
+        (0..SEEDS).map(|seed| random_task(1000 + seed, 4)),
+    )
+}
+
+/// Plans each task (untimed), checks every plan found with the exact oracle, and returns how
+/// many were found and why the others failed.
+fn run_tasks(
+    config: PlannerConfig,
+    depth: bool,
+    tasks: impl IntoIterator<Item = Task>,
+) -> (usize, Vec<PlanFailure>) {
+    let (mut tried, mut found) = (0, 0);
     let mut failures = Vec::new();
-    for seed in 0..SEEDS {
-        let task = random_task(1000 + seed, 4);
+    for task in tasks {
+        tried += 1;
         let mut backend = cpu_backend(&task.scene, depth);
         let mut planner = ReachPlanner::new(task.model.clone(), untimed(config));
         planner.begin(task.start, task.target);
@@ -38,7 +52,7 @@ fn run(config: PlannerConfig, depth: bool) -> (usize, Vec<PlanFailure>) {
         }
     }
     println!(
-        "{:?} depth={depth}: {found}/{SEEDS} random scenes planned; failures {failures:?}",
+        "{:?} depth={depth}: {found}/{tried} random scenes planned; failures {failures:?}",
         config.mode
     );
     (found, failures)
@@ -77,28 +91,15 @@ fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
     const FIRST_SEED: u64 = 5076;
     const ARM_SEEDS: u64 = 36;
     for depth in [false, true] {
-        let mut found = 0;
-        for seed in 0..ARM_SEEDS {
-            let task = random_arm_task(FIRST_SEED + seed);
-            let config = untimed(PlannerConfig::improved());
-            let mut backend = cpu_backend(&task.scene, depth);
-            let mut planner = ReachPlanner::new(task.model.clone(), config);
-            planner.begin(task.start, task.target);
-            match planner.run_to_end(backend.as_mut()) {
-                Ok(plan) => {
-                    let plan = plan.clone();
-                    let what = format!("{} depth={depth}", task.name);
-                    assert_task_plan_valid(&what, &task, &plan, config.max_joint_step);
-                    found += 1;
-                }
-                Err(f) => assert!(
-                    matches!(f, PlanFailure::NoPath | PlanFailure::NodeBudget),
-                    "{} depth={depth}: {f:?}",
-                    task.name
-                ),
-            }
+        let tasks = (FIRST_SEED..FIRST_SEED + ARM_SEEDS).map(random_arm_task);
+        let (found, failures) = run_tasks(PlannerConfig::improved(), depth, tasks);
+        for f in &failures {
+            assert!(
+                matches!(f, PlanFailure::NoPath | PlanFailure::NodeBudget),
+                "depth={depth}: {f:?}"
+            );
         }
-        assert_eq!(found, ARM_SEEDS - 1, "depth={depth}");
+        assert_eq!(found as u64, ARM_SEEDS - 1, "depth={depth}");
     }
 }
 

@@ -3,6 +3,7 @@
 
 use bevy::math::{DVec3, Quat, Vec3};
 use bevy_reach::arm::{ArmModel, ArmPosture, IkGoal};
+use bevy_reach::collision::accuracy::random_posture;
 use bevy_reach::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
     DepthBackend, DepthSettings, ExactBackend, KindFilter, Obstacle, ObstacleKind, ObstacleShape,
@@ -327,13 +328,6 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
     fn reset_stats(&mut self) {
         self.inner.reset_stats();
     }
-}
-
-/// A random posture within the joint limits.
-pub fn random_posture(model: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
-    ArmPosture(std::array::from_fn(|i| {
-        rng.range(model.limits[i].lower, model.limits[i].upper)
-    }))
 }
 
 /// A seeded random task on the cube scene's arm and torso: a free random start, a goal at the
