@@ -487,7 +487,7 @@ fn gimbal_free_angle(
 }
 
 /// Decomposes the upper-arm frame (columns `x`, `y`, `z`) as `Ry(−q0)·Rx(−q1)·Rz(q2)`.
-fn shoulder_angles(
+pub(crate) fn shoulder_angles(
     x: DVec3,
     y: DVec3,
     z: DVec3,
@@ -526,6 +526,59 @@ fn shoulder_angles(
         opposite(angles[2]),
     ];
     pick(first, fit3(second, limits), prefer)
+}
+
+/// Wrist angles `q4..q6` that point the hand along `direction` (a unit vector in the forearm
+/// frame), and their limit violation: zero pronation when flexion and deviation fit their
+/// limits with it, else the pronation nearest zero (of a fine scan over its range, both Euler
+/// branches) that fits them best. The hand's roll about its own axis is free, so a skeleton
+/// whose hand is bent beyond the deviation limit but within reach with the forearm turned is
+/// read as turned, not as a posture outside the limits.
+pub(crate) fn wrist_angles_for_direction(
+    direction: DVec3,
+    limits: &[JointLimit],
+) -> ([f64; 3], f64) {
+    // Ry(−q5)·Rx(q6)·(0, 0, −1) = Rz(−q4)·direction.
+    let at = |q4: f64, branch: bool| {
+        let (s, c) = trig::sin_cos(q4);
+        let v = DVec3::new(
+            c * direction.x + s * direction.y,
+            -s * direction.x + c * direction.y,
+            direction.z,
+        );
+        let q6 = v.y.clamp(-1.0, 1.0).asin();
+        let q5 = trig::atan2(v.x, -v.z);
+        let (q5, q6) = if branch {
+            (opposite(q5), if q6 >= 0.0 { PI - q6 } else { -PI - q6 })
+        } else {
+            (q5, q6)
+        };
+        let (q4, v4) = fit(q4, limits[0]);
+        let (q5, v5) = fit(q5, limits[1]);
+        let (q6, v6) = fit(q6, limits[2]);
+        ([q4, q5, q6], v4 + v5 + v6)
+    };
+    let natural = at(0.0, false);
+    if natural.1 <= LIMIT_EPS {
+        return natural;
+    }
+    const SCAN: usize = 128;
+    let (lower, upper) = (limits[0].lower, limits[0].upper);
+    let mut best = natural;
+    for i in 0..=SCAN {
+        let q4 = lower + (upper - lower) * i as f64 / SCAN as f64;
+        for branch in [false, true] {
+            let candidate = at(q4, branch);
+            let better = candidate.1 < best.1 - LIMIT_EPS
+                || (candidate.1 <= best.1 + LIMIT_EPS
+                    && best.1 <= LIMIT_EPS
+                    && candidate.0[0].abs() < best.0[0].abs());
+            if better {
+                best = candidate;
+            }
+        }
+    }
+    best
 }
 
 /// Decomposes the wrist rotation `R_w` (rows `r0`, `r1`, `r2`) as `Rz(q4)·Ry(−q5)·Rx(q6)`.

@@ -21,9 +21,10 @@
 //!   the rest posture reproduces the rest pose exactly and any other posture moves each bone
 //!   rigidly with its link.
 
-use bevy::math::{DQuat, DVec3, EulerRot};
+use bevy::math::{DQuat, DVec3};
 use bevy::prelude::*;
 
+use crate::arm::ik::{shoulder_angles, wrist_angles_for_direction};
 use crate::arm::{ArmModel, ArmModelError, ArmPose, ArmPosture, ArmSide, JointLimit};
 
 /// The character's arm: four joint entities of its skeleton and how to read them.
@@ -350,13 +351,16 @@ pub(crate) fn link_rotations(pose: &ArmPose) -> [DQuat; 3] {
 }
 
 /// The posture whose forward kinematics put the elbow, wrist and hand tip on the given world
-/// positions (the link lengths must be the model's). Limits are not enforced: a skeleton's
-/// rest pose may lie outside them.
+/// positions (the link lengths must be the model's), within the joint limits wherever a
+/// posture within them does: of the equivalent joint angles, those the limits allow. A
+/// skeleton's rest pose may still lie outside every such posture; the planner then starts
+/// from the posture clamped into the limits.
 ///
 /// The upper-arm frame has its −z along the upper arm and its x toward the forearm's bend
 /// (the elbow flexes about the frame's −y); a straight arm takes the bend direction from the
-/// hand, then from the anatomical forward axis. The wrist keeps zero pronation and takes
-/// flexion and deviation from the hand's direction in the forearm frame.
+/// hand, then from the anatomical forward axis. Its Euler branch is chosen as IK chooses it.
+/// The wrist keeps zero pronation where flexion and deviation then fit their limits, and is
+/// otherwise turned as little as lets them fit ([`wrist_angles_for_direction`]).
 pub(crate) fn posture_from_positions(
     model: &ArmModel,
     elbow: DVec3,
@@ -386,13 +390,14 @@ pub(crate) fn posture_from_positions(
     let z = -u;
     let y = z.cross(x);
     let r_sh = DQuat::from_mat3(&bevy::math::DMat3::from_cols(x, y, z)).normalize();
-    let (a, b, c) = r_sh.to_euler(EulerRot::YXZ);
-    let (q0, q1, q2) = (-a, -b, c);
+    // The frame has two Euler decompositions (and 2π shifts of each angle): an arm raised
+    // beyond abduction π/2 reads as the other one, so take the one within the limits, as IK
+    // does. Clamping the wrong one would move the arm away from the skeleton's pose.
+    let ([q0, q1, q2], _) = shoulder_angles(x, y, z, &model.limits[0..3], None);
     let r_fa = r_sh * DQuat::from_rotation_y(-q3);
-    let local = r_fa.inverse() * d;
-    let q6 = local.y.clamp(-1.0, 1.0).asin();
-    let q5 = local.x.atan2(-local.z);
-    ArmPosture([q0, q1, q2, q3, 0.0, q5, q6])
+    let local = (r_fa.inverse() * d).normalize();
+    let ([q4, q5, q6], _) = wrist_angles_for_direction(local, &model.limits[4..7]);
+    ArmPosture([q0, q1, q2, q3, q4, q5, q6])
 }
 
 /// Spawns an arm of plain entities (no meshes) for `model` in the posture `posture` under
@@ -494,6 +499,12 @@ mod tests {
                 let q = random_posture(&model, &mut rng);
                 let pose = model.forward(&q);
                 let found = posture_from_positions(&model, pose.elbow, pose.wrist, pose.hand_tip);
+                // A posture within the limits reads as one within them: the planner clamps
+                // the rest posture, and clamping one outside would move the arm.
+                assert!(
+                    model.within_limits(&found, 1e-9),
+                    "{side:?} {q:?} read as {found:?}, outside the limits"
+                );
                 let back = model.forward(&found);
                 for (a, b) in [
                     (pose.elbow, back.elbow),

@@ -466,6 +466,27 @@ fn ensure_rig(
             Ok(built) => {
                 let model = built.model.clone();
                 planner.posture = model.clamp(&built.rest_posture);
+                // The rest posture reproduces the skeleton within the limits wherever some
+                // posture can; where none can, the first reach starts from the clamped one,
+                // so the arm will jump there. Say so once, at build time.
+                let (rest, clamped) = (
+                    model.forward(&built.rest_posture),
+                    model.forward(&planner.posture),
+                );
+                let moved = [
+                    rest.elbow.distance(clamped.elbow),
+                    rest.wrist.distance(clamped.wrist),
+                    rest.hand_tip.distance(clamped.hand_tip),
+                ]
+                .into_iter()
+                .fold(0.0, f64::max);
+                if moved > 1e-3 {
+                    warn!(
+                        "arm of {entity}: the skeleton's pose lies outside the joint limits; \
+                         reaches start from the nearest posture within them, {:.0} mm away",
+                        moved * 1e3
+                    );
+                }
                 planner.planner = Some(ReachPlanner::new(model, ctx.settings.planner));
                 planner.rig = Some(built);
                 planner.rig_error = None;

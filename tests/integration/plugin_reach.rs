@@ -318,3 +318,57 @@ fn a_shelf_goal_is_reached_with_the_wrist_bent_and_the_skeleton_on_the_posture_i
         "the wrist never turned"
     );
 }
+
+#[test]
+fn arms_from_other_scene_files_reach_from_the_skeletons_own_pose() {
+    // Generated scene files (other lengths, shoulders, joint ranges) whose start postures
+    // the skeleton's pose read as a posture outside the limits, which the plugin then
+    // clamped: the arm jumped at the first reach, and in 6004, raised beyond abduction π/2,
+    // the jump put it 5 cm into an obstacle (reported as a start in collision). 6003 and
+    // 6012 are raised so as well (6012 with the hand's orientation given); in 6003 and 6010
+    // the hand is bent sideways beyond the deviation limit unless the forearm is turned.
+    use bevy_reach::arm::IkGoal;
+    use bevy_reach::scene::SceneFrame;
+    use bevy_reach::scene::random_arm::random_arm_scene;
+    for seed in [6003, 6004, 6010, 6012] {
+        let scene = random_arm_scene(seed);
+        let mut app = app(test_plugin());
+        let c = spawn_scene_character(&mut app, &scene, Vec3::new(0.3, 0.0, -0.2));
+        let start = c.model.forward(&scene.start);
+        let mut goal = ReachGoal::point(c.goal).with_tolerance(scene.goal.tolerance as f32);
+        let orientation = match scene.ik_goal(SceneFrame::Bevy) {
+            IkGoal::Pose { orientation, .. } => Some(orientation),
+            IkGoal::Position(_) => None,
+        };
+        if let Some(o) = orientation {
+            goal = goal.with_orientation(o.as_quat());
+        }
+        app.world_mut().entity_mut(c.character).insert(goal);
+        run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+            state(app, c.character).is_reached() || state(app, c.character).is_failed()
+        });
+        let s = state(&app, c.character);
+        assert!(s.is_reached(), "seed {seed}: {:?}", s.phase());
+        // The posture reaches started from is the skeleton's own pose, within the limits.
+        let planner = app.world().get::<ArmPlanner>(c.character).unwrap();
+        let rest = planner.rest_posture().expect("rig built");
+        assert!(c.model.within_limits(&rest, 1e-9), "seed {seed}: {rest:?}");
+        let from = c.model.forward(&rest);
+        for (a, b) in [
+            (from.elbow, start.elbow),
+            (from.wrist, start.wrist),
+            (from.hand_tip, start.hand_tip),
+        ] {
+            assert!(
+                a.distance(b) < 1e-4,
+                "seed {seed}: {} m off the skeleton",
+                a.distance(b)
+            );
+        }
+        assert!(wrist(&app, &c.rig).distance(c.goal) <= scene.goal.tolerance as f32 + 1e-4);
+        if let Some(o) = orientation {
+            let hand = c.model.forward(&s.posture()).hand_rotation;
+            assert!(hand.angle_between(o) < 0.02, "seed {seed}");
+        }
+    }
+}
