@@ -4,6 +4,7 @@ use bevy::math::{DQuat, DVec3};
 use bevy::reflect::Reflect;
 
 use super::ArmPosture;
+use crate::random::SplitMix64;
 
 /// Joint names in posture order, as in the scene format.
 pub const JOINT_NAMES: [&str; 7] = [
@@ -257,6 +258,14 @@ impl ArmModel {
         q.0.iter()
             .zip(self.limits.iter())
             .all(|(a, l)| l.contains(*a, eps))
+    }
+
+    /// A posture drawn uniformly within the joint limits, joint by joint in order: the
+    /// joint-space search's samples and every seeded test draw them so.
+    pub fn random_posture(&self, rng: &mut SplitMix64) -> ArmPosture {
+        ArmPosture(std::array::from_fn(|i| {
+            rng.range(self.limits[i].lower, self.limits[i].upper)
+        }))
     }
 
     /// Clamps every angle into its limit.

@@ -46,11 +46,9 @@ impl AccuracyReport {
     }
 }
 
-/// A posture drawn uniformly within the model's joint limits.
+/// A posture drawn uniformly within the model's joint limits ([`ArmModel::random_posture`]).
 pub fn random_posture(arm: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
-    ArmPosture(std::array::from_fn(|i| {
-        rng.range(arm.limits[i].lower, arm.limits[i].upper)
-    }))
+    arm.random_posture(rng)
 }
 
 /// `samples` seeded random postures of `arm` as capsules, with their exact clearances in

@@ -373,7 +373,6 @@ mod tests {
     use bevy::math::{Quat, Vec3};
 
     use super::*;
-    use crate::collision::accuracy::random_posture;
     use crate::collision::bvh::Aabb;
     use crate::collision::distance::reference::golden_segment_box_signed_distance;
     use crate::collision::distance::{
@@ -532,7 +531,7 @@ mod tests {
             let (mut penetrating, mut near) = (0, 0);
             for i in 0..postures {
                 let caps = ArmCapsules::from_pose(
-                    &arm.forward(&random_posture(&arm, &mut rng)),
+                    &arm.forward(&arm.random_posture(&mut rng)),
                     arm.link_radius,
                 );
                 let v = backend.check(&caps);

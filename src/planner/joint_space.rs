@@ -232,10 +232,7 @@ impl JointSpaceSearch {
             return Advance::Failed(self.search_failure.clone());
         }
         ctx.joint_space_samples += 1;
-        let limits = ctx.model.limits;
-        let q = ArmPosture(std::array::from_fn(|i| {
-            self.rng.range(limits[i].lower, limits[i].upper)
-        }));
+        let q = ctx.model.random_posture(&mut self.rng);
         let tree = self.grow;
         let from = self.nearest(tree, &q);
         let at = self.trees[tree][from as usize].at;

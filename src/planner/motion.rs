@@ -1446,12 +1446,7 @@ mod tests {
             let bound = MotionBound::new(&model).with_coupled_shoulder(coupled);
             let mut rng = SplitMix64::new(7);
             let mut tighter = 0;
-            let random = |rng: &mut SplitMix64| {
-                ArmPosture(std::array::from_fn(|i| {
-                    let l = model.limits[i];
-                    rng.range(l.lower, l.upper)
-                }))
-            };
+            let random = |rng: &mut SplitMix64| model.random_posture(rng);
             for _ in 0..300 {
                 let a = random(&mut rng);
                 // Short and long motions, the elbow crossing straight or not.

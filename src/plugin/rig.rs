@@ -458,13 +458,6 @@ mod tests {
     use crate::arm::FILE_TO_BEVY;
     use crate::random::SplitMix64;
 
-    fn random_posture(model: &ArmModel, rng: &mut SplitMix64) -> ArmPosture {
-        ArmPosture(std::array::from_fn(|i| {
-            let l = model.limits[i];
-            l.lower + (l.upper - l.lower) * rng.next_f64()
-        }))
-    }
-
     #[test]
     fn straight_arm_with_the_hand_in_line_reads_as_no_twist() {
         for side in [ArmSide::Right, ArmSide::Left] {
@@ -496,7 +489,7 @@ mod tests {
                 .with_shoulder(DVec3::new(0.3, 1.4, -0.2))
                 .with_frame(DQuat::from_rotation_y(0.7) * FILE_TO_BEVY);
             for _ in 0..500 {
-                let q = random_posture(&model, &mut rng);
+                let q = model.random_posture(&mut rng);
                 let pose = model.forward(&q);
                 let found = posture_from_positions(&model, pose.elbow, pose.wrist, pose.hand_tip);
                 // A posture within the limits reads as one within them: the planner clamps

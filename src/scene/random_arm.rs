@@ -12,7 +12,6 @@ use bevy::math::{DVec3, Vec3};
 
 use super::{SceneFile, SceneGoal};
 use crate::arm::{ArmModel, ArmPosture, ArmSide};
-use crate::collision::accuracy::random_posture;
 use crate::collision::{ArmCapsules, CollisionScene, ExactBackend, Obstacle, box_mesh};
 use crate::random::SplitMix64;
 
@@ -64,7 +63,7 @@ pub fn random_arm_scene(seed: u64) -> SceneFile {
     let pick = |rng: &mut SplitMix64, obstacles: &[Obstacle]| {
         let oracle = oracle(obstacles);
         loop {
-            let q = random_posture(&model, rng);
+            let q = model.random_posture(rng);
             if model.wrist_position(&q).x - s.x > 0.05 && clear(&oracle, &q, 0.04) {
                 break q;
             }
