@@ -217,6 +217,49 @@ fn a_kind_filter_leaves_body_obstacles_out_of_the_gpu_views_as_on_the_cpu() {
 }
 
 #[test]
+fn a_short_thick_hand_is_seen_whole_by_the_gpu_views_as_by_the_cpu_ones() {
+    // The CPU test's hand (0.157 m at 6.9 cm, the margin included) with a ball poking 5 mm
+    // into its middle from below: at the set 45° neither view of the hand saw it; the GPU
+    // views take the wider angle of `DepthSettings::effective_fov` as the CPU ones do.
+    let mut app = gpu_app(CompareStage::default());
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    let (length, radius) = (0.157, 0.069);
+    let caps = ArmCapsules {
+        links: [
+            LinkSegment {
+                start: Vec3::new(-0.4, 0.0, 0.3),
+                end: Vec3::new(-0.3, 0.0, 0.15),
+            },
+            LinkSegment {
+                start: Vec3::new(-0.3, 0.0, 0.15),
+                end: Vec3::new(-0.2, 0.0, 0.3),
+            },
+            LinkSegment {
+                start: Vec3::ZERO,
+                end: Vec3::new(length, 0.0, 0.0),
+            },
+        ],
+        radius,
+    };
+    let poke =
+        Obstacle::sphere(0.01).with_translation(Vec3::new(0.08, 0.0, -(radius - 0.005) - 0.01));
+    let away = Obstacle::sphere(0.01).with_translation(Vec3::new(0.08, 0.0, -radius - 0.02));
+    for (ball, colliding) in [(poke, true), (away, false)] {
+        let scene = CollisionScene::from_obstacles([ball]);
+        let mut backend = gpu
+            .gpu_backend(scene.clone(), DepthSettings::default())
+            .expect("GPU");
+        let verdict = run_batch(&mut app, &mut backend, &[caps]).0[0];
+        let cpu = DepthBackend::new(scene, DepthSettings::default()).check(&caps);
+        assert_eq!(verdict.colliding, colliding, "{verdict:?}");
+        assert_eq!(verdict.colliding, cpu.colliding);
+        if colliding {
+            assert_eq!(verdict.link, Some(bevy_reach::collision::ArmLink::Hand));
+        }
+    }
+}
+
+#[test]
 fn verdicts_arrive_with_pipelined_rendering_and_match_the_cpu() {
     // Bevy's default with `multi_threaded`: the render app runs on its own thread, a frame
     // behind the main world.
