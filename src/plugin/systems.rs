@@ -483,7 +483,7 @@ fn ensure_rig(
                 if moved > 1e-3 {
                     warn!(
                         "arm of {entity}: the skeleton's pose lies outside the joint limits; \
-                         reaches start from the nearest posture within them, {:.0} mm away",
+                         reaches start from it clamped into them, {:.0} mm away",
                         moved * 1e3
                     );
                 }
