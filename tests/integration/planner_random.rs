@@ -81,25 +81,20 @@ fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
     // Arms unlike the shared scenes' (other lengths, thicknesses, shoulders, joint ranges),
     // half of them with the goal's hand orientation given, among rotated boxes, spheres and
     // box meshes: what other scene files may hold. Every path found is valid along the
-    // whole motion, and every reach not found ends in a search failure. Among these seeds:
+    // whole motion, and every reach is found. Among these seeds:
     // 5079, where the CPU depth backend passed a hand 6 mm deep in a box (its two views at
     // 45° left the middle of the short, thick hand unseen), and 5100 and 5108, oriented goals
     // that the joint-space search's goal tree found no root for (their feasible swivels lay
-    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin:
-    // 5093's is planned at the bare radius (`PlannerConfig::margin_fallback`); 5095's took
-    // the joint-space search 7,000 samples there, more than its 2,000.
+    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin,
+    // planned at the bare radius (`PlannerConfig::margin_fallback`); 5095's took the
+    // joint-space search 7,000 samples there with 0.3 rad moves, more than its 2,000, and is
+    // found since its moves are 0.8 rad.
     const FIRST_SEED: u64 = 5076;
     const ARM_SEEDS: u64 = 36;
     for depth in [false, true] {
         let tasks = (FIRST_SEED..FIRST_SEED + ARM_SEEDS).map(random_arm_task);
         let (found, failures) = run_tasks(PlannerConfig::improved(), depth, tasks);
-        for f in &failures {
-            assert!(
-                matches!(f, PlanFailure::NoPath | PlanFailure::NodeBudget),
-                "depth={depth}: {f:?}"
-            );
-        }
-        assert_eq!(found as u64, ARM_SEEDS - 1, "depth={depth}");
+        assert_eq!(found as u64, ARM_SEEDS, "depth={depth}: {failures:?}");
     }
 }
 
