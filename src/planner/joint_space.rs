@@ -29,10 +29,11 @@ use super::{GOAL_HAND_VARIANTS, PlanFailure, goal_hand_angles};
 /// Longest joint-space move (rad, Euclidean over the 7 joints) a tree grows by at once. A
 /// blocked move's check stops at its first blocked sample (`fail_fast`), so longer moves cost
 /// little where they fail and cross the arm's joint space (about 12 rad across its
-/// limits) in fewer rounds where they pass. Against 0.3 rad, on the seeded tasks whose
-/// searches reach the joint space (docs/performance.md, session 23): 0.84× the checks on 400
-/// random scenes, for wrist paths 0.6 % longer in all; two more of 236 generated arms reached
-/// (seeds 5095 and 6005). 1.2 rad found one more arm but took 1.1× the checks on them.
+/// limits) in fewer rounds where they pass. Against 0.3 rad (docs/performance.md, session
+/// 23): 0.84× the checks summed over 400 seeded random scenes (only the searches that run
+/// past 300 cells change), for wrist paths 0.6 % longer in sum; two more of 236 generated
+/// arms reached (seeds 5095 and 6005). 1.2 rad reached one more arm but took 1.1× the checks
+/// on the arms.
 const STEP: f64 = 0.8;
 
 /// Swivel angles sampled per wrist-angle set for the goal tree's roots.

@@ -85,10 +85,9 @@ fn improved_paths_on_random_arms_are_valid_with_both_cpu_backends() {
     // 5079, where the CPU depth backend passed a hand 6 mm deep in a box (its two views at
     // 45° left the middle of the short, thick hand unseen), and 5100 and 5108, oriented goals
     // that the joint-space search's goal tree found no root for (their feasible swivels lay
-    // between the sampled ones). 5093 and 5095 have paths only closer than the 1 cm margin,
-    // planned at the bare radius (`PlannerConfig::margin_fallback`); 5095's took the
-    // joint-space search 7,000 samples there with 0.3 rad moves, more than its 2,000, and is
-    // found since its moves are 0.8 rad.
+    // between the sampled ones). 5093 and 5095 were found only at the bare radius
+    // (`PlannerConfig::margin_fallback`); with 0.3 rad joint-space moves 5095's path there
+    // took 7,000 samples, more than the search's 2,000, and with 0.8 rad moves it is found.
     const FIRST_SEED: u64 = 5076;
     const ARM_SEEDS: u64 = 36;
     for depth in [false, true] {
