@@ -116,6 +116,37 @@ fn paper_setup_misses_the_blind_zone_and_the_fix_sees_it() {
     }
 }
 
+/// A hand 0.157 m long at 6.9 cm (a 5.9 cm link with the planner's 1 cm margin) along +x from
+/// the origin, the other links well away: at a 45° field of view each of its two views saw
+/// its whole cross-section only from 12.7 cm past its camera's joint on, so its middle went
+/// unseen (session 22's generated arm 5079).
+pub fn short_thick_hand() -> ArmCapsules {
+    ArmCapsules {
+        links: [
+            LinkSegment {
+                start: Vec3::new(-0.4, 0.0, 0.3),
+                end: Vec3::new(-0.3, 0.0, 0.15),
+            },
+            LinkSegment {
+                start: Vec3::new(-0.3, 0.0, 0.15),
+                end: Vec3::new(-0.2, 0.0, 0.3),
+            },
+            LinkSegment {
+                start: Vec3::ZERO,
+                end: Vec3::new(0.157, 0.0, 0.0),
+            },
+        ],
+        radius: 0.069,
+    }
+}
+
+/// A 1 cm ball under the middle of [`short_thick_hand`], `depth` into it (negative: that far
+/// clear of it).
+pub fn ball_under_the_short_thick_hand(depth: f32) -> Obstacle {
+    let radius = short_thick_hand().radius;
+    sphere(Vec3::new(0.08, 0.0, -(radius - depth) - 0.01), 0.01)
+}
+
 #[test]
 fn short_thick_links_are_seen_whole_through_a_wider_field_of_view() {
     let s = DepthSettings::default();
@@ -133,30 +164,11 @@ fn short_thick_links_are_seen_whole_through_a_wider_field_of_view() {
             assert_eq!(s.effective_fov(length, radius), s.fov);
         }
     }
-    // A hand 0.157 m long at 6.9 cm: at 45° each view saw its whole cross-section only from
-    // 12.7 cm past its camera's joint on. A ball poking 5 mm into the middle of it from below
-    // was in neither view.
-    let (length, radius) = (0.157, 0.069);
-    assert!(s.effective_fov(length, radius) > 50f32.to_radians());
-    let hand = LinkSegment {
-        start: Vec3::ZERO,
-        end: Vec3::new(length, 0.0, 0.0),
-    };
-    let caps = ArmCapsules {
-        links: [
-            LinkSegment {
-                start: Vec3::new(-0.4, 0.0, 0.3),
-                end: Vec3::new(-0.3, 0.0, 0.15),
-            },
-            LinkSegment {
-                start: Vec3::new(-0.3, 0.0, 0.15),
-                end: Vec3::new(-0.2, 0.0, 0.3),
-            },
-            hand,
-        ],
-        radius,
-    };
-    let ball = sphere(Vec3::new(0.08, 0.0, -(radius - 0.005) - 0.01), 0.01);
+    // At 45° neither view of the short thick hand saw a ball poking 5 mm into its middle.
+    let caps = short_thick_hand();
+    let hand = caps.links[2];
+    assert!(s.effective_fov(hand.start.distance(hand.end), caps.radius) > 50f32.to_radians());
+    let ball = ball_under_the_short_thick_hand(0.005);
     let mut d = DepthBackend::new(CollisionScene::from_obstacles([ball]), s);
     let verdict = d.check(&caps);
     assert!(verdict.colliding, "{verdict:?}");

@@ -15,6 +15,8 @@ use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
 use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
+use crate::collision_depth::{ball_under_the_short_thick_hand, short_thick_hand};
+
 fn gpu_app(compare: CompareStage) -> App {
     gpu_app_with(compare, headless_render_plugins())
 }
@@ -223,28 +225,9 @@ fn a_short_thick_hand_is_seen_whole_by_the_gpu_views_as_by_the_cpu_ones() {
     // views take the wider angle of `DepthSettings::effective_fov` as the CPU ones do.
     let mut app = gpu_app(CompareStage::default());
     let gpu = app.world().resource::<GpuCollision>().clone();
-    let (length, radius) = (0.157, 0.069);
-    let caps = ArmCapsules {
-        links: [
-            LinkSegment {
-                start: Vec3::new(-0.4, 0.0, 0.3),
-                end: Vec3::new(-0.3, 0.0, 0.15),
-            },
-            LinkSegment {
-                start: Vec3::new(-0.3, 0.0, 0.15),
-                end: Vec3::new(-0.2, 0.0, 0.3),
-            },
-            LinkSegment {
-                start: Vec3::ZERO,
-                end: Vec3::new(length, 0.0, 0.0),
-            },
-        ],
-        radius,
-    };
-    let poke =
-        Obstacle::sphere(0.01).with_translation(Vec3::new(0.08, 0.0, -(radius - 0.005) - 0.01));
-    let away = Obstacle::sphere(0.01).with_translation(Vec3::new(0.08, 0.0, -radius - 0.02));
-    for (ball, colliding) in [(poke, true), (away, false)] {
+    let caps = short_thick_hand();
+    for (depth, colliding) in [(0.005, true), (-0.01, false)] {
+        let ball = ball_under_the_short_thick_hand(depth);
         let scene = CollisionScene::from_obstacles([ball]);
         let mut backend = gpu
             .gpu_backend(scene.clone(), DepthSettings::default())
