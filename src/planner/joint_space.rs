@@ -39,8 +39,16 @@ const STEP: f64 = 0.8;
 /// Swivel angles sampled per wrist-angle set for the goal tree's roots.
 const GOAL_SWIVELS: usize = 12;
 
-/// RRT-Connect over the joints, incremental like the searches: each call polls the one check
-/// in progress and starts the next.
+/// RRT-Connect over the joints, incremental like the searches: each call polls the checks in
+/// progress and starts the next ones.
+///
+/// With a synchronous backend one piece of work is in progress at a time, RRT-Connect as
+/// published. Late verdicts would make each of its moves wait for a round trip (2–3 frames
+/// for a GPU readback) and a hard reach take thousands of frames, so an asynchronous backend
+/// gets several *lanes*, as many as the planner's speculation width: each grows a tree
+/// towards its own random posture, or connects the trees, at the same time as the others.
+/// The trees only gain nodes, so a lane's move from a node stays valid whatever the others
+/// add meanwhile.
 #[derive(Clone, Debug)]
 pub struct JointSpaceSearch {
     /// The start's tree (`0`) and the goal postures' (`1`).
@@ -59,7 +67,8 @@ pub struct JointSpaceSearch {
     rng: SplitMix64,
     /// Which tree grows towards the next random posture.
     grow: usize,
-    pending: Pending,
+    /// The work in progress, one entry per lane (one with a synchronous backend).
+    lanes: Vec<Pending>,
     /// Most random postures to draw; those drawn are counted in
     /// [`SearchContext::joint_space_samples`], reset with each query as this search is.
     max_samples: usize,
@@ -92,6 +101,9 @@ enum Pending {
         from: u32,
         target: u32,
     },
+    /// A lane with nothing more to do (the samples are spent): the search fails once every
+    /// lane is done.
+    Done,
 }
 
 impl JointSpaceSearch {
@@ -129,19 +141,64 @@ impl JointSpaceSearch {
             // Seeded by the query so that the same query plans the same path.
             rng: SplitMix64::new(seed_of(&start.posture, ctx.target.position.to_array())),
             grow: 0,
-            pending: Pending::Idle,
+            lanes: vec![Pending::Idle],
             max_samples,
             search_failure,
         }
     }
 
-    /// Polls the check in progress, or starts the next one.
-    pub fn advance(&mut self, ctx: &mut SearchContext, backend: &dyn CollisionBackend) -> Advance {
-        let pending = std::mem::replace(&mut self.pending, Pending::Idle);
+    /// Polls each lane's check in progress, or starts its next one; `lanes` is how many lanes
+    /// may work at once (1 with a synchronous backend).
+    ///
+    /// `Found` as soon as a lane joins the trees, `Failed` once every lane is done,
+    /// `Progressed` if any lane moved on, else `Stalled` (every lane waits on verdicts).
+    pub fn advance(
+        &mut self,
+        ctx: &mut SearchContext,
+        backend: &dyn CollisionBackend,
+        lanes: usize,
+    ) -> Advance {
+        if self.lanes.len() < lanes {
+            self.lanes.resize(lanes, Pending::Idle);
+        }
+        let mut progressed = false;
+        for lane in 0..self.lanes.len() {
+            let pending = std::mem::replace(&mut self.lanes[lane], Pending::Idle);
+            if matches!(pending, Pending::Done) {
+                self.lanes[lane] = Pending::Done;
+                continue;
+            }
+            match self.advance_lane(lane, pending, ctx, backend) {
+                found @ Advance::Found(_) => return found,
+                Advance::Progressed => progressed = true,
+                Advance::Stalled => {}
+                Advance::Failed(_) => self.lanes[lane] = Pending::Done,
+            }
+        }
+        if self.lanes.iter().all(|l| matches!(l, Pending::Done)) {
+            return Advance::Failed(self.search_failure.clone());
+        }
+        if progressed {
+            Advance::Progressed
+        } else {
+            Advance::Stalled
+        }
+    }
+
+    /// Polls one lane's check in progress (`pending`, taken out of the lane), or starts the
+    /// lane's next one; what follows is left in the lane.
+    fn advance_lane(
+        &mut self,
+        lane: usize,
+        pending: Pending,
+        ctx: &mut SearchContext,
+        backend: &dyn CollisionBackend,
+    ) -> Advance {
         match pending {
-            Pending::Idle => self.start_next(ctx),
+            Pending::Done => Advance::Stalled,
+            Pending::Idle => self.start_next(lane, ctx),
             Pending::Root(mut check) => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
-                MotionState::Waiting => self.wait(Pending::Root(check)),
+                MotionState::Waiting => self.wait(lane, Pending::Root(check)),
                 MotionState::Free(cover) => {
                     self.trees[1].push(TreeNode {
                         at: CoveredPosture {
@@ -150,19 +207,19 @@ impl JointSpaceSearch {
                         },
                         parent: None,
                     });
-                    self.sample(ctx)
+                    self.sample(lane, ctx)
                 }
-                MotionState::Blocked => self.sample(ctx),
+                MotionState::Blocked => self.sample(lane, ctx),
             },
             Pending::Extend {
                 mut check,
                 tree,
                 from,
             } => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
-                MotionState::Waiting => self.wait(Pending::Extend { check, tree, from }),
+                MotionState::Waiting => self.wait(lane, Pending::Extend { check, tree, from }),
                 MotionState::Free(cover) => {
                     let target = self.push(tree, from, check.to, cover);
-                    self.connect_towards(tree, target)
+                    self.connect_towards(lane, tree, target)
                 }
                 MotionState::Blocked => {
                     self.grow = 1 - self.grow;
@@ -175,12 +232,15 @@ impl JointSpaceSearch {
                 from,
                 target,
             } => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
-                MotionState::Waiting => self.wait(Pending::Connect {
-                    check,
-                    tree,
-                    from,
-                    target,
-                }),
+                MotionState::Waiting => self.wait(
+                    lane,
+                    Pending::Connect {
+                        check,
+                        tree,
+                        from,
+                        target,
+                    },
+                ),
                 MotionState::Free(cover) => {
                     let other = 1 - tree;
                     let reached = check.to == self.trees[tree][target as usize].at.posture;
@@ -188,7 +248,7 @@ impl JointSpaceSearch {
                     if reached {
                         return Advance::Found(self.joined(tree, target, node));
                     }
-                    self.continue_connect(tree, target, node)
+                    self.continue_connect(lane, tree, target, node)
                 }
                 MotionState::Blocked => {
                     self.grow = 1 - self.grow;
@@ -204,29 +264,33 @@ impl JointSpaceSearch {
         self.search_failure = failure;
     }
 
-    fn wait(&mut self, pending: Pending) -> Advance {
-        self.pending = pending;
+    fn wait(&mut self, lane: usize, pending: Pending) -> Advance {
+        self.lanes[lane] = pending;
         Advance::Stalled
     }
 
     /// Checks the next goal posture as a root, or, with none left, draws a sample.
-    fn start_next(&mut self, ctx: &mut SearchContext) -> Advance {
+    fn start_next(&mut self, lane: usize, ctx: &mut SearchContext) -> Advance {
         if self.goal_candidates.is_empty() {
             self.make_goal_candidates(ctx);
         }
         if let Some(q) = self.goal_candidates.pop() {
-            self.pending = Pending::Root(MotionCheck::posture(q));
+            self.lanes[lane] = Pending::Root(MotionCheck::posture(q));
             return Advance::Progressed;
         }
-        self.sample(ctx)
+        self.sample(lane, ctx)
     }
 
     /// Grows the tree whose turn it is towards a random posture within the joint limits.
-    fn sample(&mut self, ctx: &mut SearchContext) -> Advance {
+    fn sample(&mut self, lane: usize, ctx: &mut SearchContext) -> Advance {
         if self.trees[1].is_empty()
             && self.goal_candidates.is_empty()
             && self.swivels_made >= GOAL_SWIVELS
         {
+            // Another lane's goal posture may still be found free: wait for it.
+            if self.lanes.iter().any(|l| matches!(l, Pending::Root(_))) {
+                return Advance::Stalled;
+            }
             // No goal posture is free with any hand: nothing to grow towards.
             return Advance::Failed(self.search_failure.clone());
         }
@@ -241,7 +305,7 @@ impl JointSpaceSearch {
         let tree = self.grow;
         let from = self.nearest(tree, &q);
         let at = self.trees[tree][from as usize].at;
-        self.pending = Pending::Extend {
+        self.lanes[lane] = Pending::Extend {
             check: MotionCheck::new(at.posture, Some(at.cover), steer(&at.posture, &q), true),
             tree,
             from,
@@ -250,17 +314,17 @@ impl JointSpaceSearch {
     }
 
     /// Starts growing the other tree from its node nearest `tree`'s node `target`.
-    fn connect_towards(&mut self, tree: usize, target: u32) -> Advance {
+    fn connect_towards(&mut self, lane: usize, tree: usize, target: u32) -> Advance {
         let goal = self.trees[tree][target as usize].at.posture;
         let from = self.nearest(1 - tree, &goal);
-        self.continue_connect(tree, target, from)
+        self.continue_connect(lane, tree, target, from)
     }
 
     /// Grows the other tree of `tree` one move from its node `from` towards `tree`'s `target`.
-    fn continue_connect(&mut self, tree: usize, target: u32, from: u32) -> Advance {
+    fn continue_connect(&mut self, lane: usize, tree: usize, target: u32, from: u32) -> Advance {
         let goal = self.trees[tree][target as usize].at.posture;
         let at = self.trees[1 - tree][from as usize].at;
-        self.pending = Pending::Connect {
+        self.lanes[lane] = Pending::Connect {
             check: MotionCheck::new(at.posture, Some(at.cover), steer(&at.posture, &goal), true),
             tree,
             from,

@@ -1070,6 +1070,8 @@ impl ReachPlanner {
     /// turn. `Some` when this round's work was the joint-space search's; `None` leaves the
     /// round to the workspace search.
     fn advance_joint_space_beside(&mut self, backend: &dyn CollisionBackend) -> Option<Advance> {
+        // Half the speculation width: the workspace search shares the checks in flight.
+        let lanes = self.parallel_evaluations().div_ceil(2);
         let ctx = self.ctx.as_mut()?;
         let Some(joint_space) = self.joint_space.as_mut() else {
             self.joint_space_turn = false;
@@ -1095,7 +1097,7 @@ impl ReachPlanner {
             self.joint_space_debt -= 1;
             self.joint_space_turn = false;
         }
-        match joint_space.advance(ctx, backend) {
+        match joint_space.advance(ctx, backend, lanes) {
             Advance::Found(path) => {
                 self.joint_space = None;
                 self.stats.joint_space_path = true;
@@ -1569,7 +1571,7 @@ impl ReachPlanner {
                     other => other,
                 }
             }
-            Phase::JointSpace(search) => match search.advance(ctx, backend) {
+            Phase::JointSpace(search) => match search.advance(ctx, backend, parallel) {
                 Advance::Found(path) => {
                     self.stats.joint_space_path = true;
                     self.found(path);

@@ -10,8 +10,8 @@ use bevy_reach::collision::ExactBackend;
 use bevy_reach::planner::{PlanFailure, PlanStatus, PlannerConfig, ReachPlanner, StepBudget};
 
 use crate::planner_support::{
-    Delayed, assert_task_plan_valid, asset_task, boards_task, cpu_backend, overhead_board_task,
-    plan_checked, random_board_task, step_until_done, untimed,
+    Delayed, Task, assert_task_plan_valid, asset_task, boards_task, cpu_backend,
+    overhead_board_task, plan_checked, random_board_task, step_until_done, untimed,
 };
 
 /// Seeded boards before a goal where the workspace search tries every cell it can reach
@@ -91,11 +91,10 @@ fn the_joint_space_fallback_waits_on_late_verdicts_without_blocking() {
     assert_task_plan_valid(&task.name, &task, &plan, config.max_joint_step);
 }
 
-#[test]
-fn an_arm_walled_into_a_tube_still_fails_with_no_path_after_the_joint_space_fallback() {
-    // A square tube around the hanging arm, closed below and open 15 cm under the shoulder:
-    // the goal before the chest is free with the arm raised, but the upper arm cannot tilt
-    // out of the tube without going through its walls.
+/// A square tube around the hanging arm, closed below and open 15 cm under the shoulder:
+/// the goal before the chest is free with the arm raised, but the upper arm cannot tilt out
+/// of the tube without going through its walls.
+fn arm_in_a_tube_task() -> Task {
     let (x, y) = (0.0_f32, -0.2_f32);
     let (inner, wall, bottom, top) = (0.085_f32, 0.005_f32, 0.2_f32, 0.9_f32);
     let (mid, half) = ((bottom + top) / 2.0, (top - bottom) / 2.0);
@@ -109,6 +108,12 @@ fn an_arm_walled_into_a_tube_still_fails_with_no_path_after_the_joint_space_fall
     ];
     let mut task = boards_task("tube", &boards, DVec3::new(0.45, -0.2, 1.05));
     task.start = ArmPosture::ZERO;
+    task
+}
+
+#[test]
+fn an_arm_walled_into_a_tube_still_fails_with_no_path_after_the_joint_space_fallback() {
+    let task = arm_in_a_tube_task();
     let samples = 300;
     let config = untimed(PlannerConfig::improved()).with_joint_space_samples(samples);
     let mut backend = ExactBackend::new(task.scene.clone());
@@ -144,5 +149,32 @@ fn a_reach_the_workspace_search_needs_a_thousand_cells_for_is_found_by_the_joint
     assert!(
         beside.visited_nodes < 500 && beside.collision_checks * 2 < alone.collision_checks,
         "{beside:?} against {alone:?}"
+    );
+}
+
+#[test]
+fn late_verdicts_keep_several_joint_space_moves_in_flight() {
+    // One move at a time, each of the 600 samples below waits at least one round trip of 2–3
+    // frames for its verdicts (3,092 frames in all, measured); moves grown side by side, in
+    // lanes as wide as the search's speculation, take 108.
+    let task = arm_in_a_tube_task();
+    let samples = 300;
+    let config = untimed(PlannerConfig::improved()).with_joint_space_samples(samples);
+    let mut backend = Delayed::new(ExactBackend::new(task.scene.clone()), 2);
+    let mut planner = ReachPlanner::new(task.model.clone(), config);
+    planner.begin(task.start, task.target);
+    let frames = step_until_done(
+        &mut planner,
+        &mut backend,
+        StepBudget::default(),
+        100_000,
+        &task.name,
+    );
+    assert_eq!(planner.status(), &PlanStatus::Failed(PlanFailure::NoPath));
+    let drawn = planner.stats().joint_space_samples;
+    assert_eq!(drawn, 2 * samples, "both attempts drew all their samples");
+    assert!(
+        2 * frames < drawn,
+        "{frames} frames for {drawn} samples: the moves waited one after another"
     );
 }
