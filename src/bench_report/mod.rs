@@ -283,8 +283,13 @@ pub struct CaseReport {
     pub node_budget: usize,
     /// Depth-map resolution (pixels per side), depth backends only.
     pub resolution: Option<u32>,
-    /// Depth camera field of view (degrees), depth backends only.
+    /// Depth camera field of view (degrees) as set, depth backends only.
     pub fov_deg: Option<f64>,
+    /// The field of view (degrees) each link's views are drawn with at the planner's checking
+    /// radius (upper arm, forearm, hand), depth backends only: wider than `fov_deg` for a link
+    /// too short for its thickness ([`crate::collision::DepthSettings::effective_fov`]), so
+    /// that a reader comparing depth resolutions knows which links saw the scene coarser.
+    pub link_fov_deg: Option<[f64; 3]>,
     /// Depth camera set-back (m), depth backends only.
     pub camera_setback_m: Option<f64>,
     /// Obstacles in the scene.
@@ -415,6 +420,12 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         node_budget: case.config.node_budget,
         resolution: depth.map(|d| d.resolution),
         fov_deg: depth.map(|d| f64::from(d.fov).to_degrees()),
+        link_fov_deg: depth.map(|d| {
+            let model = &scene.model;
+            let radius = (model.link_radius + case.config.checking_margin()) as f32;
+            [model.upper_arm, model.forearm, model.hand]
+                .map(|length| f64::from(d.effective_fov(length as f32, radius)).to_degrees())
+        }),
         camera_setback_m: depth.map(|d| f64::from(d.camera_setback)),
         obstacles: scene.obstacles.len(),
         triangles: scene.obstacles.triangle_count(),

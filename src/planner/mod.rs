@@ -426,6 +426,17 @@ impl PlannerConfig {
         self
     }
 
+    /// The margin (m) each link is inflated by in the planner's checks: the safety margin, and
+    /// with motion checks at least [`MIN_MOTION_MARGIN`], without which a backend that does
+    /// not measure clearance could prove no motion free.
+    pub fn checking_margin(&self) -> f64 {
+        if self.motion_checks {
+            self.safety_margin.max(MIN_MOTION_MARGIN)
+        } else {
+            self.safety_margin
+        }
+    }
+
     /// Builder: largest joint change when no posture is within `max_joint_step`
     /// ([`PlannerConfig::relaxed_joint_step`]; 0 turns the fallback off).
     pub fn with_relaxed_joint_step(mut self, step: f64) -> Self {
@@ -1223,12 +1234,11 @@ impl ReachPlanner {
             }
             None => {
                 let grid = WorkspaceGrid::new(&self.model, start_wrist, config.step_size);
-                let margin = if config.motion_checks {
-                    config.safety_margin.max(MIN_MOTION_MARGIN)
-                } else {
-                    config.safety_margin
-                };
-                let broker = CheckBroker::new(self.model.clone(), margin, config.max_in_flight);
+                let broker = CheckBroker::new(
+                    self.model.clone(),
+                    config.checking_margin(),
+                    config.max_in_flight,
+                );
                 SearchContext::new(self.model.clone(), config, grid, target, broker)
             }
         };

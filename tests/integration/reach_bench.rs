@@ -112,6 +112,13 @@ fn json_report_has_every_field_with_sane_values_for_each_case() {
         assert_eq!(e["scene"], CUBE);
         assert_eq!(e["runs"], 2);
         assert_eq!(e["resolution"].is_null(), backend == "exact");
+        assert_eq!(e["link_fov_deg"].is_null(), backend == "exact");
+        if backend == "depth" {
+            // The cube's links are long enough for the set angle.
+            let links = e["link_fov_deg"].as_array().expect("three links");
+            assert_eq!(links.len(), 3);
+            assert!(links.iter().all(|f| f == &e["fov_deg"]), "{e}");
+        }
         seen.push((backend, mode.clone()));
         if mode == "improved" {
             // The improved planner checks its motion: it must succeed, and the exact oracle
@@ -353,4 +360,39 @@ fn paper_tasks_run_both_desk_tasks_at_both_paper_step_sizes() {
             ("desk30k_task_b".to_string(), 0.025),
         ]
     );
+}
+
+#[test]
+fn a_link_too_short_for_its_thickness_reports_its_wider_field_of_view() {
+    let dir = scratch("link_fov");
+    let json = dir.join("out.json");
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/scenes/varied_arms/short_thick_hand.json"
+    );
+    let out = bench(&[
+        "--backend",
+        "depth",
+        "--mode",
+        "improved",
+        "--runs",
+        "1",
+        "--warmup",
+        "0",
+        "--json",
+        json.to_str().unwrap(),
+        scene,
+    ]);
+    assert!(out.status.success());
+    let entries = read_json(&json);
+    let e = &entries.as_array().expect("an array")[0];
+    let set = num(e, "fov_deg");
+    let links: Vec<f64> = e["link_fov_deg"]
+        .as_array()
+        .expect("three links")
+        .iter()
+        .map(|f| f.as_f64().unwrap())
+        .collect();
+    assert_eq!(links[..2], [set, set], "{e}");
+    assert!(links[2] > set + 10.0, "the hand's views are wider: {e}");
 }
