@@ -133,7 +133,9 @@ pub struct PlannerConfig {
     /// `max_in_flight`. With verdicts 2–3 frames late, over 300 seeded random tasks and the
     /// shared scenes it took 8 % fewer frames and 39 % fewer checks than the full width from
     /// the start (geometric means; 6–7 % and 38–39 % on 180 random tasks it was not tuned
-    /// on), though a single hard task can go either way, by up to about 4×.
+    /// on), though a single hard task can go either way, by up to about 4×. The joint-space
+    /// search ([`PlannerConfig::joint_space_samples`]) grows as many moves at once, half as
+    /// many while the workspace search runs beside it.
     pub speculation_start: usize,
     /// Open cells added to the speculation width ([`PlannerConfig::speculation_start`]) at
     /// each step of a query.
