@@ -45,7 +45,8 @@ const GOAL_SWIVELS: usize = 12;
 /// With a synchronous backend one piece of work is in progress at a time, RRT-Connect as
 /// published. Late verdicts would make each of its moves wait for a round trip (2–3 frames
 /// for a GPU readback) and a hard reach take thousands of frames, so an asynchronous backend
-/// gets several *lanes*, as many as the planner's speculation width: each grows a tree
+/// gets several *lanes*, as many as the planner's speculation width (half as many while the
+/// workspace search runs beside this one, since both share the checks in flight): each grows a tree
 /// towards its own random posture, or connects the trees, at the same time as the others.
 /// The trees only gain nodes, so a lane's move from a node stays valid whatever the others
 /// add meanwhile.
@@ -101,8 +102,9 @@ enum Pending {
         from: u32,
         target: u32,
     },
-    /// A lane with nothing more to do (the samples are spent): the search fails once every
-    /// lane is done.
+    /// A lane with nothing more to do (the samples are spent, or no goal posture is free):
+    /// the search fails once every lane is done, or once one is and no lane has a check in
+    /// progress.
     Done,
 }
 
@@ -147,11 +149,14 @@ impl JointSpaceSearch {
         }
     }
 
-    /// Polls each lane's check in progress, or starts its next one; `lanes` is how many lanes
-    /// may work at once (1 with a synchronous backend).
+    /// Polls each lane's check in progress, or starts its next one; at least `lanes` lanes
+    /// work at once from now on (1 with a synchronous backend; the width never shrinks within
+    /// a query).
     ///
-    /// `Found` as soon as a lane joins the trees, `Failed` once every lane is done,
-    /// `Progressed` if any lane moved on, else `Stalled` (every lane waits on verdicts).
+    /// `Found` as soon as a lane joins the trees; `Failed` once every lane is done, or once a
+    /// lane is and no lane has a check in progress (an idle lane would then fail too: no
+    /// sample is left to draw, or no goal posture to check); `Progressed` if any lane moved
+    /// on; else `Stalled`, every lane waiting on verdicts or on another lane's goal posture.
     pub fn advance(
         &mut self,
         ctx: &mut SearchContext,
@@ -161,7 +166,7 @@ impl JointSpaceSearch {
         if self.lanes.len() < lanes {
             self.lanes.resize(lanes, Pending::Idle);
         }
-        let mut progressed = false;
+        let (mut progressed, mut failed) = (false, false);
         for lane in 0..self.lanes.len() {
             let pending = std::mem::replace(&mut self.lanes[lane], Pending::Idle);
             if matches!(pending, Pending::Done) {
@@ -172,10 +177,16 @@ impl JointSpaceSearch {
                 found @ Advance::Found(_) => return found,
                 Advance::Progressed => progressed = true,
                 Advance::Stalled => {}
-                Advance::Failed(_) => self.lanes[lane] = Pending::Done,
+                Advance::Failed(_) => {
+                    self.lanes[lane] = Pending::Done;
+                    failed = true;
+                }
             }
         }
-        if self.lanes.iter().all(|l| matches!(l, Pending::Done)) {
+        let in_progress = |l: &Pending| !matches!(l, Pending::Idle | Pending::Done);
+        if failed && !self.lanes.iter().any(in_progress)
+            || self.lanes.iter().all(|l| matches!(l, Pending::Done))
+        {
             return Advance::Failed(self.search_failure.clone());
         }
         if progressed {
@@ -336,6 +347,11 @@ impl JointSpaceSearch {
     /// The goal postures of the next swivel angle (the natural one first, then each halving
     /// a gap the earlier ones left) over every wrist-angle set, in reverse.
     fn make_goal_candidates(&mut self, ctx: &mut SearchContext) {
+        if self.swivels_made >= GOAL_SWIVELS {
+            // Every swivel's postures made: a lane waiting on another's goal posture asks
+            // every round, and the IK need not be set up for nothing.
+            return;
+        }
         let Ok(ik) = ReachIk::new(&ctx.model, &ctx.goal_ik()) else {
             self.swivels_made = GOAL_SWIVELS;
             return;
