@@ -484,6 +484,16 @@ impl CheckBroker {
         self.in_flight.clear();
     }
 
+    /// Forgets the checks asked for and not yet submitted (those in flight still arrive and
+    /// are cached). Asking for one of them again queues it again.
+    pub fn drop_queued(&mut self) {
+        for (key, _) in self.queue.drain(..) {
+            if let Some(None) = self.cache.get(&key) {
+                self.cache.remove(&key);
+            }
+        }
+    }
+
     /// The backend epoch the cached verdicts belong to (`None` before the first step).
     pub fn epoch(&self) -> Option<u64> {
         self.epoch
@@ -1308,6 +1318,34 @@ mod tests {
         broker.collect(&mut backend);
         assert!(broker.request(&q).is_some_and(|v| v.is_free()));
         assert_eq!(broker.submitted, 1);
+    }
+
+    #[test]
+    fn dropped_queued_checks_are_never_submitted_and_are_queued_again_when_asked_for() {
+        let (model, scene) = arm_with_a_box_behind();
+        let mut backend = crate::collision::ExactBackend::new(scene);
+        let mut broker = CheckBroker::new(model, 0.01, 8);
+        let (q, r) = (
+            ArmPosture([0.3, 0.2, 0.0, 0.5, 0.0, 0.0, 0.0]),
+            ArmPosture([0.4, 0.2, 0.0, 0.5, 0.0, 0.0, 0.0]),
+        );
+        assert!(broker.request(&q).is_none());
+        broker.flush(&mut backend);
+        assert!(broker.request(&r).is_none());
+        broker.drop_queued();
+        // `q` was in flight: it still arrives and is filed; `r` was only queued.
+        assert_eq!(broker.outstanding(), 1);
+        broker.flush(&mut backend);
+        assert_eq!(broker.submitted, 1);
+        broker.collect(&mut backend);
+        assert!(broker.known(&q).is_some_and(|v| v.is_free()));
+        assert_eq!(broker.known(&r), None);
+        assert!(broker.request(&r).is_none());
+        assert_eq!(broker.outstanding(), 1, "asked for again");
+        broker.flush(&mut backend);
+        broker.collect(&mut backend);
+        assert!(broker.request(&r).is_some_and(|v| v.is_free()));
+        assert_eq!(broker.submitted, 2);
     }
 
     #[test]
