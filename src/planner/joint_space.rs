@@ -168,11 +168,10 @@ impl JointSpaceSearch {
         }
         let (mut progressed, mut failed) = (false, false);
         for lane in 0..self.lanes.len() {
-            let pending = std::mem::replace(&mut self.lanes[lane], Pending::Idle);
-            if matches!(pending, Pending::Done) {
-                self.lanes[lane] = Pending::Done;
+            if matches!(self.lanes[lane], Pending::Done) {
                 continue;
             }
+            let pending = std::mem::replace(&mut self.lanes[lane], Pending::Idle);
             match self.advance_lane(lane, pending, ctx, backend) {
                 found @ Advance::Found(_) => return found,
                 Advance::Progressed => progressed = true,
@@ -206,7 +205,11 @@ impl JointSpaceSearch {
         backend: &dyn CollisionBackend,
     ) -> Advance {
         match pending {
-            Pending::Done => Advance::Stalled,
+            // Skipped by `advance`; a done lane stays done.
+            Pending::Done => {
+                self.lanes[lane] = Pending::Done;
+                Advance::Stalled
+            }
             Pending::Idle => self.start_next(lane, ctx),
             Pending::Root(mut check) => match check.poll(&mut ctx.broker, &ctx.bound, backend) {
                 MotionState::Waiting => self.wait(lane, Pending::Root(check)),

@@ -1484,14 +1484,13 @@ mod tests {
             let bound = MotionBound::new(&model).with_coupled_shoulder(coupled);
             let mut rng = SplitMix64::new(7);
             let mut tighter = 0;
-            let random = |rng: &mut SplitMix64| model.random_posture(rng);
             for _ in 0..300 {
-                let a = random(&mut rng);
+                let a = model.random_posture(&mut rng);
                 // Short and long motions, the elbow crossing straight or not.
                 let b = if rng.next_f64() < 0.5 {
-                    a.lerp(&random(&mut rng), 0.1)
+                    a.lerp(&model.random_posture(&mut rng), 0.1)
                 } else {
-                    random(&mut rng)
+                    model.random_posture(&mut rng)
                 };
                 let total = bound.link_displacements(&a, &b);
                 let start = link_points(&model, &a);
