@@ -199,6 +199,7 @@ fn reach_panel(
                 ui.label("");
                 ui.label("visited");
                 ui.label("solution");
+                ui.label("search");
                 ui.label("total");
                 ui.label("per step");
                 ui.end_row();
@@ -208,6 +209,8 @@ fn reach_panel(
                         .on_hover_text(format!("{:?}", state.phase()));
                     ui.label(stats.visited_nodes.to_string());
                     ui.label(stats.solution_nodes.to_string());
+                    ui.label(stats.search_elapsed.map_or("-".to_string(), ms))
+                        .on_hover_text("planning time until the path, before smoothing");
                     ui.label(ms(stats.elapsed));
                     ui.label(ms(stats.time_per_step()));
                     ui.end_row();

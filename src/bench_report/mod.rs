@@ -318,6 +318,13 @@ pub struct CaseReport {
     pub plan_ms_min: f64,
     /// Median of the planner's own elapsed time (ms).
     pub planner_ms_median: f64,
+    /// Median of the planner's own time until its search handed over the path, before
+    /// smoothing (ms; `PlanStats::search_elapsed`), over the runs that found one: the figure
+    /// to set beside planners that report their planning time apart from their path
+    /// simplification, as VAMP and OMPL do.
+    pub search_ms_median: Option<f64>,
+    /// Collision checks submitted until then (lower median over the same runs).
+    pub search_checks: Option<usize>,
     /// Median of the paper's "time per step": planning time over visited nodes (ms).
     pub per_step_ms_median: Option<f64>,
     /// Median time to build the backend for a run (ms), not part of the planning time.
@@ -443,6 +450,20 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         plan_ms_min: worst(plan_ms.clone(), f64::min).unwrap_or(f64::NAN),
         planner_ms_median: stats::median(&f(&|r| r.stats.elapsed.as_secs_f64() * 1e3))
             .unwrap_or(f64::NAN),
+        search_ms_median: stats::median(
+            &records
+                .iter()
+                .filter_map(|r| r.stats.search_elapsed)
+                .map(|t| t.as_secs_f64() * 1e3)
+                .collect::<Vec<_>>(),
+        ),
+        search_checks: stats::lower_median(
+            &records
+                .iter()
+                .filter(|r| r.stats.search_elapsed.is_some())
+                .map(|r| r.stats.search_checks)
+                .collect::<Vec<_>>(),
+        ),
         per_step_ms_median: stats::median(&per_step),
         setup_ms_median: stats::median(&f(&|r| r.setup_ms)).unwrap_or(f64::NAN),
         visited_nodes: n(&|r| r.stats.visited_nodes),

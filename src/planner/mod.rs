@@ -629,8 +629,18 @@ pub struct PlanStats {
     /// Whether no path kept the safety margin and the query was planned again at the bare
     /// radius ([`PlannerConfig::margin_fallback`]); the counts include both attempts.
     pub margin_relaxed: bool,
-    /// Planning time so far.
+    /// Planning time so far, the query's set-up in [`ReachPlanner::begin`] or
+    /// [`ReachPlanner::retarget`] (the goal's IK postures among it) included.
     pub elapsed: Duration,
+    /// Planning time until the search handed its path to the smoother (or, with smoothing
+    /// off, returned it); `None` before that. Planners such as VAMP and OMPL report their
+    /// planning time apart from their path simplification, so this, not
+    /// [`PlanStats::elapsed`], is the figure to set beside theirs. A lazy search's path found
+    /// broken while smoothing is searched for again, and this then counts to the last path.
+    pub search_elapsed: Option<Duration>,
+    /// Collision checks submitted until the search handed over its path (see
+    /// [`PlanStats::search_elapsed`]); 0 before that.
+    pub search_checks: usize,
 }
 
 impl PlanStats {
@@ -994,6 +1004,9 @@ pub struct ReachPlanner {
     /// that kept the margin.
     margin_relaxed: bool,
     carried: PlanStats,
+    /// When the current [`ReachPlanner::step`] began, and the planning time spent before it:
+    /// the clock that [`PlanStats::search_elapsed`] is read from.
+    step_clock: Option<(Instant, Duration)>,
 }
 
 impl ReachPlanner {
@@ -1022,6 +1035,7 @@ impl ReachPlanner {
             query_target: ReachTarget::point(DVec3::ZERO),
             margin_relaxed: false,
             carried: PlanStats::default(),
+            step_clock: None,
         }
     }
 
@@ -1058,10 +1072,13 @@ impl ReachPlanner {
 
     /// A query asked for by the caller, which tries to keep the margin first.
     fn new_query(&mut self, start: ArmPosture, target: ReachTarget) {
+        let t0 = Instant::now();
         self.query_target = target;
         self.margin_relaxed = false;
         self.carried = PlanStats::default();
         self.start_query(start, target);
+        // The goal's postures are made here, outside any step: planning time all the same.
+        self.stats.elapsed += t0.elapsed();
     }
 
     /// A joint-space search from the current search's start, if this query may have one
@@ -1157,6 +1174,11 @@ impl ReachPlanner {
             ctx.broker.drop_queued();
         }
         self.stats.solution_nodes = path.len();
+        if let Some((t0, spent_before)) = self.step_clock {
+            self.refresh_stats();
+            self.stats.search_elapsed = Some(spent_before + t0.elapsed());
+            self.stats.search_checks = self.stats.collision_checks;
+        }
         let smooth = self
             .ctx
             .as_ref()
@@ -1291,6 +1313,7 @@ impl ReachPlanner {
         let visited_before = self.ctx.as_ref().map_or(0, |c| c.nodes_spent());
         let time_limit = self.config.time_limit;
         let spent_before = self.stats.elapsed;
+        self.step_clock = Some((t0, spent_before));
         let mut rounds = 0u32;
         while let Some(ctx) = self.ctx.as_mut() {
             rounds += 1;
@@ -1337,6 +1360,7 @@ impl ReachPlanner {
             }
         }
         self.stats.elapsed = spent_before + t0.elapsed();
+        self.step_clock = None;
         self.refresh_stats();
         &self.status
     }

@@ -1,6 +1,8 @@
 //! The planner on the shared scenes, in both modes and with both CPU backends, checked by the
 //! exact-backend oracle along the whole executed motion.
 
+use std::time::Duration;
+
 use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
     CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend, Obstacle,
@@ -143,6 +145,36 @@ fn smoothing_makes_the_improved_wrist_path_no_longer_than_the_raw_search_path() 
             "{name}: smoothed {} > raw {}",
             lengths[1],
             lengths[0]
+        );
+    }
+}
+
+#[test]
+fn the_search_figures_count_up_to_the_path_the_smoother_is_given() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let mut planner = ReachPlanner::new(task.model.clone(), PlannerConfig::improved());
+        planner.begin(task.start, task.target);
+        assert_eq!(planner.stats().search_elapsed, None, "{name}: no step yet");
+        let run = |smoothing| {
+            let config = PlannerConfig::improved().with_smoothing(smoothing);
+            plan_found(&task, config, &mut ExactBackend::new(task.scene.clone())).1
+        };
+        let (raw, smoothed) = (run(false), run(true));
+        for s in [raw, smoothed] {
+            let search = s.search_elapsed.expect("a path was handed over");
+            assert!(
+                search > Duration::ZERO && search <= s.elapsed,
+                "{name}: {s:?}"
+            );
+        }
+        // Without smoothing the search's figures are the query's; with it they stop where
+        // the smoother starts, at the same search's checks.
+        assert_eq!(raw.search_checks, raw.collision_checks, "{name}: {raw:?}");
+        assert_eq!(smoothed.search_checks, raw.collision_checks, "{name}");
+        assert!(
+            smoothed.search_checks < smoothed.collision_checks,
+            "{name}: {smoothed:?}"
         );
     }
 }

@@ -63,7 +63,7 @@ fn format_wrist(scene: &Value, q: &[f64]) -> DVec3 {
     elbow + fore * (r_fa * DVec3::NEG_Z)
 }
 
-const FIELDS: [&str; 15] = [
+const FIELDS: [&str; 17] = [
     "scene",
     "backend",
     "mode",
@@ -73,6 +73,8 @@ const FIELDS: [&str; 15] = [
     "plan_ms_median",
     "plan_ms_p95",
     "per_step_ms_median",
+    "search_ms_median",
+    "search_checks",
     "visited_nodes",
     "solution_nodes",
     "collision_checks",
@@ -143,6 +145,18 @@ fn json_report_has_every_field_with_sane_values_for_each_case() {
         assert!(plan_ms > 0.0 && plan_ms <= num(e, "plan_ms_p95"));
         assert!(num(e, "per_step_ms_median") > 0.0);
         assert!(num(e, "per_step_ms_median") <= plan_ms);
+        // The search's share: on the planner's own clock, and without the smoothing's checks
+        // (the paper's mode does not smooth).
+        assert!(num(e, "search_ms_median") > 0.0);
+        assert!(
+            num(e, "search_ms_median") <= num(e, "planner_ms_median"),
+            "{e}"
+        );
+        if mode == "improved" {
+            assert!(num(e, "search_checks") < num(e, "collision_checks"), "{e}");
+        } else {
+            assert_eq!(e["search_checks"], e["collision_checks"], "{e}");
+        }
         assert!(num(e, "visited_nodes") >= num(e, "solution_nodes"));
         assert!(num(e, "solution_nodes") >= 2.0);
         assert!(num(e, "collision_checks") >= num(e, "solution_nodes"));

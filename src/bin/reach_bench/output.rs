@@ -21,7 +21,7 @@ pub fn print_scene_header(scene: &BenchScene, shown: &str, title: Option<&str>) 
         scene.target.tolerance,
     );
     println!(
-        "{:<7} {:<8} {:>6} {:>7} {:>6} {:>8} {:>8} {:>9} {:>9} {:>10} {:>8} {:>6} {:>8} {:>9} {:>9}",
+        "{:<7} {:<8} {:>6} {:>7} {:>6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>10} {:>8} {:>6} {:>8} {:>9} {:>9}",
         "backend",
         "mode",
         "step",
@@ -31,6 +31,7 @@ pub fn print_scene_header(scene: &BenchScene, shown: &str, title: Option<&str>) 
         "solution",
         "total ms",
         "p95 ms",
+        "search ms",
         "ms/step",
         "checks",
         "ik",
@@ -50,7 +51,7 @@ fn opt(v: Option<f64>, scale: f64, decimals: usize) -> String {
 
 pub fn print_row(r: &CaseReport) {
     println!(
-        "{:<7} {:<8} {:>6.3} {:>7} {:>6} {:>8} {:>8} {:>9.3} {:>9.3} {:>10} {:>8} {:>6} {:>8} {:>9} {:>9}",
+        "{:<7} {:<8} {:>6.3} {:>7} {:>6} {:>8} {:>8} {:>9.3} {:>9.3} {:>9} {:>10} {:>8} {:>6} {:>8} {:>9} {:>9}",
         r.backend,
         r.mode,
         r.step_size,
@@ -60,6 +61,7 @@ pub fn print_row(r: &CaseReport) {
         r.solution_nodes,
         r.plan_ms_median,
         r.plan_ms_p95,
+        opt(r.search_ms_median, 1.0, 3),
         opt(r.per_step_ms_median, 1.0, 4),
         r.collision_checks,
         r.ik_solves,
@@ -170,12 +172,13 @@ pub fn markdown(results: &[(String, Vec<CaseReport>)]) -> String {
         out.push_str(&format!("\n#### {title}\n\n"));
         out.push_str(
             "| backend | mode | step | ok | valid | visited | solution | total ms (median) \
-             | p95 ms | min ms | ms/step | checks | IK | wrist m | joint rad | min clearance mm |\n",
+             | p95 ms | min ms | search ms | ms/step | checks | search checks | IK | wrist m | joint rad \
+             | min clearance mm |\n",
         );
-        out.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        out.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in reports {
             out.push_str(&format!(
-                "| {} | {} | {} | {}/{} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {}/{} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 r.backend,
                 r.mode,
                 r.step_size,
@@ -187,8 +190,10 @@ pub fn markdown(results: &[(String, Vec<CaseReport>)]) -> String {
                 r.plan_ms_median,
                 r.plan_ms_p95,
                 r.plan_ms_min,
+                opt(r.search_ms_median, 1.0, 3),
                 opt(r.per_step_ms_median, 1.0, 4),
                 r.collision_checks,
+                r.search_checks.map_or("-".to_string(), |n| n.to_string()),
                 r.ik_solves,
                 opt(r.wrist_path_m, 1.0, 3),
                 opt(r.joint_path_rad, 1.0, 3),
