@@ -760,6 +760,13 @@ enum InitialSamples {
 /// flight at once only with an asynchronous backend's batches).
 const SPARE_SAMPLE_VECTORS: usize = 64;
 
+/// Most samples one [`MotionCheck`] may hold. A motion that cannot be proven free with this
+/// many is filed blocked, which is always safe: it is then not taken. Motions of ordinary arms
+/// take a handful (at most 111 in any motion of the planner tests' tasks); an arm far larger
+/// than its scene goes past it (a scene file's 10⁹ m hand asked for 10 GB of samples in one
+/// refinement), and its check then ends within a few megabytes.
+const MAX_MOTION_SAMPLES: usize = 1 << 16;
+
 /// One sample of a [`MotionCheck`].
 #[derive(Clone, Copy, Debug)]
 struct Sample {
@@ -1068,8 +1075,11 @@ impl MotionCheck {
                     by_margin = by_margin.max((length[l] / (2.0 * margin)).ceil());
                 }
                 let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
-                if (t1 - t0) / pieces < 1e-9 {
-                    // Cannot refine further: a posture with no cover next to the motion.
+                if (t1 - t0) / pieces < 1e-9
+                    || next.len() as f64 + pieces > MAX_MOTION_SAMPLES as f64
+                {
+                    // Cannot refine further: a posture with no cover next to the motion, or
+                    // more samples than a check may hold.
                     broker.keep_sample_vector(next);
                     return MotionState::Blocked;
                 }

@@ -4,6 +4,8 @@
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use bevy::log::warn;
+
 use super::Registry;
 use crate::collision::{
     ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
@@ -70,6 +72,15 @@ impl ShapeKey {
     }
 }
 
+/// Half-size (m) beyond which an obstacle is checked on the CPU, not drawn on the GPU.
+///
+/// The GPU's vertices and clipping are `f32`: an edge of an obstacle hundreds of kilometres
+/// across crosses a view's near plane where `f32` interpolation puts it centimetres off (on
+/// lavapipe, a slab 10⁶ m long under the forearm went unseen 1 cm deep; 10⁵ m was still seen
+/// 0.3 mm deep). The CPU depth backend clips in `f64`, so a scene holding such an obstacle is
+/// checked there, with the same verdicts' meaning; 10 km leaves a hundredfold margin.
+pub const GPU_MAX_OBSTACLE_HALF_SIZE: f32 = 1e4;
+
 /// The paper's depth-map check rendered on the GPU, batched across every posture in flight.
 ///
 /// Asynchronous: [`CollisionBackend::submit`] only queues a posture; the render world renders
@@ -90,6 +101,11 @@ pub struct GpuDepthBackend {
     sent_epoch: Option<u64>,
     sent_shapes: Vec<(ObstacleId, ShapeKey)>,
     stats: CheckStats,
+    /// While the scene holds an obstacle larger than [`GPU_MAX_OBSTACLE_HALF_SIZE`]: the CPU
+    /// backend that checks instead, made for the scene as of `sized_epoch`.
+    oversized: Option<DepthBackend>,
+    /// The last epoch whose scene was looked at for oversized obstacles.
+    sized_epoch: Option<u64>,
 }
 
 impl GpuDepthBackend {
@@ -120,7 +136,41 @@ impl GpuDepthBackend {
             sent_epoch: None,
             sent_shapes: Vec::new(),
             stats: CheckStats::default(),
+            oversized: None,
+            sized_epoch: None,
         }
+    }
+
+    /// Whether the last check went to the CPU because an obstacle was too large for the GPU's
+    /// `f32` clipping ([`GPU_MAX_OBSTACLE_HALF_SIZE`]); judged again when the scene changes.
+    pub fn is_oversized_fallback(&self) -> bool {
+        self.oversized.is_some()
+    }
+
+    /// The CPU backend for a scene with an oversized obstacle, up to date with the scene.
+    fn oversized_backend(&mut self) -> Option<&mut DepthBackend> {
+        let epoch = self.scene.epoch();
+        if self.sized_epoch != Some(epoch) {
+            self.sized_epoch = Some(epoch);
+            let filter = self.filter;
+            let too_large = self.scene.entries().iter().find(|e| {
+                let b = e.geometry.bvh.bounds();
+                e.passes(filter)
+                    && b.min.abs().max(b.max.abs()).max_element() > GPU_MAX_OBSTACLE_HALF_SIZE
+            });
+            self.oversized = too_large.map(|e| {
+                if self.oversized.is_none() {
+                    warn!(
+                        "bevy_reach: obstacle {:?} is over {} km across, beyond the GPU's f32 \
+                         clipping; its backend checks on the CPU while it is in the scene",
+                        e.obstacle.name,
+                        2.0 * GPU_MAX_OBSTACLE_HALF_SIZE / 1e3
+                    );
+                }
+                DepthBackend::new(self.scene.clone(), self.settings).with_filter(self.filter)
+            });
+        }
+        self.oversized.as_mut()
     }
 
     /// Whether the checks run on the CPU because the app has no GPU.
@@ -141,6 +191,7 @@ impl GpuDepthBackend {
     pub fn with_filter(mut self, filter: KindFilter) -> Self {
         self.filter = filter;
         self.channel.lock().filter = filter;
+        self.sized_epoch = None;
         if let Some(cpu) = self.cpu.take() {
             self.cpu = Some(cpu.with_filter(filter));
         }
@@ -195,6 +246,19 @@ impl CollisionBackend for GpuDepthBackend {
         if let Some(cpu) = &mut self.cpu {
             // Keep this backend's ids: answer at once through `collect`.
             let verdict = cpu.check(capsules);
+            self.channel.lock().verdicts.push((id, verdict));
+            self.outstanding += 1;
+            return id;
+        }
+        if let Some(cpu) = self.oversized_backend() {
+            let verdict = cpu.check(capsules);
+            let s = cpu.stats();
+            cpu.reset_stats();
+            self.stats.checks += s.checks;
+            self.stats.links += s.links;
+            self.stats.triangles_culled += s.triangles_culled;
+            self.stats.triangles_drawn += s.triangles_drawn;
+            self.stats.pixels_compared += s.pixels_compared;
             self.channel.lock().verdicts.push((id, verdict));
             self.outstanding += 1;
             return id;

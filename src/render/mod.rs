@@ -41,7 +41,7 @@ mod gpu;
 pub mod headless;
 pub mod views;
 
-pub use backend::GpuDepthBackend;
+pub use backend::{GPU_MAX_OBSTACLE_HALF_SIZE, GpuDepthBackend};
 
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, Weak};

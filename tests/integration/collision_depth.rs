@@ -26,7 +26,7 @@ fn cuboid(center: Vec3, half: Vec3, rotation: Quat) -> Obstacle {
 }
 
 /// An L-shaped arm: upper arm down −z, forearm along +x, hand along +x.
-fn arm() -> ArmCapsules {
+pub fn arm() -> ArmCapsules {
     let s = Vec3::ZERO;
     let e = Vec3::new(0.0, 0.0, -0.3);
     let w = e + Vec3::new(0.27, 0.0, 0.0);
@@ -94,6 +94,33 @@ fn penetrating_obstacles_are_found_on_the_right_link_and_clear_ones_are_not() {
         settings,
     );
     assert_eq!(d.check(&arm()).link, Some(ArmLink::Hand));
+}
+
+/// A slab `2·length` long under [`arm`]'s forearm, its top `gap` below the forearm's surface
+/// (negative: into it).
+pub fn slab_under_the_forearm(length: f32, gap: f32) -> Obstacle {
+    let top = -0.3 - 0.045 - gap;
+    cuboid(
+        Vec3::new(0.1, 0.0, top - 0.05),
+        Vec3::new(length, 0.02, 0.05),
+        Quat::from_rotation_z(0.2),
+    )
+}
+
+#[test]
+fn a_box_far_larger_than_the_scene_is_seen_where_its_face_is() {
+    // A slab 2·10⁹ m long under the forearm: its faces' edges run from far behind the camera
+    // to far ahead, and where they cross the near plane was interpolated metres off in `f32`
+    // (a shared scene with its torso stretched so was planned 7 cm into it).
+    let settings = DepthSettings::default();
+    for (gap, colliding) in [(-0.01, true), (-0.002, true), (0.004, false)] {
+        for length in [1.0, 1e9] {
+            let slab = slab_under_the_forearm(length, gap);
+            let mut d = DepthBackend::new(CollisionScene::from_obstacles([slab]), settings);
+            let v = d.check_now(&arm()).unwrap();
+            assert_eq!(v.colliding, colliding, "gap {gap}, length {length}: {v:?}");
+        }
+    }
 }
 
 #[test]

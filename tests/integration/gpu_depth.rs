@@ -15,7 +15,9 @@ use bevy_reach::render::headless::{finish_plugins, headless_render_plugins};
 use bevy_reach::render::{CompareStage, GpuCollision, GpuCollisionPlugin};
 use bevy_reach::scene::{SceneFile, SceneFrame};
 
-use crate::collision_depth::{ball_under_the_short_thick_hand, short_thick_hand};
+use crate::collision_depth::{
+    arm, ball_under_the_short_thick_hand, short_thick_hand, slab_under_the_forearm,
+};
 
 fn gpu_app(compare: CompareStage) -> App {
     gpu_app_with(compare, headless_render_plugins())
@@ -238,6 +240,27 @@ fn a_short_thick_hand_is_seen_whole_by_the_gpu_views_as_by_the_cpu_ones() {
         assert_eq!(verdict.colliding, cpu.colliding);
         if colliding {
             assert_eq!(verdict.link, Some(bevy_reach::collision::ArmLink::Hand));
+        }
+    }
+}
+
+#[test]
+fn an_obstacle_too_large_for_the_gpus_clipping_is_checked_on_the_cpu_and_seen() {
+    // A slab 2·10⁶ m long 1 cm into the forearm: drawn on the GPU (lavapipe) it went unseen,
+    // its near-plane crossings misplaced by `f32` clipping.
+    let mut app = gpu_app(CompareStage::default());
+    let gpu = app.world().resource::<GpuCollision>().clone();
+    for (length, on_cpu) in [(1.0, false), (1e6, true)] {
+        for (gap, colliding) in [(-0.01, true), (0.004, false)] {
+            let scene = CollisionScene::from_obstacles([slab_under_the_forearm(length, gap)]);
+            let mut backend = gpu
+                .gpu_backend(scene, DepthSettings::default())
+                .expect("GPU");
+            let (verdicts, _) = run_batch(&mut app, &mut backend, &[arm()]);
+            let what = format!("length {length}, gap {gap}");
+            assert_eq!(verdicts[0].colliding, colliding, "{what}");
+            assert_eq!(backend.is_oversized_fallback(), on_cpu, "{what}");
+            assert!(!backend.is_cpu_fallback());
         }
     }
 }

@@ -205,3 +205,20 @@ fn unusable_settings_degrade_to_defaults_instead_of_panicking() {
     planner.begin(task.start, task.target);
     assert!(planner.run_to_end(&mut backend).is_ok());
 }
+
+#[test]
+fn an_arm_far_larger_than_its_scene_ends_its_query_without_exhausting_memory() {
+    // A scene file's 10⁹ m hand: proving one of its motions free would take billions of
+    // samples (10 GB asked for at once before motion checks were capped), so every such
+    // motion is filed blocked and the query ends with a reason.
+    let task = shared_task("cube");
+    let mut model = task.model.clone();
+    model.hand = 1e9;
+    let mut backend = ExactBackend::new(task.scene.clone());
+    let mut planner = ReachPlanner::new(model, PlannerConfig::improved());
+    let f = failure_of(&mut planner, &mut backend, task.start, task.target);
+    assert!(
+        matches!(f, PlanFailure::NoPath | PlanFailure::GoalInCollision),
+        "{f}"
+    );
+}

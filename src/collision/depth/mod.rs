@@ -45,7 +45,7 @@ mod view;
 use std::collections::HashMap;
 use std::sync::{Arc, LazyLock, Mutex};
 
-use bevy::math::{Mat3, Vec3};
+use bevy::math::{DVec3, Mat3, Vec3};
 use bevy::reflect::Reflect;
 
 pub use view::{FAR_MARGIN, LinkDepthMap, LinkView, NEAR_OFFSET, capsule_exit_depth};
@@ -358,6 +358,12 @@ impl DepthBackend {
         let proj = Projection::new(self.settings.resolution, view.tan_half_fov(), view.near);
         let basis_t = Mat3::from_cols(view.right, view.up, view.forward).transpose();
         let t = view.tan_half_fov();
+        let (near_z, far_z, r, t64) = (
+            f64::from(view.near),
+            f64::from(view.far),
+            f64::from(radius),
+            f64::from(t),
+        );
         for (ei, e) in self.scene.entries().iter().enumerate() {
             if !e.passes(self.filter) {
                 continue;
@@ -378,8 +384,10 @@ impl DepthBackend {
                 let nl = rot.transpose() * n;
                 (nl, d + n.dot(trans))
             });
-            let m = basis_t * rot;
-            let off = basis_t * (trans - view.eye);
+            // In `f64` from here, as the clipping is (`raster::clip`, for obstacles far larger
+            // than the scene); the drawn triangles' vertices are stored in `f32`.
+            let m = (basis_t * rot).as_dmat3();
+            let off = (basis_t * (trans - view.eye)).as_dvec3();
             // Seen from outside, a closed convex solid's front faces cover every pixel its
             // back faces do, nearer, and within the capsule's prism (where fragments are
             // tested; triangles are clipped to it) the front point on a pixel's ray is inside
@@ -413,19 +421,19 @@ impl DepthBackend {
                             culled += 1;
                             continue;
                         }
-                        let v = tri.map(|p| m * p + off);
+                        let v = tri.map(|p| m * p.as_dvec3() + off);
                         // Per-triangle rejects: every vertex beyond one view-space plane.
-                        let all = |f: &dyn Fn(Vec3) -> bool| v.iter().all(|p| f(*p));
-                        if all(&|p| p.z < view.near)
-                            || all(&|p| p.z > view.far)
-                            || all(&|p| p.x > radius)
-                            || all(&|p| p.x < -radius)
-                            || all(&|p| p.y > radius)
-                            || all(&|p| p.y < -radius)
-                            || all(&|p| p.x > p.z * t)
-                            || all(&|p| p.x < -p.z * t)
-                            || all(&|p| p.y > p.z * t)
-                            || all(&|p| p.y < -p.z * t)
+                        let all = |f: &dyn Fn(DVec3) -> bool| v.iter().all(|p| f(*p));
+                        if all(&|p| p.z < near_z)
+                            || all(&|p| p.z > far_z)
+                            || all(&|p| p.x > r)
+                            || all(&|p| p.x < -r)
+                            || all(&|p| p.y > r)
+                            || all(&|p| p.y < -r)
+                            || all(&|p| p.x > p.z * t64)
+                            || all(&|p| p.x < -p.z * t64)
+                            || all(&|p| p.y > p.z * t64)
+                            || all(&|p| p.y < -p.z * t64)
                         {
                             culled += 1;
                             continue;

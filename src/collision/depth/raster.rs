@@ -3,7 +3,7 @@
 //! z-buffer or compares fragments against a link's depth map as it draws (stopping at the
 //! first hit, which avoids clearing and reading back a buffer at all).
 
-use bevy::math::{DVec2, Vec3};
+use bevy::math::{DVec2, DVec3};
 
 /// Projection of one square view onto its pixel grid.
 #[derive(Clone, Copy, Debug)]
@@ -52,8 +52,13 @@ pub(crate) struct Scissor {
 const MAX_CLIPPED: usize = 3 + 6;
 
 /// Clips a convex polygon against `n·p + d ≥ 0` (Sutherland–Hodgman), in place.
-fn clip(poly: &mut [Vec3; MAX_CLIPPED], len: &mut usize, n: Vec3, d: f32) {
-    let mut dist = [0.0f32; MAX_CLIPPED];
+///
+/// In `f64`, as are the view-space vertices: an obstacle far larger than the scene (a box
+/// hundreds of kilometres across) has edges from one side of the camera to the other, and the
+/// point where such an edge crosses the near plane, interpolated in `f32`, lands metres off
+/// (seen: a 10⁹ m box drawn up to 7 cm short of where it is, so the arm went into it).
+fn clip(poly: &mut [DVec3; MAX_CLIPPED], len: &mut usize, n: DVec3, d: f64) {
+    let mut dist = [0.0f64; MAX_CLIPPED];
     let mut inside = 0;
     for i in 0..*len {
         dist[i] = n.dot(poly[i]) + d;
@@ -67,7 +72,7 @@ fn clip(poly: &mut [Vec3; MAX_CLIPPED], len: &mut usize, n: Vec3, d: f32) {
         *len = 0;
         return;
     }
-    let mut out = [Vec3::ZERO; MAX_CLIPPED];
+    let mut out = [DVec3::ZERO; MAX_CLIPPED];
     let mut m = 0;
     for i in 0..*len {
         let j = if i + 1 == *len { 0 } else { i + 1 };
@@ -91,23 +96,25 @@ fn clip(poly: &mut [Vec3; MAX_CLIPPED], len: &mut usize, n: Vec3, d: f32) {
 /// triangles of floors and desks). `fragment(pixel, 1/z)` returns `true` to stop; so does this
 /// function. `fragments` counts the fragments produced.
 pub(crate) fn draw_triangle(
-    tri: &[Vec3; 3],
+    tri: &[DVec3; 3],
     proj: &Projection,
     scissor: Option<Scissor>,
     fragments: &mut u64,
     fragment: &mut impl FnMut(usize, f32) -> bool,
 ) -> bool {
-    let mut poly = [Vec3::ZERO; MAX_CLIPPED];
+    let mut poly = [DVec3::ZERO; MAX_CLIPPED];
     poly[..3].copy_from_slice(tri);
     let mut n = 3;
-    clip(&mut poly, &mut n, Vec3::Z, -proj.near);
+    let near = f64::from(proj.near);
+    clip(&mut poly, &mut n, DVec3::Z, -near);
     if let Some(s) = scissor {
+        let (far, radius) = (f64::from(s.far), f64::from(s.radius));
         for (normal, d) in [
-            (Vec3::NEG_Z, s.far),
-            (Vec3::NEG_X, s.radius),
-            (Vec3::X, s.radius),
-            (Vec3::NEG_Y, s.radius),
-            (Vec3::Y, s.radius),
+            (DVec3::NEG_Z, far),
+            (DVec3::NEG_X, radius),
+            (DVec3::X, radius),
+            (DVec3::NEG_Y, radius),
+            (DVec3::Y, radius),
         ] {
             if n < 3 {
                 break;
@@ -120,17 +127,16 @@ pub(crate) fn draw_triangle(
     }
     for p in &mut poly[..n] {
         // Rounding in the intersection must not leave a vertex behind the camera.
-        p.z = p.z.max(proj.near);
+        p.z = p.z.max(near);
     }
     let disc_scale = scissor.map(|s| s.radius * proj.scale);
-    let z_min = poly[..n].iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+    let z_min = poly[..n].iter().map(|p| p.z).fold(f64::INFINITY, f64::min) as f32;
     let disc = disc_scale.map(|s| {
         let r = s / z_min + 0.5;
         (r * r, s)
     });
     let (center, scale) = (proj.center as f64, proj.scale as f64);
-    let sv = |p: Vec3| {
-        let p = p.as_dvec3();
+    let sv = |p: DVec3| {
         let w = 1.0 / p.z;
         ScreenVertex {
             p: DVec2::new(center + p.x * w * scale, center + p.y * w * scale),
@@ -354,10 +360,11 @@ fn ceil_i64(x: f64) -> i64 {
 mod tests {
     use super::super::view::{FAR_MARGIN, LinkDepthMap, NEAR_OFFSET};
     use super::*;
+    use bevy::math::Vec3;
 
     /// A random view-space triangle near a capsule on the `z` axis: some far from the camera,
     /// some through the camera's neighbourhood (where the cone gives way to the fallback).
-    fn random_triangle(rng: &mut crate::random::SplitMix64) -> [Vec3; 3] {
+    fn random_triangle(rng: &mut crate::random::SplitMix64) -> [DVec3; 3] {
         let centre = Vec3::new(
             rng.range(-0.1, 0.1) as f32,
             rng.range(-0.1, 0.1) as f32,
@@ -365,13 +372,14 @@ mod tests {
         );
         let size = rng.range(0.01, 0.4) as f32;
         std::array::from_fn(|_| {
-            centre
+            let p = centre
                 + size
                     * Vec3::new(
                         rng.range(-1.0, 1.0) as f32,
                         rng.range(-1.0, 1.0) as f32,
                         rng.range(-1.0, 1.0) as f32,
-                    )
+                    );
+            p.as_dvec3()
         })
     }
 
@@ -384,7 +392,7 @@ mod tests {
         let k = radius * scale;
         let (mut planes, mut inside, mut rejected) = (0, 0, 0);
         while planes < 400 {
-            let t = random_triangle(&mut rng).map(|p| p.as_dvec3());
+            let t = random_triangle(&mut rng);
             let nrm = (t[1] - t[0]).cross(t[2] - t[0]);
             let d = nrm.dot(t[0]);
             if nrm.length() < 1e-9 || d.abs() < 1e-6 {
