@@ -453,6 +453,7 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         search_ms_median: stats::median(
             &records
                 .iter()
+                .filter(|r| r.outcome.is_ok())
                 .filter_map(|r| r.stats.search_elapsed)
                 .map(|t| t.as_secs_f64() * 1e3)
                 .collect::<Vec<_>>(),
@@ -460,7 +461,7 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         search_checks: stats::lower_median(
             &records
                 .iter()
-                .filter(|r| r.stats.search_elapsed.is_some())
+                .filter(|r| r.outcome.is_ok() && r.stats.search_elapsed.is_some())
                 .map(|r| r.stats.search_checks)
                 .collect::<Vec<_>>(),
         ),

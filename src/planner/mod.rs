@@ -630,13 +630,15 @@ pub struct PlanStats {
     /// radius ([`PlannerConfig::margin_fallback`]); the counts include both attempts.
     pub margin_relaxed: bool,
     /// Planning time so far, the query's set-up in [`ReachPlanner::begin`] or
-    /// [`ReachPlanner::retarget`] (the goal's IK postures among it) included.
+    /// [`ReachPlanner::retarget`] (the goal's IK postures among it) included; a repair that
+    /// [`ReachPlanner::revalidate`] starts counts from its first step.
     pub elapsed: Duration,
     /// Planning time until the search handed its path to the smoother (or, with smoothing
-    /// off, returned it); `None` before that. Planners such as VAMP and OMPL report their
-    /// planning time apart from their path simplification, so this, not
-    /// [`PlanStats::elapsed`], is the figure to set beside theirs. A lazy search's path found
-    /// broken while smoothing is searched for again, and this then counts to the last path.
+    /// off, returned it); `None` before that, and again after obstacles moved mid-query.
+    /// Planners such as VAMP and OMPL report their planning time apart from their path
+    /// simplification, so this, not [`PlanStats::elapsed`], is the figure to set beside
+    /// theirs. A lazy search's path is handed over unproven (the smoother certifies it); one
+    /// found broken is searched for again, and this then counts to the last path.
     pub search_elapsed: Option<Duration>,
     /// Collision checks submitted until the search handed over its path (see
     /// [`PlanStats::search_elapsed`]); 0 before that.
@@ -1174,11 +1176,7 @@ impl ReachPlanner {
             ctx.broker.drop_queued();
         }
         self.stats.solution_nodes = path.len();
-        if let Some((t0, spent_before)) = self.step_clock {
-            self.refresh_stats();
-            self.stats.search_elapsed = Some(spent_before + t0.elapsed());
-            self.stats.search_checks = self.stats.collision_checks;
-        }
+        self.note_search_done();
         let smooth = self
             .ctx
             .as_ref()
@@ -1187,6 +1185,15 @@ impl ReachPlanner {
             self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
         } else {
             self.finish(path);
+        }
+    }
+
+    /// Records [`PlanStats::search_elapsed`] and `search_checks`: a search has its path.
+    fn note_search_done(&mut self) {
+        if let Some((t0, spent_before)) = self.step_clock {
+            self.refresh_stats();
+            self.stats.search_elapsed = Some(spent_before + t0.elapsed());
+            self.stats.search_checks = self.stats.collision_checks;
         }
     }
 
@@ -1416,7 +1423,12 @@ impl ReachPlanner {
             Phase::Prepare(_) | Phase::Search(_) | Phase::Smooth(_) | Phase::JointSpace(_) => {
                 let stats = self.stats;
                 self.start_query(self.start, target);
-                self.stats = stats;
+                // The counts go on; the path the search had handed over is void.
+                self.stats = PlanStats {
+                    search_elapsed: None,
+                    search_checks: 0,
+                    ..stats
+                };
             }
             Phase::Idle | Phase::Done => {}
         }
@@ -1601,6 +1613,7 @@ impl ReachPlanner {
                         let lazy = matches!(search.as_ref(), Search::AStar(s) if s.is_lazy());
                         if lazy {
                             self.stats.solution_nodes = path.len();
+                            self.note_search_done();
                             self.phase = Phase::Smooth(Box::new(Shortcutter::certifying(path)));
                         } else {
                             self.found(path);

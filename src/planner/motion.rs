@@ -1076,7 +1076,7 @@ impl MotionCheck {
                 }
                 let pieces = by_cover.clamp(2.0, by_margin.max(2.0));
                 if (t1 - t0) / pieces < 1e-9
-                    || next.len() as f64 + pieces > MAX_MOTION_SAMPLES as f64
+                    || (next.len() + self.samples.len()) as f64 + pieces > MAX_MOTION_SAMPLES as f64
                 {
                     // Cannot refine further: a posture with no cover next to the motion, or
                     // more samples than a check may hold.

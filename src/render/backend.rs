@@ -72,7 +72,8 @@ impl ShapeKey {
     }
 }
 
-/// Half-size (m) beyond which an obstacle is checked on the CPU, not drawn on the GPU.
+/// How far (m) from its own origin an obstacle may reach and still be drawn on the GPU;
+/// a scene holding one that reaches further is checked on the CPU.
 ///
 /// The GPU's vertices and clipping are `f32`: an edge of an obstacle hundreds of kilometres
 /// across crosses a view's near plane where `f32` interpolation puts it centimetres off (on
@@ -101,8 +102,8 @@ pub struct GpuDepthBackend {
     sent_epoch: Option<u64>,
     sent_shapes: Vec<(ObstacleId, ShapeKey)>,
     stats: CheckStats,
-    /// While the scene holds an obstacle larger than [`GPU_MAX_OBSTACLE_HALF_SIZE`]: the CPU
-    /// backend that checks instead, made for the scene as of `sized_epoch`.
+    /// While the scene holds an obstacle reaching past [`GPU_MAX_OBSTACLE_HALF_SIZE`]: the CPU
+    /// backend that checks instead, holding the scene as of `sized_epoch`.
     oversized: Option<DepthBackend>,
     /// The last epoch whose scene was looked at for oversized obstacles.
     sized_epoch: Option<u64>,
@@ -143,8 +144,9 @@ impl GpuDepthBackend {
 
     /// Whether the last check went to the CPU because an obstacle was too large for the GPU's
     /// `f32` clipping ([`GPU_MAX_OBSTACLE_HALF_SIZE`]); judged again when the scene changes.
+    /// (With no GPU at all, [`GpuDepthBackend::is_cpu_fallback`] says so instead.)
     pub fn is_oversized_fallback(&self) -> bool {
-        self.oversized.is_some()
+        self.cpu.is_none() && self.oversized.is_some()
     }
 
     /// The CPU backend for a scene with an oversized obstacle, up to date with the scene.
@@ -158,17 +160,22 @@ impl GpuDepthBackend {
                 e.passes(filter)
                     && b.min.abs().max(b.max.abs()).max_element() > GPU_MAX_OBSTACLE_HALF_SIZE
             });
-            self.oversized = too_large.map(|e| {
-                if self.oversized.is_none() {
+            match (too_large, &mut self.oversized) {
+                (None, oversized) => *oversized = None,
+                // The same CPU backend goes on with the changed scene (moves are cheap there).
+                (Some(_), Some(cpu)) => *cpu.scene_mut() = self.scene.clone(),
+                (Some(e), oversized) => {
                     warn!(
-                        "bevy_reach: obstacle {:?} is over {} km across, beyond the GPU's f32 \
-                         clipping; its backend checks on the CPU while it is in the scene",
+                        "bevy_reach: obstacle {:?} reaches {} km or more from its origin, beyond \
+                         the GPU's f32 clipping; its backend checks on the CPU while it is in \
+                         the scene",
                         e.obstacle.name,
-                        2.0 * GPU_MAX_OBSTACLE_HALF_SIZE / 1e3
+                        GPU_MAX_OBSTACLE_HALF_SIZE / 1e3
                     );
+                    let cpu = DepthBackend::new(self.scene.clone(), self.settings);
+                    *oversized = Some(cpu.with_filter(filter));
                 }
-                DepthBackend::new(self.scene.clone(), self.settings).with_filter(self.filter)
-            });
+            }
         }
         self.oversized.as_mut()
     }
@@ -192,6 +199,7 @@ impl GpuDepthBackend {
         self.filter = filter;
         self.channel.lock().filter = filter;
         self.sized_epoch = None;
+        self.oversized = None;
         if let Some(cpu) = self.cpu.take() {
             self.cpu = Some(cpu.with_filter(filter));
         }

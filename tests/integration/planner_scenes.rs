@@ -176,6 +176,14 @@ fn the_search_figures_count_up_to_the_path_the_smoother_is_given() {
             smoothed.search_checks < smoothed.collision_checks,
             "{name}: {smoothed:?}"
         );
+        // A lazy search hands its path to the smoother unproven: that is where it ends too.
+        let config = PlannerConfig::improved().with_lazy_edges(true);
+        let lazy = plan_found(&task, config, &mut ExactBackend::new(task.scene.clone())).1;
+        assert!(lazy.search_elapsed.is_some(), "{name}: {lazy:?}");
+        assert!(
+            lazy.search_checks < lazy.collision_checks,
+            "{name}: {lazy:?}"
+        );
     }
 }
 

@@ -380,14 +380,22 @@ impl DepthBackend {
             // Planes and the view transform in the obstacle's local frame.
             let rot = e.rotation;
             let trans = e.obstacle.translation;
+            // In `f64`, as the clipping is (`raster::clip`, for obstacles far larger than the
+            // scene); the drawn triangles' vertices are stored in `f32`, and so are the tests
+            // on the BVH's boxes, which get a slack of a few `f32` steps of the largest
+            // coordinate involved so that rounding never culls what the view holds.
+            let bounds = bvh.bounds();
+            let extent = f64::from(bounds.min.abs().max(bounds.max.abs()).max_element())
+                + f64::from(trans.abs().max_element())
+                + f64::from(view.eye.abs().max_element());
+            let slack = 1e-6 * extent;
             let local: [(Vec3, f32); 10] = planes.map(|(n, d)| {
                 let nl = rot.transpose() * n;
-                (nl, d + n.dot(trans))
+                let dl = f64::from(d) + n.as_dvec3().dot(trans.as_dvec3());
+                (nl, (dl + slack + 1e-6 * dl.abs()) as f32)
             });
-            // In `f64` from here, as the clipping is (`raster::clip`, for obstacles far larger
-            // than the scene); the drawn triangles' vertices are stored in `f32`.
             let m = (basis_t * rot).as_dmat3();
-            let off = (basis_t * (trans - view.eye)).as_dvec3();
+            let off = basis_t.as_dmat3() * (trans.as_dvec3() - view.eye.as_dvec3());
             // Seen from outside, a closed convex solid's front faces cover every pixel its
             // back faces do, nearer, and within the capsule's prism (where fragments are
             // tested; triangles are clipped to it) the front point on a pixel's ray is inside
@@ -397,12 +405,13 @@ impl DepthBackend {
             // lies beyond the near plane (a point at distance `d` within the frustum has depth
             // at least `d / √(1 + 2t²)`), or a front face could be clipped where the back face
             // behind it is not.
-            let eye_local = rot.transpose() * (view.eye - trans);
-            let clear = view.near * (1.0 + 2.0 * t * t).sqrt();
+            let eye_local =
+                (rot.transpose().as_dmat3() * (view.eye.as_dvec3() - trans.as_dvec3())).as_vec3();
+            let clear = view.near * (1.0 + 2.0 * t * t).sqrt() + slack as f32;
             let cull_back = matches!(
                 e.obstacle.shape,
                 ObstacleShape::Box { .. } | ObstacleShape::Sphere { .. }
-            ) && bvh.bounds().gap_squared(&Aabb::from_points([eye_local]))
+            ) && bounds.gap_squared(&Aabb::from_points([eye_local]))
                 > clear * clear;
             let mut drawn = 0u64;
             let mut culled = 0u64;
