@@ -121,6 +121,8 @@ const LEAF_SIZE: usize = 4;
 pub struct TriangleBvh {
     pub(crate) nodes: Vec<BvhNode>,
     pub(crate) triangles: Vec<[Vec3; 3]>,
+    /// Whether the mesh bounds a solid ([`TriangleMesh::is_closed`]).
+    pub(crate) closed: bool,
 }
 
 impl TriangleBvh {
@@ -144,6 +146,7 @@ impl TriangleBvh {
         Self {
             nodes,
             triangles: tris,
+            closed: mesh.is_closed(),
         }
     }
 

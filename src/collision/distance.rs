@@ -367,9 +367,9 @@ pub fn mesh_point_distance_squared(bvh: &TriangleBvh, p: Vec3) -> f32 {
 const PARITY_DIRECTION: Vec3 = Vec3::new(0.577_215_7, 0.612_372_4, 0.540_302_3);
 
 /// Whether `p` lies inside the closed mesh: a ray from it crosses the surface an odd number of
-/// times.
+/// times. Nothing is inside an open mesh ([`TriangleMesh::is_closed`](super::TriangleMesh::is_closed)).
 pub fn mesh_contains(bvh: &TriangleBvh, p: Vec3) -> bool {
-    if !bvh.bounds().contains(p) {
+    if !bvh.closed || !bvh.bounds().contains(p) {
         return false;
     }
     let d = PARITY_DIRECTION;

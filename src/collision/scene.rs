@@ -6,6 +6,7 @@
 //! primitives for the exact backend and also carry a tessellation (12 triangles, an
 //! icosphere) for the depth backends, which only draw triangles.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use bevy::math::{DVec3, Mat3, Mat3A, Quat, Vec3, Vec3A};
@@ -30,6 +31,7 @@ pub enum ObstacleKind {
 pub struct TriangleMesh {
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
+    closed: bool,
 }
 
 impl TriangleMesh {
@@ -40,10 +42,26 @@ impl TriangleMesh {
         if vertices.iter().any(|v| !v.is_finite()) || triangles.iter().flatten().any(|&i| i >= n) {
             return None;
         }
+        let closed = is_closed(&vertices, &triangles);
         Some(Self {
             vertices,
             triangles,
+            closed,
         })
+    }
+
+    /// Whether the mesh bounds a solid: every edge is shared by an even number of triangles
+    /// (two, or four where parts touch along an edge, as the Figure-4 desk's monitor bezel
+    /// does), which is what the ray-parity inside test needs; vertices at the same position
+    /// count as one (a mesh split at its corners for normals, as Bevy's `Cuboid` is, is
+    /// closed). A closed mesh is solid, so a point inside it is in
+    /// collision; an open one (a plane, a single triangle, a mesh with a hole) is a surface
+    /// of no thickness, which the arm must keep off but cannot be inside. Without this the
+    /// exact backend's inside test (ray parity) took a skewed prism behind an open surface for
+    /// solid, where the depth views see only the surface, and the two backends disagreed by
+    /// up to 46 cm.
+    pub fn is_closed(&self) -> bool {
+        self.closed
     }
 
     /// The vertices (local frame).
@@ -55,6 +73,37 @@ impl TriangleMesh {
     pub fn triangles(&self) -> &[[u32; 3]] {
         &self.triangles
     }
+}
+
+/// Whether every edge of `triangles` is shared by an even number of them, vertices at the
+/// same position taken as one and triangles with a repeated vertex left out
+/// ([`TriangleMesh::is_closed`]).
+fn is_closed(vertices: &[Vec3], triangles: &[[u32; 3]]) -> bool {
+    if triangles.is_empty() {
+        return false;
+    }
+    let mut welded: HashMap<[u32; 3], u32> = HashMap::with_capacity(vertices.len());
+    let canonical: Vec<u32> = vertices
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            // `+ 0.0` makes −0.0 and 0.0 one position.
+            let key = (*v + Vec3::ZERO).to_array().map(f32::to_bits);
+            *welded.entry(key).or_insert(i as u32)
+        })
+        .collect();
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(triangles.len() * 3 / 2);
+    for t in triangles {
+        let c = t.map(|i| canonical[i as usize]);
+        if c[0] == c[1] || c[1] == c[2] || c[0] == c[2] {
+            // No area and no edges of its own: it neither opens nor closes the surface.
+            continue;
+        }
+        for (a, b) in [(c[0], c[1]), (c[1], c[2]), (c[2], c[0])] {
+            *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    !edges.is_empty() && edges.values().all(|&n| n % 2 == 0)
 }
 
 /// An obstacle's geometry in its local frame.
@@ -70,7 +119,8 @@ pub enum ObstacleShape {
         /// Radius.
         radius: f32,
     },
-    /// A closed triangle mesh.
+    /// A triangle mesh: a solid if it is closed, else a surface of no thickness
+    /// ([`TriangleMesh::is_closed`]).
     Mesh(Arc<TriangleMesh>),
 }
 

@@ -613,6 +613,8 @@ mod tests {
             let ObstacleShape::Mesh(m) = &o.shape else {
                 continue;
             };
+            // A solid to the collision code too (the bezel has edges where four faces meet).
+            assert!(m.is_closed(), "{} is not closed", o.name);
             // Closed and consistently oriented: every directed edge appears once and its
             // reverse once.
             let mut edges = std::collections::HashMap::new();

@@ -135,6 +135,75 @@ fn segment_entirely_inside_a_closed_mesh_counts_as_penetrating() {
     assert!(c < -0.4, "clearance {c}");
 }
 
+#[test]
+fn an_open_mesh_is_a_surface_nothing_is_inside_and_a_split_closed_one_is_still_solid() {
+    use bevy_reach::collision::{DepthBackend, DepthSettings, TriangleMesh};
+    // One triangle in the plane z = 0. The old inside test (ray parity) took the skewed prism
+    // under it for solid: a link 10 cm below it was 'inside', by the exact backend only.
+    let triangle = TriangleMesh::new(
+        vec![
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ],
+        vec![[0, 1, 2]],
+    )
+    .unwrap();
+    assert!(!triangle.is_closed());
+    let scene =
+        CollisionScene::from_obstacles([Obstacle::shape(ObstacleShape::Mesh(Arc::new(triangle)))]);
+    let exact = ExactBackend::new(scene.clone());
+    let below = LinkSegment {
+        start: Vec3::new(-0.1, 0.0, -0.1),
+        end: Vec3::new(0.1, 0.0, -0.1),
+    };
+    let c = exact.link_clearance(below, 0.02);
+    assert!((c - 0.08).abs() < 1e-5, "clearance {c}");
+    // Through it: a collision for both backends.
+    let through = LinkSegment {
+        start: Vec3::new(0.0, 0.0, -0.1),
+        end: Vec3::new(0.0, 0.0, 0.1),
+    };
+    assert!(exact.link_clearance(through, 0.02) < 0.0);
+    let arm = |seg: LinkSegment| ArmCapsules {
+        links: [
+            LinkSegment {
+                start: seg.start - Vec3::new(0.0, 0.6, 0.0),
+                end: seg.start - Vec3::new(0.0, 0.3, 0.0),
+            },
+            LinkSegment {
+                start: seg.start - Vec3::new(0.0, 0.3, 0.0),
+                end: seg.start,
+            },
+            seg,
+        ],
+        radius: 0.02,
+    };
+    let mut depth = DepthBackend::new(scene, DepthSettings::default());
+    for (seg, colliding) in [(below, false), (through, true)] {
+        let (e, d) = (exact.clone().check(&arm(seg)), depth.check(&arm(seg)));
+        assert_eq!(e.colliding, colliding, "{seg:?}");
+        assert_eq!(d.colliding, colliding, "{seg:?}");
+    }
+    // A box split at its corners (24 vertices, as Bevy's `Cuboid` mesh is) bounds a solid.
+    let b = box_mesh(Vec3::splat(0.5));
+    let (v, t) = (b.vertices(), b.triangles());
+    let split: Vec<Vec3> = t.iter().flatten().map(|&i| v[i as usize]).collect();
+    let tris: Vec<[u32; 3]> = (0..t.len() as u32)
+        .map(|k| [3 * k, 3 * k + 1, 3 * k + 2])
+        .collect();
+    let split = TriangleMesh::new(split, tris).unwrap();
+    assert!(b.is_closed() && split.is_closed());
+    let inside =
+        CollisionScene::from_obstacles([Obstacle::shape(ObstacleShape::Mesh(Arc::new(split)))]);
+    let deep = LinkSegment {
+        start: Vec3::new(-0.1, 0.0, 0.0),
+        end: Vec3::new(0.1, 0.0, 0.0),
+    };
+    let c = ExactBackend::new(inside).link_clearance(deep, 0.02);
+    assert!(c < -0.4, "clearance {c}");
+}
+
 fn caps(points: [Vec3; 4], radius: f32) -> ArmCapsules {
     ArmCapsules {
         links: [
