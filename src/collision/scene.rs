@@ -52,8 +52,9 @@ impl TriangleMesh {
 
     /// Whether the mesh bounds a solid: every edge is shared by an even number of triangles
     /// (two, or four where parts touch along an edge, as the Figure-4 desk's monitor bezel
-    /// does), which is what the ray-parity inside test needs; vertices at the same position
-    /// count as one (a mesh split at its corners for normals, as Bevy's `Cuboid` is, is
+    /// does), which is what the ray-parity inside test needs; vertices within a millionth of
+    /// the mesh's size of each other count as one (a mesh split at its corners for normals,
+    /// as Bevy's `Cuboid` is, or at a seam a rounding apart, as its `Cylinder` is, is
     /// closed). A closed mesh is solid, so a point inside it is in
     /// collision; an open one (a plane, a single triangle, a mesh with a hole) is a surface
     /// of no thickness, which the arm must keep off but cannot be inside. Without this the
@@ -75,21 +76,50 @@ impl TriangleMesh {
     }
 }
 
-/// Whether every edge of `triangles` is shared by an even number of them, vertices at the
-/// same position taken as one and triangles with a repeated vertex left out
-/// ([`TriangleMesh::is_closed`]).
+/// Whether every edge of `triangles` is shared by an even number of them, vertices within a
+/// millionth of the mesh's size of each other taken as one and triangles with a repeated
+/// vertex left out ([`TriangleMesh::is_closed`]).
+///
+/// Welding within a tolerance, not only where positions are equal to the bit: Bevy's
+/// `Cylinder`, UV `Sphere`, `ConicalFrustum` and `Torus` meshes put their seam and pole
+/// vertices a rounding apart (`sin(τ)` is 1.7·10⁻⁷ in `f32`), and with exact welding their
+/// seams counted as open.
 fn is_closed(vertices: &[Vec3], triangles: &[[u32; 3]]) -> bool {
     if triangles.is_empty() {
         return false;
     }
-    let mut welded: HashMap<[u32; 3], u32> = HashMap::with_capacity(vertices.len());
+    let size = vertices
+        .iter()
+        .fold(0f32, |m, v| m.max(v.abs().max_element()));
+    let tolerance = (size * 1e-6).max(f32::MIN_POSITIVE);
+    // Cells of the tolerance's size: a vertex's twin lies in its cell or a neighbour.
+    let cell = |v: Vec3| (v / tolerance).floor().as_ivec3();
+    let mut grid: HashMap<bevy::math::IVec3, Vec<u32>> = HashMap::with_capacity(vertices.len());
     let canonical: Vec<u32> = vertices
         .iter()
         .enumerate()
-        .map(|(i, v)| {
-            // `+ 0.0` makes −0.0 and 0.0 one position.
-            let key = (*v + Vec3::ZERO).to_array().map(f32::to_bits);
-            *welded.entry(key).or_insert(i as u32)
+        .map(|(i, &v)| {
+            let c = cell(v);
+            let mut twin = None;
+            'search: for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let key = c + bevy::math::IVec3::new(dx, dy, dz);
+                        if let Some(found) = grid.get(&key).and_then(|ids| {
+                            ids.iter()
+                                .copied()
+                                .find(|&j| vertices[j as usize].distance(v) <= tolerance)
+                        }) {
+                            twin = Some(found);
+                            break 'search;
+                        }
+                    }
+                }
+            }
+            twin.unwrap_or_else(|| {
+                grid.entry(c).or_default().push(i as u32);
+                i as u32
+            })
         })
         .collect();
     let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(triangles.len() * 3 / 2);
@@ -480,7 +510,7 @@ impl CollisionScene {
     }
 
     /// Whether the ball of `radius` around `centre` overlaps an obstacle that `filter` admits,
-    /// by exact geometry (a mesh counts as the solid it encloses).
+    /// by exact geometry (a closed mesh counts as the solid it encloses, an open one as a surface).
     ///
     /// A planner asks this of a wrist position before solving IK there: every link capsule
     /// that ends at the wrist contains this ball, so when it overlaps an obstacle no posture

@@ -191,3 +191,33 @@ fn every_characters_backend_follows_the_obstacles() {
         assert_eq!(t, m);
     }
 }
+
+#[test]
+fn bevys_solid_primitives_are_closed_meshes_and_a_plane_is_a_surface() {
+    use bevy_reach::plugin::triangle_mesh_from_mesh;
+    // Their seams and poles sit a rounding apart (the cylinder's at sin(τ) ≈ 1.7e-7), which
+    // welding by exact position took for holes.
+    let solids: [(&str, Mesh); 9] = [
+        ("cuboid", Cuboid::new(1.0, 2.0, 0.5).into()),
+        ("ico sphere", Sphere::new(0.3).mesh().ico(3).unwrap()),
+        ("uv sphere", Sphere::new(0.3).mesh().uv(32, 18)),
+        ("cylinder", Cylinder::new(0.2, 1.0).into()),
+        ("capsule", Capsule3d::new(0.2, 0.6).into()),
+        ("cone", Cone::new(0.3, 0.8).into()),
+        ("conical frustum", ConicalFrustum::default().into()),
+        ("torus", Torus::new(0.2, 0.5).into()),
+        ("tetrahedron", Tetrahedron::default().into()),
+    ];
+    for (name, mesh) in &solids {
+        for scale in [Vec3::ONE, Vec3::new(0.1, 3.0, 1.0), Vec3::splat(100.0)] {
+            let m = triangle_mesh_from_mesh(mesh, scale).expect(name);
+            assert!(m.is_closed(), "{name} at scale {scale} is not closed");
+        }
+    }
+    let plane: Mesh = Plane3d::default().mesh().size(4.0, 4.0).into();
+    assert!(
+        !triangle_mesh_from_mesh(&plane, Vec3::ONE)
+            .unwrap()
+            .is_closed()
+    );
+}
