@@ -15,7 +15,7 @@ pub mod stats;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
@@ -416,6 +416,12 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         .filter_map(|r| r.outcome.as_ref().ok().map(|p| p.waypoints.len()))
         .collect();
     let depth = case.backend.depth_settings();
+    // The search's time and checks of the runs that found a path.
+    let searched: Vec<(Duration, usize)> = records
+        .iter()
+        .filter(|r| r.outcome.is_ok())
+        .filter_map(|r| r.stats.search_elapsed.map(|t| (t, r.stats.search_checks)))
+        .collect();
 
     let report = CaseReport {
         scene: scene.label.clone(),
@@ -451,20 +457,12 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         planner_ms_median: stats::median(&f(&|r| r.stats.elapsed.as_secs_f64() * 1e3))
             .unwrap_or(f64::NAN),
         search_ms_median: stats::median(
-            &records
+            &searched
                 .iter()
-                .filter(|r| r.outcome.is_ok())
-                .filter_map(|r| r.stats.search_elapsed)
-                .map(|t| t.as_secs_f64() * 1e3)
+                .map(|(t, _)| t.as_secs_f64() * 1e3)
                 .collect::<Vec<_>>(),
         ),
-        search_checks: stats::lower_median(
-            &records
-                .iter()
-                .filter(|r| r.outcome.is_ok() && r.stats.search_elapsed.is_some())
-                .map(|r| r.stats.search_checks)
-                .collect::<Vec<_>>(),
-        ),
+        search_checks: stats::lower_median(&searched.iter().map(|(_, n)| *n).collect::<Vec<_>>()),
         per_step_ms_median: stats::median(&per_step),
         setup_ms_median: stats::median(&f(&|r| r.setup_ms)).unwrap_or(f64::NAN),
         visited_nodes: n(&|r| r.stats.visited_nodes),

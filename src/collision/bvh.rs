@@ -31,6 +31,12 @@ impl Aabb {
         b
     }
 
+    /// The largest coordinate magnitude in the box: how far from the origin of its frame it
+    /// reaches along an axis (what `f32` precision is measured against).
+    pub fn reach(&self) -> f32 {
+        self.min.abs().max(self.max.abs()).max_element()
+    }
+
     /// Grows the box to hold `p`.
     pub fn grow(&mut self, p: Vec3) {
         self.min = self.min.min(p);

@@ -161,6 +161,18 @@ pub struct CheckStats {
     pub exact_pair_tests: u64,
 }
 
+impl CheckStats {
+    /// Adds `other`'s counters to these (a batch's into a frame's, a frame's into a backend's).
+    pub(crate) fn add(&mut self, other: &CheckStats) {
+        self.checks += other.checks;
+        self.links += other.links;
+        self.triangles_culled += other.triangles_culled;
+        self.triangles_drawn += other.triangles_drawn;
+        self.pixels_compared += other.pixels_compared;
+        self.exact_pair_tests += other.exact_pair_tests;
+    }
+}
+
 /// The verdict queue of a backend that answers every check as it is submitted (the CPU
 /// backends): ids in submission order, verdicts kept until collected.
 #[derive(Clone, Debug, Default)]

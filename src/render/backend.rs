@@ -156,9 +156,7 @@ impl GpuDepthBackend {
             self.sized_epoch = Some(epoch);
             let filter = self.filter;
             let too_large = self.scene.entries().iter().find(|e| {
-                let b = e.geometry.bvh.bounds();
-                e.passes(filter)
-                    && b.min.abs().max(b.max.abs()).max_element() > GPU_MAX_OBSTACLE_HALF_SIZE
+                e.passes(filter) && e.geometry.bvh.bounds().reach() > GPU_MAX_OBSTACLE_HALF_SIZE
             });
             match (too_large, &mut self.oversized) {
                 (None, oversized) => *oversized = None,
@@ -251,30 +249,27 @@ impl CollisionBackend for GpuDepthBackend {
         self.fall_back_if_unavailable();
         let id = CheckId(self.next_id);
         self.next_id += 1;
-        if let Some(cpu) = &mut self.cpu {
-            // Keep this backend's ids: answer at once through `collect`.
-            let verdict = cpu.check(capsules);
-            self.channel.lock().verdicts.push((id, verdict));
-            self.outstanding += 1;
-            return id;
-        }
-        if let Some(cpu) = self.oversized_backend() {
+        let on_cpu = if let Some(cpu) = &mut self.cpu {
+            Some(cpu.check(capsules))
+        } else if let Some(cpu) = self.oversized_backend() {
             let verdict = cpu.check(capsules);
             let s = cpu.stats();
             cpu.reset_stats();
-            self.stats.checks += s.checks;
-            self.stats.links += s.links;
-            self.stats.triangles_culled += s.triangles_culled;
-            self.stats.triangles_drawn += s.triangles_drawn;
-            self.stats.pixels_compared += s.pixels_compared;
-            self.channel.lock().verdicts.push((id, verdict));
-            self.outstanding += 1;
-            return id;
-        }
+            self.stats.add(&s);
+            Some(verdict)
+        } else {
+            None
+        };
         let channel = self.channel.clone();
         let mut queue = channel.lock();
-        self.sync_scene(&mut queue);
-        queue.requests.push((id, *capsules));
+        match on_cpu {
+            // Keep this backend's ids: answer at once through `collect`.
+            Some(verdict) => queue.verdicts.push((id, verdict)),
+            None => {
+                self.sync_scene(&mut queue);
+                queue.requests.push((id, *capsules));
+            }
+        }
         self.outstanding += 1;
         id
     }
@@ -286,12 +281,7 @@ impl CollisionBackend for GpuDepthBackend {
         let mut queue = self.channel.lock();
         self.outstanding -= queue.verdicts.len().min(self.outstanding);
         verdicts.append(&mut queue.verdicts);
-        let s = std::mem::take(&mut queue.stats);
-        self.stats.checks += s.checks;
-        self.stats.links += s.links;
-        self.stats.triangles_culled += s.triangles_culled;
-        self.stats.triangles_drawn += s.triangles_drawn;
-        self.stats.pixels_compared += s.pixels_compared;
+        self.stats.add(&std::mem::take(&mut queue.stats));
     }
 
     fn in_flight(&self) -> usize {

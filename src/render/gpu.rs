@@ -605,15 +605,6 @@ fn upload_geometry(device: &RenderDevice, mirror: &SceneMirror) -> Option<Geomet
     })
 }
 
-fn add_stats(to: &mut CheckStats, s: &CheckStats) {
-    to.checks += s.checks;
-    to.links += s.links;
-    to.triangles_culled += s.triangles_culled;
-    to.triangles_drawn += s.triangles_drawn;
-    to.pixels_compared += s.pixels_compared;
-    to.exact_pair_tests += s.exact_pair_tests;
-}
-
 /// Reports checks nobody could look at (device lost) as colliding, so that a planner never
 /// accepts such a posture.
 fn fail_checks(channel: &Weak<Channel>, checks: &[CheckId]) {
@@ -698,10 +689,10 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
                 *id,
                 CollisionVerdict::free_with_link_clearance(c.link_clearance),
             ));
-            add_stats(&mut free_stats, &stats);
+            free_stats.add(&stats);
         } else {
             views += c.views.len();
-            add_stats(&mut frame.stats, &stats);
+            frame.stats.add(&stats);
             culled.push((*id, capsules.radius, c));
         }
     }
@@ -711,7 +702,7 @@ fn plan_frame(backend: &mut BackendGpu, res: u32, tile_limit: u32, max_views: us
     {
         let mut queue = channel.lock();
         queue.verdicts.append(&mut free);
-        add_stats(&mut queue.stats, &free_stats);
+        queue.stats.add(&free_stats);
     }
     let cols = (views as f64).sqrt().ceil().max(1.0) as u32;
     let cols = cols.next_power_of_two().min(tile_limit);
@@ -1075,7 +1066,7 @@ pub(crate) fn read_back_depth_verdicts(
                 }
                 let mut stats = batch.stats;
                 stats.pixels_compared += samples.unwrap_or(0);
-                add_stats(&mut queue.stats, &stats);
+                queue.stats.add(&stats);
             } else {
                 drop(queue);
                 warn!("bevy_reach: GPU depth readback failed; reporting checks as colliding");

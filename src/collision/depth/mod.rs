@@ -385,7 +385,7 @@ impl DepthBackend {
             // on the BVH's boxes, which get a slack of a few `f32` steps of the largest
             // coordinate involved so that rounding never culls what the view holds.
             let bounds = bvh.bounds();
-            let extent = f64::from(bounds.min.abs().max(bounds.max.abs()).max_element())
+            let extent = f64::from(bounds.reach())
                 + f64::from(trans.abs().max_element())
                 + f64::from(view.eye.abs().max_element());
             let slack = 1e-6 * extent;
