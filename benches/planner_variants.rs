@@ -19,9 +19,10 @@ const RUNS: usize = 31;
 
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let improved = PlannerConfig::improved();
-    // The switches are added one by one from here; goal connection, the sight penalty and
-    // hull checks come last.
-    let sighted = improved.with_hull_checks(false);
+    // The switches are added one by one from here; goal connection, the sight penalty, hull
+    // checks and relaxation come last.
+    let hulled = improved.with_relaxation_passes(0);
+    let sighted = hulled.with_hull_checks(false);
     let connected = sighted.with_sight_penalty(0.0);
     let now = connected.with_goal_connect(false);
     // The improved preset before fail-fast checks, weight 6, the coupled shoulder bound and
@@ -50,7 +51,8 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
         ("... + posture culling", now),
         ("... + goal connection", connected),
         ("... + sight penalty", sighted),
-        ("improved (+ hull checks)", improved),
+        ("... + hull checks", hulled),
+        ("improved (+ relaxation)", improved),
         ("improved + lazy edges", improved.with_lazy_edges(true)),
     ]
 }

@@ -52,9 +52,15 @@ impl ArmModel {
         }
     }
 
-    /// The wrist position alone (cheaper than [`ArmModel::forward`] when only it is needed).
+    /// The wrist position alone: [`ArmModel::joint_positions`] without the hand, whose three
+    /// wrist joints it needs no sine or cosine of (the smoother's path-length estimates take
+    /// several per segment).
     pub fn wrist_position(&self, q: &ArmPosture) -> DVec3 {
-        self.joint_positions(q)[2]
+        let (s3, c3) = trig::sin_cos(q.0[3]);
+        let (x, z) = shoulder_x_z(q);
+        // The forearm direction `Ry(−q3)·(−z)` in the upper-arm frame, as in `joint_positions`.
+        let fore = x * s3 - z * c3;
+        self.from_anatomical(-self.upper_arm * z + self.forearm * fore)
     }
 
     /// Shoulder, elbow, wrist and hand tip, without the link frames: what a collision check
@@ -123,6 +129,8 @@ mod tests {
                 {
                     assert!(a.abs_diff_eq(b, 1e-12), "{q:?}: {a} vs {b}");
                 }
+                let wrist = arm.wrist_position(&q);
+                assert!(wrist.abs_diff_eq(points[2], 1e-15), "{q:?}: {wrist}");
             }
         }
     }

@@ -123,6 +123,13 @@ pub struct PlannerConfig {
     pub sight_penalty: f64,
     /// Shortcut and smooth the found path.
     pub smoothing: bool,
+    /// After the shortcuts, passes that pull each interior waypoint part of the way towards
+    /// the joint-space midpoint of its neighbours where that shortens the wrist's path, each
+    /// move kept only once both motions it changes are proven free (0: off; needs
+    /// `smoothing`). Shortcuts end at the search's waypoints, so a corner it turned at a cell
+    /// centre stays there; a pass costs two motion checks for each pull that would shorten
+    /// the path, and a pass that moves nothing ends them.
+    pub relaxation_passes: usize,
     /// Most collision checks kept in flight with an asynchronous backend.
     pub max_in_flight: usize,
     /// Open cells an asynchronous backend's search evaluates at once in a query's first step
@@ -283,6 +290,7 @@ impl PlannerConfig {
             motion_checks: false,
             safety_margin: 0.0,
             smoothing: false,
+            relaxation_passes: 0,
             fail_fast: false,
             goal_connect: false,
             lazy_edges: false,
@@ -304,11 +312,14 @@ impl PlannerConfig {
     /// shared ones) and the relaxed joint step of 1.2 rad where no posture is within 0.6 (every
     /// one of those 200 solved instead of 194, the shared scenes unchanged); and hand turning,
     /// for goals that no posture reaches with the start's hand (nothing changes elsewhere).
-    /// The sight penalty of 0.25 cell sizes takes the desk reach out from under the desk top
-    /// sooner (123 checks instead of 155, the same path) and leaves the cube's search as it
-    /// was; over 400 seeded random scenes the geometric mean of the checks fell by 1 % and of
-    /// the IK solves by 3 % (docs/performance.md, session 15). Lazy edges are off (slower on
-    /// the exact cube, with a longer path there, see docs/performance.md).
+    /// The sight penalty of one cell size takes the desk reach out from under the desk top
+    /// sooner and the cube reach round the cube's far side with 31 checks where 0.25 took 49;
+    /// the cube's search path is then longer (0.687 m against 0.674 m), which one relaxation
+    /// pass more than makes up (0.663 m, and the desk's 0.745 m against 0.761 m), for fewer
+    /// checks in all on both (56 and 78 against 58 and 83). Over 400 seeded random scenes the
+    /// two together take 1.5 % more checks for wrist paths 3.2 % shorter (docs/performance.md,
+    /// session 26). Lazy edges are off (slower on the exact cube, with a longer path there,
+    /// see docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
     /// (the paper used 6 and 10 cm) keeps the number of cells small; a joint step of 0.6 rad
@@ -337,8 +348,9 @@ impl PlannerConfig {
             motion_checks: true,
             safety_margin: 0.01,
             heuristic_weight: 6.0,
-            sight_penalty: 0.25,
+            sight_penalty: 1.0,
             smoothing: true,
+            relaxation_passes: 1,
             max_in_flight: 64,
             speculation_start: 12,
             speculation_growth: 1,
@@ -461,6 +473,12 @@ impl PlannerConfig {
     /// Builder: smoothing on or off.
     pub fn with_smoothing(mut self, on: bool) -> Self {
         self.smoothing = on;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::relaxation_passes`].
+    pub fn with_relaxation_passes(mut self, passes: usize) -> Self {
+        self.relaxation_passes = passes;
         self
     }
 
@@ -1182,7 +1200,11 @@ impl ReachPlanner {
             .as_ref()
             .is_some_and(|ctx| ctx.config.smoothing && ctx.checks_motion());
         if smooth && path.len() > 2 {
-            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path)));
+            let passes = self
+                .ctx
+                .as_ref()
+                .map_or(0, |ctx| ctx.config.relaxation_passes);
+            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path).with_relaxation(passes)));
         } else {
             self.finish(path);
         }
@@ -1256,22 +1278,17 @@ impl ReachPlanner {
                 Err(e) => return self.fail(PlanFailure::Unreachable(e)),
             };
         let start_wrist = self.model.wrist_position(&start);
+        let grid = WorkspaceGrid::new(&self.model, start_wrist, config.step_size);
         let reuse = self
             .ctx
             .take()
             .filter(|c| c.config == config && c.model == self.model);
         let ctx = match reuse {
             Some(mut ctx) => {
-                ctx.target = target;
-                ctx.visited_nodes = 0;
-                ctx.joint_space_samples = 0;
-                ctx.ik_solves = 0;
-                ctx.visited_order.clear();
-                ctx.target_hand = None;
+                ctx.restart(grid, target);
                 ctx
             }
             None => {
-                let grid = WorkspaceGrid::new(&self.model, start_wrist, config.step_size);
                 let broker = CheckBroker::new(
                     self.model.clone(),
                     config.checking_margin(),
@@ -1612,9 +1629,11 @@ impl ReachPlanner {
                     Advance::Found(path) => {
                         let lazy = matches!(search.as_ref(), Search::AStar(s) if s.is_lazy());
                         if lazy {
+                            let passes = ctx.config.relaxation_passes;
                             self.stats.solution_nodes = path.len();
                             self.note_search_done();
-                            self.phase = Phase::Smooth(Box::new(Shortcutter::certifying(path)));
+                            let smoother = Shortcutter::certifying(path).with_relaxation(passes);
+                            self.phase = Phase::Smooth(Box::new(smoother));
                         } else {
                             self.found(path);
                         }

@@ -476,6 +476,11 @@ impl CheckBroker {
         self.margin
     }
 
+    /// The arm whose capsules are checked.
+    pub fn model(&self) -> &ArmModel {
+        &self.model
+    }
+
     /// Forgets every cached verdict (obstacles moved) and every check asked for. Verdicts still
     /// in flight are dropped when they arrive.
     pub fn invalidate(&mut self) {

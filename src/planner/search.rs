@@ -49,7 +49,7 @@ pub struct SearchContext {
     pub model: ArmModel,
     /// The settings.
     pub config: PlannerConfig,
-    /// The workspace grid (kept across retargets so that cached verdicts stay useful).
+    /// The workspace grid, anchored at the query's start wrist.
     pub grid: WorkspaceGrid,
     /// Where the wrist must go.
     pub target: ReachTarget,
@@ -153,6 +153,29 @@ impl SearchContext {
                 *self.blocked_neighbours.entry(cell + *o).or_insert(0) += 1;
             }
         }
+    }
+
+    /// Makes this context, collision broker and all, the context of a new query from the
+    /// wrist on `grid`'s anchor to `target`. The grid is the new start's, as a fresh query's
+    /// would be, and everything learned per cell of the old one is dropped, so the search
+    /// makes exactly the fresh query's decisions; what is kept is the broker's cache, whose
+    /// verdicts are those the backend would give again (same postures, same epoch), so the
+    /// query asks the backend for at most as many checks as a fresh one. (Kept on the old
+    /// grid, a goal changed mid-motion was searched from a wrist off the cells' centres with
+    /// the old query's obstacle cells still penalised: over eight new goals on each shared
+    /// scene that took more checks than a fresh query in 9 of the 16 reaches, up to 3×, and
+    /// fewer in 4; docs/performance.md, session 26.)
+    pub fn restart(&mut self, grid: WorkspaceGrid, target: ReachTarget) {
+        self.grid = grid;
+        self.target = target;
+        self.visited_order.clear();
+        self.visited_set.clear();
+        self.visited_nodes = 0;
+        self.joint_space_samples = 0;
+        self.ik_solves = 0;
+        self.forget_obstacle_cells();
+        self.blocked_moves.clear();
+        self.target_hand = None;
     }
 
     /// Forgets the learned obstacle cells (the obstacles moved).

@@ -1,18 +1,25 @@
-//! Path smoothing: shortcuts over the found waypoints, joint-step subdivision and
-//! minimum-jerk timing for execution.
+//! Path smoothing: shortcuts over the found waypoints, waypoint relaxation, joint-step
+//! subdivision and minimum-jerk timing for execution.
 //!
 //! A grid path zig-zags between cell centres; a shortcut replaces a run of waypoints by the
 //! straight joint-space motion between its ends when that motion is proven free (the same
 //! rigorous motion check as the search's, so smoothing never trades safety for length).
-//! Long shortcuts are then cut into pieces no joint changes by more than `max_joint_step` (the
+//! Shortcuts end at the search's waypoints, so a corner the search turned around a cell
+//! centre stays where the cell was; relaxation then pulls each corner part of the way towards
+//! its neighbours where that shortens the wrist's path and both new motions are proven free.
+//! Long segments are then cut into pieces no joint changes by more than `max_joint_step` (the
 //! executed motion is unchanged), and [`min_jerk`] times the whole path so that the arm starts
 //! and stops with zero velocity and acceleration, as human reaches do.
 
 use std::collections::VecDeque;
 
-use crate::arm::ArmPosture;
+use bevy::math::DVec3;
+
+use crate::arm::{ArmModel, ArmPosture};
 use crate::collision::CollisionBackend;
 
+#[cfg(test)]
+use super::Plan;
 use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
 use super::search::CoveredPosture;
 
@@ -43,6 +50,10 @@ pub struct Shortcutter {
     certify: bool,
     /// The last shortcut from `i` was blocked: take the furthest proven waypoint next.
     settle: bool,
+    /// Relaxation passes over the shortcut path ([`Shortcutter::with_relaxation`]).
+    relax_passes: usize,
+    /// The relaxation under way, once the shortcuts are done.
+    relax: Option<Relaxation>,
     /// Shortcut motions tried (for statistics).
     pub attempts: usize,
 }
@@ -73,8 +84,17 @@ impl Shortcutter {
             window: 1,
             certify: false,
             settle: false,
+            relax_passes: 0,
+            relax: None,
             attempts: 0,
         }
+    }
+
+    /// Builder: after the shortcuts, relax the path's corners in up to `passes` passes
+    /// ([`super::PlannerConfig::relaxation_passes`]; 0: off).
+    pub fn with_relaxation(mut self, passes: usize) -> Self {
+        self.relax_passes = passes;
+        self
     }
 
     /// Smoothing of a path whose segments are not proven free (a lazy search's): each segment
@@ -129,7 +149,23 @@ impl Shortcutter {
         let last = self.path.len().saturating_sub(1);
         loop {
             if self.i >= last {
-                return SmoothStep::Done(std::mem::take(&mut self.out));
+                if self.relax.is_none() && (self.relax_passes == 0 || self.out.len() < 2) {
+                    return SmoothStep::Done(std::mem::take(&mut self.out));
+                }
+                let passes = self.relax_passes;
+                let relax = self
+                    .relax
+                    .get_or_insert_with(|| Relaxation::new(&self.out, passes, broker.model()));
+                if !relax.step(broker, bound, backend, self.window > 1, progressed) {
+                    return SmoothStep::Pending;
+                }
+                let path = self
+                    .relax
+                    .take()
+                    .map(Relaxation::into_path)
+                    .unwrap_or_default();
+                self.out.clear();
+                return SmoothStep::Done(path);
             }
             let from = self.path[self.i];
             let settling = self.settle || self.reach.0 + 1 > last;
@@ -213,6 +249,266 @@ impl Shortcutter {
     }
 }
 
+/// How far a waypoint is pulled towards the joint-space midpoint of its two neighbours, as a
+/// fraction of the way, tried in this order until one shortens the wrist's path and both its
+/// motions are proven free (docs/performance.md, session 26).
+const RELAX_PULLS: [f64; 2] = [0.5, 0.25];
+
+/// Before relaxing, each segment is cut into pieces no joint changes by more than this (rad),
+/// and the cut points are relaxed like the corners. A shortcut ends where the next one was
+/// blocked, so pulling a corner towards the midpoint of neighbours a whole shortcut away
+/// mostly meets the obstacle that ended it, while a point 0.3 rad from the corner still moves.
+/// On the shared scenes, cut points 0.3 rad apart gave shorter paths than 0.4 or 0.6 with as
+/// few checks; uncut, the cube's corners did not move at all.
+const RELAX_SPACING: f64 = 0.3;
+
+/// A pull is checked only when it shortens the estimated wrist path of its two segments by
+/// more than this fraction: smaller gains are not worth their checks.
+const RELAX_MIN_GAIN: f64 = 0.06;
+
+/// Chords per segment in the wrist path's length estimate ([`wrist_length`]).
+const LENGTH_CHORDS: usize = 2;
+
+/// A waypoint this close (rad, in every joint) to the midpoint of its neighbours lies on a
+/// straight stretch of the path, and is not pulled.
+const STRAIGHT: f64 = 1e-9;
+
+/// The wrist path's length over the straight joint-space motion `a → b`, estimated by
+/// [`LENGTH_CHORDS`] chords (`wa`, `wb`: the ends' wrist positions). A chord estimate is a
+/// little short of the arc, alike for every segment it compares.
+fn wrist_length(model: &ArmModel, a: &ArmPosture, b: &ArmPosture, wa: DVec3, wb: DVec3) -> f64 {
+    let mut length = 0.0;
+    let mut previous = wa;
+    for k in 1..LENGTH_CHORDS {
+        let w = model.wrist_position(&a.lerp(b, k as f64 / LENGTH_CHORDS as f64));
+        length += w.distance(previous);
+        previous = w;
+    }
+    length + wb.distance(previous)
+}
+
+/// One waypoint of a [`Relaxation`].
+#[derive(Clone, Copy, Debug)]
+struct RelaxPoint {
+    posture: ArmPosture,
+    /// Its cover, where known: a cut point's is not until it moves.
+    cover: Option<f64>,
+    wrist: DVec3,
+    /// A cut point ([`RELAX_SPACING`]), not one of the shortcut path's own.
+    cut: bool,
+    moved: bool,
+}
+
+/// Waypoint relaxation: passes over a proven path that move each interior waypoint part of
+/// the way towards the midpoint of its neighbours ([`RELAX_PULLS`]) where that shortens the
+/// wrist's path, keeping a move only once both motions it changes are proven free. The ends
+/// stay where they are (the start, and the goal posture), and every posture stays within the
+/// joint limits (a blend of postures within them is). A pass that moves nothing ends the
+/// relaxation early.
+#[derive(Clone, Debug)]
+struct Relaxation {
+    points: Vec<RelaxPoint>,
+    /// The estimated wrist length of each segment `k → k + 1`, once needed (a segment on a
+    /// straight stretch of cut points is never measured).
+    lengths: Vec<Option<f64>>,
+    passes_left: usize,
+    /// The waypoint being relaxed.
+    i: usize,
+    /// The next pull to try at `i`.
+    pull: usize,
+    /// Whether this pass moved a waypoint.
+    moved: bool,
+    attempt: Option<RelaxAttempt>,
+}
+
+/// One pulled waypoint being proven.
+#[derive(Clone, Debug)]
+struct RelaxAttempt {
+    candidate: ArmPosture,
+    wrist: DVec3,
+    lengths: [f64; 2],
+    /// From the previous waypoint to the candidate.
+    into: MotionCheck,
+    /// From the candidate to the next waypoint: made at once with late verdicts, after
+    /// `into` is proven otherwise (so that a blocked `into` costs nothing more).
+    out: Option<MotionCheck>,
+}
+
+impl Relaxation {
+    fn new(path: &[CoveredPosture], passes: usize, model: &ArmModel) -> Self {
+        let point = |posture: ArmPosture, cover: Option<f64>, cut: bool| RelaxPoint {
+            posture,
+            cover,
+            wrist: model.wrist_position(&posture),
+            cut,
+            moved: false,
+        };
+        let mut points: Vec<RelaxPoint> = path
+            .first()
+            .map(|c| point(c.posture, Some(c.cover), false))
+            .into_iter()
+            .collect();
+        for pair in path.windows(2) {
+            let (a, b) = (pair[0].posture, pair[1].posture);
+            let pieces = (a.max_abs_diff(&b) / RELAX_SPACING).ceil().max(1.0) as usize;
+            for k in 1..pieces {
+                points.push(point(a.lerp(&b, k as f64 / pieces as f64), None, true));
+            }
+            points.push(point(b, Some(pair[1].cover), false));
+        }
+        let lengths = vec![None; points.len().saturating_sub(1)];
+        Self {
+            passes_left: if points.len() > 2 { passes } else { 0 },
+            points,
+            lengths,
+            i: 1,
+            pull: 0,
+            moved: false,
+            attempt: None,
+        }
+    }
+
+    /// The relaxed path. Cut points on a stretch where nothing moved lie on its straight
+    /// motion, so they are left out again.
+    fn into_path(self) -> Vec<CoveredPosture> {
+        let mut path = Vec::with_capacity(self.points.len());
+        let mut run_start = 0;
+        for (k, p) in self.points.iter().enumerate() {
+            if p.cut {
+                continue;
+            }
+            // `run_start..=k`: from one of the path's own waypoints to the next.
+            let run = &self.points[run_start..=k];
+            let keep_cuts = run.iter().any(|q| q.moved);
+            path.extend(
+                run.iter()
+                    .skip(usize::from(k > 0))
+                    .filter(|q| !q.cut || keep_cuts)
+                    .map(|q| CoveredPosture {
+                        posture: q.posture,
+                        cover: q.cover.unwrap_or(0.0),
+                    }),
+            );
+            run_start = k;
+        }
+        path
+    }
+
+    /// The estimated wrist length of segment `k → k + 1`.
+    fn length(&mut self, model: &ArmModel, k: usize) -> f64 {
+        let (a, b) = (&self.points[k], &self.points[k + 1]);
+        *self.lengths[k]
+            .get_or_insert_with(|| wrist_length(model, &a.posture, &b.posture, a.wrist, b.wrist))
+    }
+
+    /// Makes the next attempt worth checking; false when the passes are over.
+    fn next_attempt(&mut self, model: &ArmModel) -> bool {
+        let last = self.points.len() - 1;
+        loop {
+            if self.passes_left == 0 {
+                return false;
+            }
+            if self.i >= last {
+                self.passes_left -= 1;
+                if !self.moved {
+                    self.passes_left = 0;
+                }
+                (self.i, self.pull, self.moved) = (1, 0, false);
+                continue;
+            }
+            let Some(&pull) = RELAX_PULLS.get(self.pull) else {
+                (self.i, self.pull) = (self.i + 1, 0);
+                continue;
+            };
+            self.pull += 1;
+            let i = self.i;
+            let (a, q, b) = (self.points[i - 1], self.points[i], self.points[i + 1]);
+            let midpoint = a.posture.lerp(&b.posture, 0.5);
+            if q.posture.max_abs_diff(&midpoint) < STRAIGHT {
+                // Halfway along a straight stretch (most cut points): nothing to pull.
+                (self.i, self.pull) = (self.i + 1, 0);
+                continue;
+            }
+            let candidate = q.posture.lerp(&midpoint, pull);
+            let wrist = model.wrist_position(&candidate);
+            let lengths = [
+                wrist_length(model, &a.posture, &candidate, a.wrist, wrist),
+                wrist_length(model, &candidate, &b.posture, wrist, b.wrist),
+            ];
+            let old = self.length(model, i - 1) + self.length(model, i);
+            if lengths[0] + lengths[1] < old * (1.0 - RELAX_MIN_GAIN) {
+                let into = MotionCheck::new(a.posture, a.cover, candidate, true);
+                self.attempt = Some(RelaxAttempt {
+                    candidate,
+                    wrist,
+                    lengths,
+                    into,
+                    out: None,
+                });
+                return true;
+            }
+        }
+    }
+
+    /// Advances by bounded work; true when done ([`Relaxation::into_path`]). `parallel`:
+    /// check a candidate's two motions at once (late verdicts), not one after the other.
+    fn step(
+        &mut self,
+        broker: &mut CheckBroker,
+        bound: &MotionBound,
+        backend: &dyn CollisionBackend,
+        parallel: bool,
+        progressed: &mut bool,
+    ) -> bool {
+        loop {
+            if self.attempt.is_none() && !self.next_attempt(broker.model()) {
+                return true;
+            }
+            let next = self.points[self.i + 1].posture;
+            let Some(attempt) = self.attempt.as_mut() else {
+                return true;
+            };
+            let into = attempt.into.poll(broker, bound, backend);
+            if into == MotionState::Blocked {
+                self.attempt = None;
+                *progressed = true;
+                continue;
+            }
+            let out = match (&mut attempt.out, into) {
+                (Some(out), _) => out.poll(broker, bound, backend),
+                (None, MotionState::Free(cover)) => attempt
+                    .out
+                    .insert(MotionCheck::new(attempt.candidate, Some(cover), next, true))
+                    .poll(broker, bound, backend),
+                (None, _) if parallel => attempt
+                    .out
+                    .insert(MotionCheck::new(attempt.candidate, None, next, true))
+                    .poll(broker, bound, backend),
+                (None, _) => MotionState::Waiting,
+            };
+            match (into, out) {
+                (_, MotionState::Blocked) => {
+                    self.attempt = None;
+                    *progressed = true;
+                }
+                (MotionState::Free(cover), MotionState::Free(next_cover)) => {
+                    let i = self.i;
+                    let p = &mut self.points[i];
+                    (p.posture, p.cover, p.wrist) = (attempt.candidate, Some(cover), attempt.wrist);
+                    p.moved = true;
+                    let n = &mut self.points[i + 1];
+                    n.cover = Some(n.cover.map_or(next_cover, |c| c.max(next_cover)));
+                    [self.lengths[i - 1], self.lengths[i]] = attempt.lengths.map(Some);
+                    (self.i, self.pull, self.moved) = (i + 1, 0, true);
+                    self.attempt = None;
+                    *progressed = true;
+                }
+                _ => return false,
+            }
+        }
+    }
+}
+
 /// Cuts every segment into equal pieces so that no joint changes by more than `max_step`
 /// between consecutive waypoints; the executed (linearly interpolated) motion is unchanged.
 pub fn subdivide(waypoints: &[ArmPosture], max_step: f64) -> Vec<ArmPosture> {
@@ -248,6 +544,152 @@ pub const MIN_JERK_PEAK_RATE: f64 = 1.875;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::arm::ArmSide;
+    use crate::collision::{ArmCapsules, CollisionScene, ExactBackend, Obstacle};
+
+    /// Polls `poll` until it answers, the broker submitting and collecting in between.
+    fn settle<T>(
+        broker: &mut CheckBroker,
+        backend: &mut ExactBackend,
+        mut poll: impl FnMut(&mut CheckBroker, &ExactBackend) -> Option<T>,
+    ) -> T {
+        for _ in 0..100_000 {
+            if let Some(answer) = poll(broker, backend) {
+                return answer;
+            }
+            broker.flush(backend);
+            broker.collect(backend);
+        }
+        panic!("never answered");
+    }
+
+    #[test]
+    fn relaxation_shortens_cornered_paths_and_keeps_their_ends_limits_and_clearance() {
+        // A right arm beside a box: random three-waypoint paths near it whose two motions keep
+        // the margin and whose straight motion does not, relaxed by one pass. Unchecked, the
+        // first pull of the tight ones would take the arm into the box.
+        let model = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let mut scene = CollisionScene::new();
+        scene.insert(
+            Obstacle::cuboid(bevy::math::Vec3::new(0.08, 0.12, 0.1))
+                .with_translation(bevy::math::Vec3::new(0.45, -0.25, 0.95)),
+        );
+        let margin = 0.01;
+        let oracle = ExactBackend::new(scene.clone());
+        let clearance = |q: &ArmPosture| {
+            oracle.clearance(&ArmCapsules::from_pose(
+                &model.forward(q),
+                model.link_radius + margin,
+            ))
+        };
+        let free = |a: &ArmPosture, b: &ArmPosture| {
+            (0..=100).all(|k| clearance(&a.lerp(b, f64::from(k) / 100.0)) >= 0.0)
+        };
+        let within = |q: &ArmPosture| model.within_limits(q, 1e-9);
+        let bound = MotionBound::new(&model);
+        let mut rng = crate::random::SplitMix64::new(11);
+        // Half of them tight: the first pull would take the arm into the box.
+        let (mut tight, mut open, mut shortened) = (0, 0, 0);
+        while tight + open < 40 {
+            // Near the box, where corners are needed.
+            let a = model.random_posture(&mut rng);
+            if !(0.0..0.04).contains(&clearance(&a)) {
+                continue;
+            }
+            // Within `RELAX_SPACING` of each other, so that no segment is cut and the corner's
+            // first pull is the one computed below.
+            let b = model.clamp(&ArmPosture(std::array::from_fn(|j| {
+                a.0[j] + rng.range(-0.3, 0.3)
+            })));
+            let detour = ArmPosture(std::array::from_fn(|_| rng.range(-0.14, 0.14)));
+            let c = model.clamp(&ArmPosture(std::array::from_fn(|j| {
+                0.5 * (a.0[j] + b.0[j]) + detour.0[j]
+            })));
+            if a.max_abs_diff(&c).max(c.max_abs_diff(&b)) > RELAX_SPACING {
+                continue;
+            }
+            // The straight motion is blocked, as where the shortcutter left a corner.
+            if free(&a, &b) || !(free(&a, &c) && free(&c, &b)) {
+                continue;
+            }
+            let pulled = c.lerp(&a.lerp(&b, 0.5), RELAX_PULLS[0]);
+            let touches = |p: &ArmPosture, q: &ArmPosture| {
+                (0..=100).any(|k| {
+                    let q = p.lerp(q, f64::from(k) / 100.0);
+                    oracle.clearance(&ArmCapsules::from_pose(
+                        &model.forward(&q),
+                        model.link_radius,
+                    )) < 0.0
+                })
+            };
+            if touches(&a, &pulled) || touches(&pulled, &b) {
+                if tight == 20 {
+                    continue;
+                }
+                tight += 1;
+            } else if open == 20 {
+                continue;
+            } else {
+                open += 1;
+            }
+            let mut backend = ExactBackend::new(scene.clone());
+            let mut broker = CheckBroker::new(model.clone(), margin, 8);
+            broker.set_request_batch(1);
+            let path: Vec<CoveredPosture> = [a, c, b]
+                .iter()
+                .map(|&q| {
+                    let mut check = MotionCheck::posture(q);
+                    let state = settle(&mut broker, &mut backend, |broker, backend| {
+                        match check.poll(broker, &bound, backend) {
+                            MotionState::Waiting => None,
+                            state => Some(state),
+                        }
+                    });
+                    let MotionState::Free(cover) = state else {
+                        panic!("{q:?} keeps the margin: {state:?}");
+                    };
+                    CoveredPosture { posture: q, cover }
+                })
+                .collect();
+            let mut relaxation = Relaxation::new(&path, 1, &model);
+            let mut progressed = false;
+            settle(&mut broker, &mut backend, |broker, backend| {
+                relaxation
+                    .step(broker, &bound, backend, false, &mut progressed)
+                    .then_some(())
+            });
+            let out: Vec<ArmPosture> = relaxation.into_path().iter().map(|c| c.posture).collect();
+            assert_eq!(out.first(), Some(&a));
+            assert_eq!(out.last(), Some(&b));
+            for pair in out.windows(2) {
+                assert!(within(&pair[1]), "{:?}", pair[1]);
+                // The checks prove the margin at their samples and the real radius between.
+                let real = |q: &ArmPosture| {
+                    oracle.clearance(&ArmCapsules::from_pose(
+                        &model.forward(q),
+                        model.link_radius,
+                    ))
+                };
+                for k in 0..=400 {
+                    let q = pair[0].lerp(&pair[1], f64::from(k) / 400.0);
+                    assert!(real(&q) >= 0.0, "{:?} → {:?} at {k}", pair[0], pair[1]);
+                }
+            }
+            let length = |path: &[ArmPosture]| {
+                Plan {
+                    waypoints: path.to_vec(),
+                }
+                .wrist_length(&model)
+            };
+            let (old, new) = (length(&[a, c, b]), length(&out));
+            assert!(new <= old + 1e-9, "{new} > {old}");
+            if new < old - 1e-4 {
+                shortened += 1;
+            }
+        }
+        // Not every corner can be pulled (16 of these 40 are shortened).
+        assert!(shortened >= 12, "{shortened} of 40 shortened");
+    }
 
     #[test]
     fn min_jerk_starts_and_ends_at_rest_and_is_monotonic() {

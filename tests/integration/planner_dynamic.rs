@@ -228,17 +228,25 @@ fn a_goal_changed_mid_motion_continues_from_where_the_arm_is_and_reuses_verdicts
         &second,
         config.max_joint_step,
     );
-    // The same query from scratch needs at least as many checks as the retargeted one, whose
-    // cache still holds the first query's verdicts.
-    let retargeted_checks = planner.stats().collision_checks;
+    // The retargeted query searches as the same query from scratch would, on a grid anchored
+    // at the arm's posture, asking the backend for no more checks.
+    let retargeted = *planner.stats();
     let mut fresh = ReachPlanner::new(task.model.clone(), config);
     fresh.begin(current, new_target);
-    fresh.run_to_end(&mut backend).expect("fresh plan");
+    let scratch = fresh.run_to_end(&mut backend).expect("fresh plan").clone();
+    assert_eq!(second.waypoints, scratch.waypoints);
+    assert_eq!(retargeted.visited_nodes, fresh.stats().visited_nodes);
     assert!(
-        retargeted_checks <= fresh.stats().collision_checks,
-        "retarget {retargeted_checks} > fresh {}",
-        fresh.stats().collision_checks
+        retargeted.collision_checks <= fresh.stats().collision_checks,
+        "retarget {retargeted:?} vs fresh {:?}",
+        fresh.stats()
     );
+    // Its verdicts are reused: back to the first goal from the first start, the search is the
+    // first query's, and every posture it asks about is answered from the cache.
+    planner.retarget(task.start, task.target);
+    let again = planner.run_to_end(&mut backend).expect("first plan again");
+    assert_eq!(again.waypoints, first.waypoints);
+    assert_eq!(planner.stats().collision_checks, 0, "{:?}", planner.stats());
 }
 
 #[test]

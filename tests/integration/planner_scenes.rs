@@ -328,6 +328,31 @@ fn the_sight_penalty_leaves_the_desks_pocket_sooner_for_the_same_path() {
 }
 
 #[test]
+fn relaxation_shortens_the_shared_wrist_paths_after_the_same_search() {
+    // The cube's search path goes round the cube's far side (0.687 m with the shortcuts
+    // alone, VAMP's 0.68 m); relaxing its corners takes it to 0.663 m, and the desk's from
+    // 0.761 m to 0.745 m, with both CPU backends.
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        for depth in [false, true] {
+            let run = |passes: usize| {
+                let config = PlannerConfig::improved().with_relaxation_passes(passes);
+                let (plan, stats) =
+                    plan_found(&task, config, cpu_backend(&task.scene, depth).as_mut());
+                assert_task_plan_valid(name, &task, &plan, config.max_joint_step);
+                (plan.wrist_length(&task.model), stats)
+            };
+            let (shortcut, plain) = run(0);
+            let (relaxed, stats) = run(1);
+            let what = format!("{name}, depth {depth}: {relaxed} m vs {shortcut} m");
+            assert_eq!(stats.search_checks, plain.search_checks, "{what}");
+            assert_eq!(stats.solution_nodes, plain.solution_nodes, "{what}");
+            assert!(relaxed < shortcut * 0.985, "{what}");
+        }
+    }
+}
+
+#[test]
 fn planning_without_goal_connection_finds_valid_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
         let task = shared_task(name);
