@@ -1367,7 +1367,15 @@ impl ReachPlanner {
             if rounds % CLOCK_ROUNDS == 1 {
                 let spent = t0.elapsed();
                 if spent_before + spent >= time_limit {
-                    self.fail(PlanFailure::TimeLimit);
+                    // A path found is not lost to the limit while it is being smoothed: the
+                    // part smoothed so far and the rest of it are proven.
+                    match &self.phase {
+                        Phase::Smooth(smoother) => match smoother.proven_so_far() {
+                            Some(path) => self.finish(path),
+                            None => self.fail(PlanFailure::TimeLimit),
+                        },
+                        _ => self.fail(PlanFailure::TimeLimit),
+                    }
                     break;
                 }
                 if spent >= budget.max_time {

@@ -112,6 +112,21 @@ impl Shortcutter {
         &self.path
     }
 
+    /// The path as smoothed so far, every motion of it proven: the shortcuts taken, then the
+    /// rest of the search's path (or the relaxation's current points, every move of them
+    /// proven). `None` for a certifying smoother, whose remaining segments are unproven.
+    pub fn proven_so_far(&self) -> Option<Vec<CoveredPosture>> {
+        if self.certify {
+            return None;
+        }
+        if let Some(relax) = &self.relax {
+            return Some(relax.clone().into_path());
+        }
+        let mut path = self.out.clone();
+        path.extend(self.path.iter().skip(self.i + 1));
+        Some(path)
+    }
+
     /// Keeps up to `window` shortcut attempts from a waypoint going at once (at least one):
     /// with an asynchronous backend they then cost one round trip between them instead of
     /// one each. The path is the same for any window, since the furthest attempt taken is

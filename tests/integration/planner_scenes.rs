@@ -3,9 +3,11 @@
 
 use std::time::Duration;
 
+use bevy::math::Vec3;
 use bevy_reach::arm::{IkGoal, ReachIk};
 use bevy_reach::collision::{
-    CollisionBackend, CollisionScene, DepthBackend, DepthSettings, ExactBackend, Obstacle,
+    ArmCapsules, CheckId, CheckStats, CollisionBackend, CollisionScene, CollisionVerdict,
+    DepthBackend, DepthSettings, ExactBackend, KindFilter, Obstacle,
 };
 use bevy_reach::planner::grid::WorkspaceGrid;
 use bevy_reach::planner::motion::CheckBroker;
@@ -349,6 +351,94 @@ fn relaxation_shortens_the_shared_wrist_paths_after_the_same_search() {
             assert_eq!(stats.solution_nodes, plain.solution_nodes, "{what}");
             assert!(relaxed < shortcut * 0.985, "{what}");
         }
+    }
+}
+
+/// The exact backend, answering its first `fast` checks at once and each later one after
+/// `pause`: a backend that turns slow once the search is done.
+struct SlowAfter {
+    inner: ExactBackend,
+    fast: usize,
+    pause: Duration,
+    submitted: usize,
+}
+
+impl CollisionBackend for SlowAfter {
+    fn name(&self) -> &str {
+        "slow after"
+    }
+    fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+        self.submitted += 1;
+        if self.submitted > self.fast {
+            std::thread::sleep(self.pause);
+        }
+        self.inner.submit(capsules)
+    }
+    fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        self.inner.collect(verdicts);
+    }
+    fn in_flight(&self) -> usize {
+        self.inner.in_flight()
+    }
+    fn scene(&self) -> &CollisionScene {
+        self.inner.scene()
+    }
+    fn scene_mut(&mut self) -> &mut CollisionScene {
+        self.inner.scene_mut()
+    }
+    fn is_synchronous(&self) -> bool {
+        true
+    }
+    fn exact_geometry_filter(&self) -> Option<KindFilter> {
+        self.inner.exact_geometry_filter()
+    }
+    fn ball_blocked(&self, centre: Vec3, radius: f32) -> bool {
+        self.inner.ball_blocked(centre, radius)
+    }
+    fn capsule_blocked(&self, a: Vec3, b: Vec3, radius: f32) -> bool {
+        self.inner.capsule_blocked(a, b, radius)
+    }
+    fn hull_clear(&self, points: &[Vec3; 4], radius: f32) -> bool {
+        self.inner.hull_clear(points, radius)
+    }
+    fn stats(&self) -> CheckStats {
+        self.inner.stats()
+    }
+    fn reset_stats(&mut self) {
+        self.inner.reset_stats();
+    }
+}
+
+#[test]
+fn a_time_limit_reached_while_smoothing_returns_the_path_proven_so_far() {
+    // The search finds its path in time; then every check takes 20 ms and the 100 ms limit
+    // falls while the path is shortcut or relaxed. The query is not failed for it: it returns
+    // the path as far as it is smoothed, every motion of it proven.
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = PlannerConfig::improved();
+        let (smoothed, unlimited) =
+            plan_found(&task, config, &mut ExactBackend::new(task.scene.clone()));
+        let mut backend = SlowAfter {
+            inner: ExactBackend::new(task.scene.clone()),
+            fast: unlimited.search_checks,
+            pause: Duration::from_millis(20),
+            submitted: 0,
+        };
+        let limited = config.with_time_limit(Duration::from_millis(100));
+        let mut planner = ReachPlanner::new(task.model.clone(), limited);
+        planner.begin(task.start, task.target);
+        let plan = match planner.run_to_end(&mut backend) {
+            Ok(plan) => plan.clone(),
+            Err(e) => panic!("{name}: {e} ({:?})", planner.stats()),
+        };
+        assert_task_plan_valid(name, &task, &plan, config.max_joint_step);
+        let stats = planner.stats();
+        assert!(
+            stats.collision_checks < unlimited.collision_checks,
+            "{name}: the limit fell after the smoothing: {stats:?}"
+        );
+        assert_ne!(plan.waypoints, smoothed.waypoints, "{name}");
     }
 }
 
