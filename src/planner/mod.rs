@@ -126,9 +126,10 @@ pub struct PlannerConfig {
     /// After the shortcuts, passes that pull each interior waypoint part of the way towards
     /// the joint-space midpoint of its neighbours where that shortens the wrist's path, each
     /// move kept only once both motions it changes are proven free (0: off; needs
-    /// `smoothing`). Shortcuts end at the search's waypoints, so a corner it turned at a cell
-    /// centre stays there; a pass costs two motion checks for each pull that would shorten
-    /// the path, and a pass that moves nothing ends them.
+    /// `smoothing` and `motion_checks`). Shortcuts end at the search's waypoints, so a corner
+    /// it turned at a cell centre stays there; a pass costs up to two motion checks for each
+    /// pull that would shorten the path (two pulls at most per waypoint), and a pass that
+    /// moves nothing ends them.
     pub relaxation_passes: usize,
     /// Most collision checks kept in flight with an asynchronous backend.
     pub max_in_flight: usize,
@@ -1081,11 +1082,11 @@ impl ReachPlanner {
     }
 
     /// The goal changed mid-plan (or mid-motion): continue at once from `current` toward
-    /// `target`, reusing what the search has learned.
+    /// `target`, reusing the collision verdicts cached while the backend's epoch is unchanged.
     ///
-    /// The grid keeps its anchor, so the cells and their IK postures are the same as before
-    /// and every collision verdict cached while the backend's epoch is unchanged is reused, as
-    /// is the obstacle knowledge of the heuristic.
+    /// The search starts as a fresh query from `current` would, on a grid anchored at its
+    /// wrist ([`search::SearchContext::restart`]); checks the previous query had asked for
+    /// and not yet submitted are dropped.
     pub fn retarget(&mut self, current: ArmPosture, target: ReachTarget) {
         self.new_query(current, target);
     }
@@ -1244,8 +1245,8 @@ impl ReachPlanner {
         self.plan = None;
     }
 
-    /// Validates a query and sets up its first phase; reuses the grid and cache of the current
-    /// query when there is one.
+    /// Validates a query and sets up its first phase; reuses the collision broker (its cache)
+    /// of the current query when there is one.
     fn start_query(&mut self, start: ArmPosture, target: ReachTarget) {
         self.stats = PlanStats::default();
         self.query_steps = 0;

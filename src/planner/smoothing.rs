@@ -54,7 +54,7 @@ pub struct Shortcutter {
     relax_passes: usize,
     /// The relaxation under way, once the shortcuts are done.
     relax: Option<Relaxation>,
-    /// Shortcut motions tried (for statistics).
+    /// Shortcut motions tried (for statistics; the relaxation's are not counted).
     pub attempts: usize,
 }
 
