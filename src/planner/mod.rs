@@ -1085,8 +1085,7 @@ impl ReachPlanner {
     /// `target`, reusing the collision verdicts cached while the backend's epoch is unchanged.
     ///
     /// The search starts as a fresh query from `current` would, on a grid anchored at its
-    /// wrist ([`search::SearchContext::restart`]); checks the previous query had asked for
-    /// and not yet submitted are dropped.
+    /// wrist; checks the previous query had asked for and not yet submitted are dropped.
     pub fn retarget(&mut self, current: ArmPosture, target: ReachTarget) {
         self.new_query(current, target);
     }
@@ -1196,15 +1195,15 @@ impl ReachPlanner {
         }
         self.stats.solution_nodes = path.len();
         self.note_search_done();
-        let smooth = self
+        // With smoothing, its relaxation passes.
+        let smoothing = self
             .ctx
             .as_ref()
-            .is_some_and(|ctx| ctx.config.smoothing && ctx.checks_motion());
-        if smooth && path.len() > 2 {
-            let passes = self
-                .ctx
-                .as_ref()
-                .map_or(0, |ctx| ctx.config.relaxation_passes);
+            .filter(|ctx| ctx.config.smoothing && ctx.checks_motion())
+            .map(|ctx| ctx.config.relaxation_passes);
+        if let Some(passes) = smoothing
+            && path.len() > 2
+        {
             self.phase = Phase::Smooth(Box::new(Shortcutter::new(path).with_relaxation(passes)));
         } else {
             self.finish(path);
@@ -1280,24 +1279,35 @@ impl ReachPlanner {
             };
         let start_wrist = self.model.wrist_position(&start);
         let grid = WorkspaceGrid::new(&self.model, start_wrist, config.step_size);
-        let reuse = self
+        // A new query is a new context on the new start's grid, as a fresh planner's would
+        // be; only the collision broker, with its cache, is kept from the current query. Its
+        // verdicts are those the backend would give again (same postures, same epoch), so with
+        // a synchronous backend, between queries, the search makes exactly a fresh query's
+        // decisions and asks the backend for at most as many checks. With late verdicts, the
+        // checks still in flight and the verdicts already known change the order in which
+        // speculative evaluations finish, so it may search otherwise. (Kept on the old grid
+        // with the old query's learned obstacle cells, as before session 26, a goal changed
+        // mid-motion was searched from a wrist off the cells' centres: over eight new goals on
+        // each shared scene that took more checks than a fresh query in 9 of the 16 reaches,
+        // up to 3×, and fewer in 4; docs/performance.md.)
+        let broker = match self
             .ctx
             .take()
-            .filter(|c| c.config == config && c.model == self.model);
-        let ctx = match reuse {
-            Some(mut ctx) => {
-                ctx.restart(grid, target);
-                ctx
+            .filter(|c| c.config == config && c.model == self.model)
+        {
+            Some(ctx) => {
+                let mut broker = ctx.broker;
+                // The old query's checks asked for and not yet submitted are not this one's.
+                broker.drop_queued();
+                broker
             }
-            None => {
-                let broker = CheckBroker::new(
-                    self.model.clone(),
-                    config.checking_margin(),
-                    config.max_in_flight,
-                );
-                SearchContext::new(self.model.clone(), config, grid, target, broker)
-            }
+            None => CheckBroker::new(
+                self.model.clone(),
+                config.checking_margin(),
+                config.max_in_flight,
+            ),
         };
+        let ctx = SearchContext::new(self.model.clone(), config, grid, target, broker);
         self.checks_base = ctx.broker.submitted;
         self.ctx = Some(ctx);
         let turned_hands = if config.hand_turning && target.orientation.is_none() {
@@ -1370,12 +1380,13 @@ impl ReachPlanner {
                 if spent_before + spent >= time_limit {
                     // A path found is not lost to the limit while it is being smoothed: the
                     // part smoothed so far and the rest of it are proven.
-                    match &self.phase {
-                        Phase::Smooth(smoother) => match smoother.proven_so_far() {
-                            Some(path) => self.finish(path),
-                            None => self.fail(PlanFailure::TimeLimit),
-                        },
-                        _ => self.fail(PlanFailure::TimeLimit),
+                    let proven = match &self.phase {
+                        Phase::Smooth(smoother) => smoother.proven_so_far(),
+                        _ => None,
+                    };
+                    match proven {
+                        Some(path) => self.finish(path),
+                        None => self.fail(PlanFailure::TimeLimit),
                     }
                     break;
                 }

@@ -155,33 +155,6 @@ impl SearchContext {
         }
     }
 
-    /// Makes this context, collision broker and all, the context of a new query from the
-    /// wrist on `grid`'s anchor to `target`. The grid is the new start's, as a fresh query's
-    /// would be, everything learned per cell of the old one is dropped, and so are the checks
-    /// it had asked for and not yet submitted. What is kept is the broker's cache, whose
-    /// verdicts are those the backend would give again (same postures, same epoch). With a
-    /// synchronous backend, between queries, the search then makes exactly the fresh query's
-    /// decisions and asks the backend for at most as many checks; with late verdicts, the
-    /// checks still in flight and the verdicts already known change the order in which its
-    /// speculative evaluations finish, so it may search otherwise. (Kept on the old
-    /// grid, a goal changed mid-motion was searched from a wrist off the cells' centres with
-    /// the old query's obstacle cells still penalised: over eight new goals on each shared
-    /// scene that took more checks than a fresh query in 9 of the 16 reaches, up to 3×, and
-    /// fewer in 4; docs/performance.md, session 26.)
-    pub fn restart(&mut self, grid: WorkspaceGrid, target: ReachTarget) {
-        self.broker.drop_queued();
-        self.grid = grid;
-        self.target = target;
-        self.visited_order.clear();
-        self.visited_set.clear();
-        self.visited_nodes = 0;
-        self.joint_space_samples = 0;
-        self.ik_solves = 0;
-        self.forget_obstacle_cells();
-        self.blocked_moves.clear();
-        self.target_hand = None;
-    }
-
     /// Forgets the learned obstacle cells (the obstacles moved).
     pub fn forget_obstacle_cells(&mut self) {
         self.obstacle_cells.clear();

@@ -120,7 +120,7 @@ impl Shortcutter {
             return None;
         }
         if let Some(relax) = &self.relax {
-            return Some(relax.clone().into_path());
+            return Some(relax.path());
         }
         let mut path = self.out.clone();
         path.extend(self.path.iter().skip(self.i + 1));
@@ -174,11 +174,8 @@ impl Shortcutter {
                 if !relax.step(broker, bound, backend, self.window > 1, progressed) {
                     return SmoothStep::Pending;
                 }
-                let path = self
-                    .relax
-                    .take()
-                    .map(Relaxation::into_path)
-                    .unwrap_or_default();
+                let path = relax.path();
+                self.relax = None;
                 self.out.clear();
                 return SmoothStep::Done(path);
             }
@@ -385,7 +382,7 @@ impl Relaxation {
 
     /// The relaxed path. Cut points on a stretch where nothing moved lie on its straight
     /// motion, so they are left out again.
-    fn into_path(self) -> Vec<CoveredPosture> {
+    fn path(&self) -> Vec<CoveredPosture> {
         let mut path = Vec::with_capacity(self.points.len());
         let mut run_start = 0;
         for (k, p) in self.points.iter().enumerate() {
@@ -465,7 +462,7 @@ impl Relaxation {
         }
     }
 
-    /// Advances by bounded work; true when done ([`Relaxation::into_path`]). `parallel`:
+    /// Advances by bounded work; true when done ([`Relaxation::path`]). `parallel`:
     /// check a candidate's two motions at once (late verdicts), not one after the other.
     fn step(
         &mut self,
@@ -673,7 +670,7 @@ mod tests {
                     .step(broker, &bound, backend, false, &mut progressed)
                     .then_some(())
             });
-            let out: Vec<ArmPosture> = relaxation.into_path().iter().map(|c| c.posture).collect();
+            let out: Vec<ArmPosture> = relaxation.path().iter().map(|c| c.posture).collect();
             assert_eq!(out.first(), Some(&a));
             assert_eq!(out.last(), Some(&b));
             for pair in out.windows(2) {
