@@ -380,8 +380,9 @@ pub struct CheckBroker {
     /// since (posture culling tests its capsule first).
     suspect: Option<ArmLink>,
     /// The joint positions [`CheckBroker::cull_unasked`] computed for a posture it did not
-    /// cull, for the flush that submits that posture's check next.
-    prefetched: Option<(CacheKey, [DVec3; 4])>,
+    /// cull, for the flush that submits that posture's check next, with the suspect link it
+    /// was tested under: while that is unchanged, the flush need not test it again.
+    prefetched: Option<(CacheKey, [DVec3; 4], Option<ArmLink>)>,
     /// Sample vectors that motion checks have finished with (a check's when it ends, the one
     /// it leaves when it refines into another), which the next checks and refinements take:
     /// a search starts a check or two per cell, and most end at their first verdict.
@@ -591,11 +592,15 @@ impl CheckBroker {
                 break;
             };
             let radius = self.checking_radius(key.radius);
-            let points = match self.prefetched.take() {
-                Some((prefetched, points)) if prefetched == key => points,
-                _ => self.model.joint_positions(&q),
+            let (points, tested) = match self.prefetched.take() {
+                Some((prefetched, points, suspect)) if prefetched == key => {
+                    (points, suspect == self.suspect)
+                }
+                _ => (self.model.joint_positions(&q), false),
             };
-            if self.file_if_culled(key, &points, backend) {
+            // Not culled when it was tested under the same suspect link: the same tests would
+            // say the same.
+            if !tested && self.file_if_culled(key, &points, backend) {
                 filed += 1;
                 continue;
             }
@@ -660,7 +665,7 @@ impl CheckBroker {
         let points = self.model.joint_positions(q);
         if !self.file_if_culled(key, &points, backend) {
             // Its check is likely the next one asked for: keep what its flush would compute.
-            self.prefetched = Some((key, points));
+            self.prefetched = Some((key, points, self.suspect));
             return false;
         }
         self.culled_unasked += 1;
@@ -1261,6 +1266,79 @@ mod tests {
         assert!(ask(&mut broker, &raised).0.is_free());
         assert_eq!(ask(&mut broker, &hand_turned(0.6)), (Verdict::Blocked, 3));
         assert_eq!(broker.culled, 1);
+    }
+
+    /// The exact backend, counting the hand-tip ball tests posture culling asks of it.
+    struct BallCounting {
+        inner: crate::collision::ExactBackend,
+        balls: std::sync::atomic::AtomicUsize,
+    }
+
+    impl BallCounting {
+        fn balls(&self) -> usize {
+            self.balls.load(std::sync::atomic::Ordering::Relaxed)
+        }
+    }
+
+    impl CollisionBackend for BallCounting {
+        fn name(&self) -> &str {
+            "ball-counting"
+        }
+        fn submit(&mut self, capsules: &ArmCapsules) -> CheckId {
+            self.inner.submit(capsules)
+        }
+        fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+            self.inner.collect(verdicts);
+        }
+        fn in_flight(&self) -> usize {
+            self.inner.in_flight()
+        }
+        fn scene(&self) -> &crate::collision::CollisionScene {
+            self.inner.scene()
+        }
+        fn scene_mut(&mut self) -> &mut crate::collision::CollisionScene {
+            self.inner.scene_mut()
+        }
+        fn is_synchronous(&self) -> bool {
+            true
+        }
+        fn stats(&self) -> crate::collision::CheckStats {
+            self.inner.stats()
+        }
+        fn reset_stats(&mut self) {
+            self.inner.reset_stats();
+        }
+        fn ball_blocked(&self, centre: bevy::math::Vec3, radius: f32) -> bool {
+            self.balls
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.inner.ball_blocked(centre, radius)
+        }
+    }
+
+    #[test]
+    fn a_posture_let_through_before_it_is_asked_for_is_not_culling_tested_again_by_its_flush() {
+        use bevy::math::Vec3;
+        let (model, scene) = hanging_arm_and_a_box(Vec3::splat(0.03), Vec3::new(0.1, -0.2, 0.65));
+        let raised = ArmPosture([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let raised_further = ArmPosture([1.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let mut backend = BallCounting {
+            inner: crate::collision::ExactBackend::new(scene),
+            balls: 0.into(),
+        };
+        let mut broker = CheckBroker::new(model, 0.01, 8);
+        broker.set_posture_culling(true);
+        assert!(!broker.cull_unasked(&raised, &backend));
+        assert_eq!(backend.balls(), 1);
+        assert!(broker.request(&raised).is_none());
+        broker.flush(&mut backend);
+        broker.collect(&mut backend);
+        assert!(broker.known(&raised).is_some_and(|v| v.is_free()));
+        // Tested once, checked once.
+        assert_eq!((backend.balls(), broker.submitted), (1, 1));
+        // Asked for without being let through first, a posture is tested by its flush.
+        assert!(broker.request(&raised_further).is_none());
+        broker.flush(&mut backend);
+        assert_eq!((backend.balls(), broker.submitted), (2, 2));
     }
 
     #[test]
