@@ -20,8 +20,9 @@ const RUNS: usize = 31;
 fn variants() -> Vec<(&'static str, PlannerConfig)> {
     let improved = PlannerConfig::improved();
     // The switches are added one by one from here; goal connection, the sight penalty, hull
-    // checks and relaxation come last.
-    let hulled = improved.with_relaxation_passes(0);
+    // checks, relaxation and shortcut culling come last.
+    let relaxed = improved.with_shortcut_culling(false);
+    let hulled = relaxed.with_relaxation_passes(0);
     let sighted = hulled.with_hull_checks(false);
     let connected = sighted.with_sight_penalty(0.0);
     let now = connected.with_goal_connect(false);
@@ -52,7 +53,8 @@ fn variants() -> Vec<(&'static str, PlannerConfig)> {
         ("... + goal connection", connected),
         ("... + sight penalty", sighted),
         ("... + hull checks", hulled),
-        ("improved (+ relaxation)", improved),
+        ("... + relaxation", relaxed),
+        ("improved (+ shortcut culling)", improved),
         ("improved + lazy edges", improved.with_lazy_edges(true)),
     ]
 }

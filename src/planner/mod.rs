@@ -121,6 +121,12 @@ pub struct PlannerConfig {
     /// one that can see past its edge before the pocket is filled, at one line test per popped
     /// cell and no IK solve or check (0: off).
     pub sight_penalty: f64,
+    /// Drop a shortcut over two or more waypoints without a check when the wrist's path along
+    /// it, taken as the two chords through the wrist position halfway along its joint-space
+    /// motion, is blocked at the checking radius ([`CollisionBackend::capsule_blocked`]): such
+    /// a shortcut is almost always blocked, and found so only after a check or more. A filter,
+    /// not a verdict: it may drop a free shortcut, never take a blocked one.
+    pub shortcut_culling: bool,
     /// Shortcut and smooth the found path.
     pub smoothing: bool,
     /// After the shortcuts, passes that pull each interior waypoint part of the way towards
@@ -302,6 +308,7 @@ impl PlannerConfig {
             hand_turning: false,
             joint_space_samples: 0,
             sight_penalty: 0.0,
+            shortcut_culling: false,
             margin_fallback: false,
             ..Self::improved()
         }
@@ -319,7 +326,11 @@ impl PlannerConfig {
     /// pass more than makes up (0.663 m, and the desk's 0.745 m against 0.761 m), for fewer
     /// checks in all on both (56 and 78 against 58 and 83). Over 400 seeded random scenes the
     /// two together take 1.5 % more checks for wrist paths 3.2 % shorter (docs/performance.md,
-    /// session 26). Lazy edges are off (slower on the exact cube, with a longer path there,
+    /// session 26). Shortcut culling takes the cube's query from 56 checks to 52 for the same
+    /// path, and 0.97× the instructions with the exact backend, 0.88× with the CPU depth one;
+    /// the desk's line tests find nothing to drop (1.01×), and over 716 random tasks it is
+    /// even in instructions with the exact backend for 0.6 % fewer checks (docs/performance.md,
+    /// session 27). Lazy edges are off (slower on the exact cube, with a longer path there,
     /// see docs/performance.md).
     ///
     /// The defaults were tuned on the shared scenes (see `benches/planner.rs`): a 5 cm step
@@ -350,6 +361,7 @@ impl PlannerConfig {
             safety_margin: 0.01,
             heuristic_weight: 6.0,
             sight_penalty: 1.0,
+            shortcut_culling: true,
             smoothing: true,
             relaxation_passes: 1,
             max_in_flight: 64,
@@ -462,6 +474,12 @@ impl PlannerConfig {
     /// Builder: heuristic weight.
     pub fn with_heuristic_weight(mut self, weight: f64) -> Self {
         self.heuristic_weight = weight;
+        self
+    }
+
+    /// Builder: [`PlannerConfig::shortcut_culling`].
+    pub fn with_shortcut_culling(mut self, on: bool) -> Self {
+        self.shortcut_culling = on;
         self
     }
 
@@ -1195,18 +1213,11 @@ impl ReachPlanner {
         }
         self.stats.solution_nodes = path.len();
         self.note_search_done();
-        // With smoothing, its relaxation passes.
-        let smoothing = self
-            .ctx
-            .as_ref()
-            .filter(|ctx| ctx.config.smoothing && ctx.checks_motion())
-            .map(|ctx| ctx.config.relaxation_passes);
-        if let Some(passes) = smoothing
-            && path.len() > 2
-        {
-            self.phase = Phase::Smooth(Box::new(Shortcutter::new(path).with_relaxation(passes)));
-        } else {
-            self.finish(path);
+        match self.ctx.as_ref() {
+            Some(ctx) if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 => {
+                self.phase = Phase::Smooth(Box::new(ctx.smoother(Shortcutter::new(path))));
+            }
+            _ => self.finish(path),
         }
     }
 
@@ -1649,10 +1660,9 @@ impl ReachPlanner {
                     Advance::Found(path) => {
                         let lazy = matches!(search.as_ref(), Search::AStar(s) if s.is_lazy());
                         if lazy {
-                            let passes = ctx.config.relaxation_passes;
-                            self.stats.solution_nodes = path.len();
+                            let smoother = ctx.smoother(Shortcutter::certifying(path));
+                            self.stats.solution_nodes = smoother.path().len();
                             self.note_search_done();
-                            let smoother = Shortcutter::certifying(path).with_relaxation(passes);
                             self.phase = Phase::Smooth(Box::new(smoother));
                         } else {
                             self.found(path);

@@ -17,6 +17,7 @@ use crate::collision::CollisionBackend;
 
 use super::grid::{FastMap, WorkspaceGrid};
 use super::motion::{CheckBroker, MotionBound, MotionCheck, MotionState};
+use super::smoothing::Shortcutter;
 use super::{Neighbourhood, PlanFailure, PlannerConfig, ReachTarget};
 
 /// One posture on a path with the distance the real arm may move from it and stay free.
@@ -197,6 +198,17 @@ impl SearchContext {
     ) -> bool {
         let radius = self.model.link_radius + self.broker.margin();
         backend.capsule_blocked(from.as_vec3(), to.as_vec3(), radius as f32)
+    }
+
+    /// `shortcuts` with the smoothing the configuration asks for after the search: its
+    /// relaxation passes and shortcut culling.
+    pub fn smoother(&self, shortcuts: Shortcutter) -> Shortcutter {
+        let shortcuts = shortcuts.with_relaxation(self.config.relaxation_passes);
+        if self.config.shortcut_culling {
+            shortcuts.with_shortcut_culling(&self.model)
+        } else {
+            shortcuts
+        }
     }
 
     /// Whether every motion between postures is checked (needs a margin, see

@@ -3,7 +3,8 @@
 //!
 //! A grid path zig-zags between cell centres; a shortcut replaces a run of waypoints by the
 //! straight joint-space motion between its ends when that motion is proven free (the same
-//! rigorous motion check as the search's, so smoothing never trades safety for length).
+//! rigorous motion check as the search's, so smoothing never trades safety for length); a
+//! long shortcut whose wrist would run through an obstacle is dropped without a check.
 //! Shortcuts end at the search's waypoints, so a corner the search turned around a cell
 //! centre stays where the cell was; relaxation then pulls each corner part of the way towards
 //! its neighbours where that shortens the wrist's path and both new motions are proven free.
@@ -54,6 +55,12 @@ pub struct Shortcutter {
     relax_passes: usize,
     /// The relaxation under way, once the shortcuts are done.
     relax: Option<Relaxation>,
+    /// The waypoints' wrist positions, with shortcut culling on
+    /// ([`Shortcutter::with_shortcut_culling`]).
+    wrists: Option<Vec<DVec3>>,
+    /// The first waypoint past `reach` that shortcut culling found the way to blocked: the
+    /// shortcuts from `i` end before it.
+    culled_at: Option<usize>,
     /// Shortcut motions tried (for statistics; the relaxation's are not counted).
     pub attempts: usize,
 }
@@ -86,8 +93,46 @@ impl Shortcutter {
             settle: false,
             relax_passes: 0,
             relax: None,
+            wrists: None,
+            culled_at: None,
             attempts: 0,
         }
+    }
+
+    /// Builder: a shortcut over more than one waypoint whose wrist path, taken as the two
+    /// chords through the wrist position halfway along its joint-space motion, is blocked at
+    /// the checking radius ([`CollisionBackend::capsule_blocked`]) is taken as blocked without
+    /// a check ([`super::PlannerConfig::shortcut_culling`]). A filter, not a verdict: it may
+    /// drop a shortcut that is free, never take one that is not.
+    pub fn with_shortcut_culling(mut self, model: &ArmModel) -> Self {
+        self.wrists = Some(
+            self.path
+                .iter()
+                .map(|p| model.wrist_position(&p.posture))
+                .collect(),
+        );
+        self
+    }
+
+    /// Whether shortcut culling drops the shortcut from waypoint `i` to `j`.
+    fn culls_shortcut(
+        &self,
+        j: usize,
+        broker: &CheckBroker,
+        backend: &dyn CollisionBackend,
+    ) -> bool {
+        let Some(wrists) = &self.wrists else {
+            return false;
+        };
+        if j < self.i + MIN_CULLED_SPAN {
+            return false;
+        }
+        let model = broker.model();
+        let (from, to) = (&self.path[self.i].posture, &self.path[j].posture);
+        let (a, b) = (wrists[self.i].as_vec3(), wrists[j].as_vec3());
+        let middle = model.wrist_position(&from.lerp(to, 0.5)).as_vec3();
+        let radius = (model.link_radius + broker.margin()) as f32;
+        backend.capsule_blocked(a, middle, radius) || backend.capsule_blocked(middle, b, radius)
     }
 
     /// Builder: after the shortcuts, relax the path's corners in up to `passes` passes
@@ -207,17 +252,30 @@ impl Shortcutter {
                 }
                 continue;
             }
-            // The next shortcuts, `reach + 1` onwards, as many at once as the window allows.
-            let end = (self.reach.0 + 1 + self.window).min(last + 1);
+            // The next shortcuts, `reach + 1` onwards, as many at once as the window allows
+            // and none from the one shortcut culling dropped.
+            let end = (self.reach.0 + 1 + self.window)
+                .min(last + 1)
+                .min(self.culled_at.unwrap_or(usize::MAX));
             let mut j = self
                 .attempts_open
                 .back()
                 .map_or(self.reach.0 + 1, |(j, _)| j + 1);
             while j < end {
+                if self.culls_shortcut(j, broker, backend) {
+                    self.culled_at = Some(j);
+                    break;
+                }
                 let to = self.path[j].posture;
                 let check = MotionCheck::new(from.posture, Some(from.cover), to, true);
                 self.attempts_open.push_back((j, check));
                 j += 1;
+            }
+            if self.attempts_open.is_empty() {
+                // The next shortcut was dropped: the furthest proven waypoint is taken.
+                self.settle = true;
+                *progressed = true;
+                continue;
             }
             let mut front = MotionState::Waiting;
             for (k, (_, check)) in self.attempts_open.iter_mut().enumerate() {
@@ -258,8 +316,14 @@ impl Shortcutter {
         self.check = None;
         self.attempts_open.clear();
         self.settle = false;
+        self.culled_at = None;
     }
 }
+
+/// Shortcut culling ([`Shortcutter::with_shortcut_culling`]) tests shortcuts over at least
+/// this many path segments: a shortcut over one waypoint stays next to the path's own two
+/// motions, and on the shared scenes every such one was free.
+const MIN_CULLED_SPAN: usize = 3;
 
 /// How far a waypoint is pulled towards the joint-space midpoint of its two neighbours, as a
 /// fraction of the way, tried in this order until one shortens the wrist's path and both its

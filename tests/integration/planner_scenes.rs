@@ -354,6 +354,31 @@ fn relaxation_shortens_the_shared_wrist_paths_after_the_same_search() {
     }
 }
 
+#[test]
+fn shortcut_culling_drops_the_cubes_blocked_shortcuts_without_checks_for_the_same_path() {
+    // Round the cube, two shortcuts over three or more waypoints run the wrist through the
+    // cube (0→4 and 4→8 of its search path); checked, they cost five checks before they are
+    // found blocked. Culled, they cost none, and the path is the same.
+    let task = shared_task("cube");
+    for depth in [false, true] {
+        let run = |culling: bool| {
+            let config = PlannerConfig::improved().with_shortcut_culling(culling);
+            let (plan, stats) = plan_found(&task, config, cpu_backend(&task.scene, depth).as_mut());
+            assert_task_plan_valid("cube", &task, &plan, config.max_joint_step);
+            (plan, stats)
+        };
+        let (checked, plain) = run(false);
+        let (culled, stats) = run(true);
+        let what = format!(
+            "depth {depth}: {} checks vs {}",
+            stats.collision_checks, plain.collision_checks
+        );
+        assert_eq!(stats.search_checks, plain.search_checks, "{what}");
+        assert!(stats.collision_checks < plain.collision_checks, "{what}");
+        assert_eq!(culled.waypoints, checked.waypoints, "{what}");
+    }
+}
+
 /// The exact backend, answering its first `fast` checks at once and each later one after
 /// `pause`: a backend that turns slow once the search is done.
 struct SlowAfter {
