@@ -358,7 +358,8 @@ fn relaxation_shortens_the_shared_wrist_paths_after_the_same_search() {
 fn shortcut_culling_drops_the_cubes_blocked_shortcuts_without_checks_for_the_same_path() {
     // Round the cube, two shortcuts over three or more waypoints run the wrist through the
     // cube (0→4 and 4→8 of its search path); checked, they cost five checks before they are
-    // found blocked. Culled, they cost none, and the path is the same.
+    // found blocked. Culled, they cost none, and the path is the same. (With the exact
+    // backend the query saves four: a verdict 0→4 found is asked for again by 3→5.)
     let task = shared_task("cube");
     for depth in [false, true] {
         let run = |culling: bool| {
