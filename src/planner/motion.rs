@@ -477,6 +477,13 @@ impl CheckBroker {
         self.margin
     }
 
+    /// The capsule radius of the search's checks (m): the link radius plus the margin. The
+    /// planner's cheap geometric filters (wrist, line and shortcut culling) test at it, so
+    /// that what they rule out is what a check would find blocked.
+    pub fn inflated_radius(&self) -> f64 {
+        self.checking_radius(CheckRadius::Inflated)
+    }
+
     /// The arm whose capsules are checked.
     pub fn model(&self) -> &ArmModel {
         &self.model

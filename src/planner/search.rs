@@ -178,10 +178,7 @@ impl SearchContext {
     /// test at the checking radius (only with [`PlannerConfig::wrist_culling`]).
     pub fn wrist_blocked(&self, backend: &dyn CollisionBackend, wrist: DVec3) -> bool {
         self.config.wrist_culling
-            && backend.ball_blocked(
-                wrist.as_vec3(),
-                (self.model.link_radius + self.broker.margin()) as f32,
-            )
+            && backend.ball_blocked(wrist.as_vec3(), self.broker.inflated_radius() as f32)
     }
 
     /// Whether the wrist's straight line from `from` to `to` passes through an obstacle, by
@@ -196,8 +193,8 @@ impl SearchContext {
         from: DVec3,
         to: DVec3,
     ) -> bool {
-        let radius = self.model.link_radius + self.broker.margin();
-        backend.capsule_blocked(from.as_vec3(), to.as_vec3(), radius as f32)
+        let radius = self.broker.inflated_radius() as f32;
+        backend.capsule_blocked(from.as_vec3(), to.as_vec3(), radius)
     }
 
     /// `shortcuts` with the smoothing the configuration asks for after the search: its

@@ -131,7 +131,7 @@ impl Shortcutter {
         let (from, to) = (&self.path[self.i].posture, &self.path[j].posture);
         let (a, b) = (wrists[self.i].as_vec3(), wrists[j].as_vec3());
         let middle = model.wrist_position(&from.lerp(to, 0.5)).as_vec3();
-        let radius = (model.link_radius + broker.margin()) as f32;
+        let radius = broker.inflated_radius() as f32;
         backend.capsule_blocked(a, middle, radius) || backend.capsule_blocked(middle, b, radius)
     }
 
