@@ -1046,6 +1046,8 @@ pub struct ReachPlanner {
     /// When the current [`ReachPlanner::step`] began, and the planning time spent before it:
     /// the clock that [`PlanStats::search_elapsed`] is read from.
     step_clock: Option<(Instant, Duration)>,
+    /// The partial path's waypoints an arm has executed ([`ReachPlanner::keep_executed`]).
+    executed: Vec<ArmPosture>,
 }
 
 impl ReachPlanner {
@@ -1075,6 +1077,7 @@ impl ReachPlanner {
             margin_relaxed: false,
             carried: PlanStats::default(),
             step_clock: None,
+            executed: Vec::new(),
         }
     }
 
@@ -1108,9 +1111,24 @@ impl ReachPlanner {
         self.new_query(current, target);
     }
 
+    /// Tells the planner how far an arm that executes the partial path while it is planned
+    /// ("planning and execution", [`ReachPlanner::partial_path`]) has got: the waypoints it
+    /// has `passed`, start first, and the one it is `heading` towards. The smoother then keeps
+    /// the found path as it is along the prefix it shares with them and smooths only the
+    /// rest, so the arm carries on along the plan. Otherwise a shortcut from an earlier
+    /// waypoint, or a waypoint relaxed away, would leave the arm off the plan, and it would go
+    /// back along its proven way to where the plan leaves the search's path.
+    /// [`ReachPlanner::begin`] and [`ReachPlanner::retarget`] forget it.
+    pub fn keep_executed(&mut self, passed: &[ArmPosture], heading: Option<ArmPosture>) {
+        self.executed.clear();
+        self.executed.extend_from_slice(passed);
+        self.executed.extend(heading);
+    }
+
     /// A query asked for by the caller, which tries to keep the margin first.
     fn new_query(&mut self, start: ArmPosture, target: ReachTarget) {
         let t0 = Instant::now();
+        self.executed.clear();
         self.query_target = target;
         self.margin_relaxed = false;
         self.carried = PlanStats::default();
@@ -1215,7 +1233,9 @@ impl ReachPlanner {
         self.note_search_done();
         match self.ctx.as_ref() {
             Some(ctx) if ctx.config.smoothing && ctx.checks_motion() && path.len() > 2 => {
-                self.phase = Phase::Smooth(Box::new(ctx.smoother(Shortcutter::new(path))));
+                let held = shared_prefix(&path, &self.executed);
+                let smoother = ctx.smoother(Shortcutter::new(path).holding(held));
+                self.phase = Phase::Smooth(Box::new(smoother));
             }
             _ => self.finish(path),
         }
@@ -1886,6 +1906,16 @@ impl ReachPlanner {
                 .map_or_else(Vec::new, |p| p.waypoints.clone()),
         }
     }
+}
+
+/// The last waypoint of `path` up to which it is `executed`'s waypoints (postures within
+/// 10⁻⁹ rad in every joint), 0 when they share no more than the start.
+fn shared_prefix(path: &[CoveredPosture], executed: &[ArmPosture]) -> usize {
+    path.iter()
+        .zip(executed)
+        .take_while(|(p, q)| p.posture.max_abs_diff(q) < 1e-9)
+        .count()
+        .saturating_sub(1)
 }
 
 /// The smallest safety margin (m) used with motion checks: without one, a backend that does

@@ -8,9 +8,11 @@
 //! Shortcuts end at the search's waypoints, so a corner the search turned around a cell
 //! centre stays where the cell was; relaxation then pulls each corner part of the way towards
 //! its neighbours where that shortens the wrist's path and both new motions are proven free.
-//! Long segments are then cut into pieces no joint changes by more than `max_joint_step` (the
-//! executed motion is unchanged), and [`min_jerk`] times the whole path so that the arm starts
-//! and stops with zero velocity and acceleration, as human reaches do.
+//! A prefix an arm has already executed while the path was searched is kept as it is
+//! ([`Shortcutter::holding`]). Long segments are then cut into pieces no joint changes by
+//! more than `max_joint_step` (the executed motion is unchanged), and [`min_jerk`] times the
+//! whole path so that the arm starts and stops with zero velocity and acceleration, as human
+//! reaches do.
 
 use std::collections::VecDeque;
 
@@ -53,6 +55,8 @@ pub struct Shortcutter {
     settle: bool,
     /// Relaxation passes over the shortcut path ([`Shortcutter::with_relaxation`]).
     relax_passes: usize,
+    /// The path's waypoints up to this one are kept as they are ([`Shortcutter::holding`]).
+    held: usize,
     /// The relaxation under way, once the shortcuts are done.
     relax: Option<Relaxation>,
     /// The waypoints' wrist positions, with shortcut culling on
@@ -92,6 +96,7 @@ impl Shortcutter {
             certify: false,
             settle: false,
             relax_passes: 0,
+            held: 0,
             relax: None,
             wrists: None,
             culled_at: None,
@@ -133,6 +138,22 @@ impl Shortcutter {
         let middle = model.wrist_position(&from.lerp(to, 0.5)).as_vec3();
         let radius = broker.inflated_radius() as f32;
         backend.capsule_blocked(a, middle, radius) || backend.capsule_blocked(middle, b, radius)
+    }
+
+    /// Builder: the path is kept as it is up to waypoint `through` (clamped to the path),
+    /// neither shortcut nor relaxed there; smoothing starts from that waypoint. An arm that
+    /// executes the search's partial path while it is planned has gone that far already
+    /// ([`super::ReachPlanner::keep_executed`]): a shortcut from an earlier waypoint, or a
+    /// waypoint relaxed away, would take it back to where the smoothed path leaves its own.
+    pub fn holding(mut self, through: usize) -> Self {
+        let through = through.min(self.path.len().saturating_sub(1));
+        if through > 0 && self.i == 0 {
+            self.out = self.path[..=through].to_vec();
+            self.i = through;
+            self.reach = (through + 1, None);
+            self.held = through;
+        }
+        self
     }
 
     /// Builder: after the shortcuts, relax the path's corners in up to `passes` passes
@@ -209,13 +230,15 @@ impl Shortcutter {
         let last = self.path.len().saturating_sub(1);
         loop {
             if self.i >= last {
-                if self.relax.is_none() && (self.relax_passes == 0 || self.out.len() < 2) {
+                if self.relax.is_none()
+                    && (self.relax_passes == 0 || self.out.len() < self.held + 2)
+                {
                     return SmoothStep::Done(std::mem::take(&mut self.out));
                 }
-                let passes = self.relax_passes;
-                let relax = self
-                    .relax
-                    .get_or_insert_with(|| Relaxation::new(&self.out, passes, broker.model()));
+                let (passes, held) = (self.relax_passes, self.held);
+                let relax = self.relax.get_or_insert_with(|| {
+                    Relaxation::new(&self.out, passes, held, broker.model())
+                });
                 if !relax.step(broker, bound, backend, self.window > 1, progressed) {
                     return SmoothStep::Pending;
                 }
@@ -388,6 +411,8 @@ struct Relaxation {
     /// straight stretch of cut points is never measured).
     lengths: Vec<Option<f64>>,
     passes_left: usize,
+    /// The first point that may move: those before it are held ([`Shortcutter::holding`]).
+    first: usize,
     /// The waypoint being relaxed.
     i: usize,
     /// The next pull to try at `i`.
@@ -411,7 +436,8 @@ struct RelaxAttempt {
 }
 
 impl Relaxation {
-    fn new(path: &[CoveredPosture], passes: usize, model: &ArmModel) -> Self {
+    /// Relaxation of `path` whose waypoints up to `held` stay where they are, uncut.
+    fn new(path: &[CoveredPosture], passes: usize, held: usize, model: &ArmModel) -> Self {
         let point = |posture: ArmPosture, cover: Option<f64>, cut: bool| RelaxPoint {
             posture,
             cover,
@@ -424,20 +450,27 @@ impl Relaxation {
             .map(|c| point(c.posture, Some(c.cover), false))
             .into_iter()
             .collect();
-        for pair in path.windows(2) {
+        for (segment, pair) in path.windows(2).enumerate() {
             let (a, b) = (pair[0].posture, pair[1].posture);
-            let pieces = (a.max_abs_diff(&b) / RELAX_SPACING).ceil().max(1.0) as usize;
+            let pieces = if segment < held {
+                1
+            } else {
+                (a.max_abs_diff(&b) / RELAX_SPACING).ceil().max(1.0) as usize
+            };
             for k in 1..pieces {
                 points.push(point(a.lerp(&b, k as f64 / pieces as f64), None, true));
             }
             points.push(point(b, Some(pair[1].cover), false));
         }
         let lengths = vec![None; points.len().saturating_sub(1)];
+        // With no cut points before it, the held waypoint is point `held`.
+        let first = held + 1;
         Self {
-            passes_left: if points.len() > 2 { passes } else { 0 },
+            passes_left: if points.len() > first + 1 { passes } else { 0 },
             points,
             lengths,
-            i: 1,
+            first,
+            i: first,
             pull: 0,
             moved: false,
             attempt: None,
@@ -489,7 +522,7 @@ impl Relaxation {
                 if !self.moved {
                     self.passes_left = 0;
                 }
-                (self.i, self.pull, self.moved) = (1, 0, false);
+                (self.i, self.pull, self.moved) = (self.first, 0, false);
                 continue;
             }
             let Some(&pull) = RELAX_PULLS.get(self.pull) else {
@@ -727,7 +760,7 @@ mod tests {
                     CoveredPosture { posture: q, cover }
                 })
                 .collect();
-            let mut relaxation = Relaxation::new(&path, 1, &model);
+            let mut relaxation = Relaxation::new(&path, 1, 0, &model);
             let mut progressed = false;
             settle(&mut broker, &mut backend, |broker, backend| {
                 relaxation

@@ -188,7 +188,9 @@ pub struct ReachSettings {
     pub max_blocked_replans: u32,
     /// Planning and execution: while a search goes on, move the arm along its best partial
     /// path (every motion on it is already proven free), so a long search does not freeze the
-    /// character. Needs the planner's motion checks; without them the arm waits for the plan.
+    /// character. The plan then keeps the waypoints the arm has passed, so the arm carries on
+    /// along it instead of going back. Needs the planner's motion checks; without them the
+    /// arm waits for the plan.
     pub execute_while_planning: bool,
 }
 

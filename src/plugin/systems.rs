@@ -890,6 +890,10 @@ fn follow_partial_path(
     }
     planner.colliding = None;
     state.posture = planner.posture;
+    // The smoother keeps what the arm has executed, and the way it is going.
+    if let Some(p) = planner.planner.as_mut() {
+        p.keep_executed(&planner.trail, planner.heading);
+    }
 }
 
 /// Moves every character along its path.

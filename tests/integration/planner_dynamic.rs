@@ -359,3 +359,55 @@ fn a_shelf_goal_is_reached_with_the_hand_turned_when_verdicts_arrive_late() {
     assert_task_plan_valid("shelf / late verdicts", &task, &plan, config.max_joint_step);
     assert_ne!(plan.waypoints.last().unwrap().0[4..], task.start.0[4..]);
 }
+
+/// Whether `plan` passes through every one of `postures`, in order.
+fn passes_through(
+    plan: &bevy_reach::planner::Plan,
+    postures: &[bevy_reach::arm::ArmPosture],
+) -> bool {
+    let mut rest = plan.waypoints.iter();
+    postures
+        .iter()
+        .all(|q| rest.any(|w| w.max_abs_diff(q) < 1e-9))
+}
+
+#[test]
+fn the_smoother_keeps_the_waypoints_an_executing_arm_has_passed_and_heads_for() {
+    for name in ["cube", "desk"] {
+        let task = shared_task(name);
+        let config = untimed(PlannerConfig::improved());
+        let budget = StepBudget {
+            max_expansions: 1,
+            ..StepBudget::default()
+        };
+        let mut backend = ExactBackend::new(task.scene.clone());
+        let mut planner = ReachPlanner::new(task.model.clone(), config);
+        planner.begin(task.start, task.target);
+        // An arm that has passed the partial path's first three waypoints and heads for the
+        // fourth, whatever the search's best path is at the time.
+        let mut executed = Vec::new();
+        while planner.step(&mut backend, budget) == &PlanStatus::Searching {
+            let partial = planner.partial_path();
+            if partial.is_empty() {
+                continue;
+            }
+            let passed = &partial[..partial.len().min(3)];
+            planner.keep_executed(passed, partial.get(3).copied());
+            executed = partial[..partial.len().min(4)].to_vec();
+        }
+        let kept = planner.plan().expect("a plan").clone();
+        assert_task_plan_valid(name, &task, &kept, config.max_joint_step);
+        assert!(executed.len() == 4, "{name}: partial path {executed:?}");
+        assert!(
+            passes_through(&kept, &executed),
+            "{name}: the plan leaves out a waypoint the arm has passed or heads for"
+        );
+        // Smoothed freely, the plan leaves some of them out: the arm would go back.
+        planner.begin(task.start, task.target);
+        let free = planner.run_to_end(&mut backend).expect("a plan").clone();
+        assert!(
+            !passes_through(&free, &executed),
+            "{name}: the smoother keeps those waypoints anyway"
+        );
+    }
+}

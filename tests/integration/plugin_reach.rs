@@ -199,8 +199,10 @@ fn goal_with_a_hand_orientation_ends_with_the_hand_turned_so() {
     assert!(wrist(&app, &c.rig).distance(c.goal) <= 0.0101);
 }
 
-/// A search spread over many frames (one expansion per frame) with the goal behind the cube.
-fn slow_search_reach(execute_while_planning: bool) -> (usize, usize, f32, ReachState) {
+/// A search spread over many frames (one expansion per frame) with the goal behind the cube:
+/// the frames it planned, those the arm moved in while it planned, the worst clearance, the
+/// end state, and the frames until the goal was reached.
+fn slow_search_reach(execute_while_planning: bool) -> (usize, usize, f32, ReachState, usize) {
     let scene = load_scene("cube");
     let plugin = test_plugin()
         .with_step_budget(bevy_reach::planner::StepBudget {
@@ -233,12 +235,13 @@ fn slow_search_reach(execute_while_planning: bool) -> (usize, usize, f32, ReachS
         moved_while_planning,
         worst,
         state(&app, c.character),
+        frames,
     )
 }
 
 #[test]
 fn arm_moves_along_the_proven_partial_path_while_the_search_goes_on() {
-    let (planning, moved, worst, s) = slow_search_reach(true);
+    let (planning, moved, worst, s, _) = slow_search_reach(true);
     assert!(s.is_reached(), "{:?}", s.phase());
     assert!(worst >= 0.0, "worst clearance {worst}");
     assert!(
@@ -248,8 +251,22 @@ fn arm_moves_along_the_proven_partial_path_while_the_search_goes_on() {
 }
 
 #[test]
+fn reaching_while_planning_arrives_sooner_than_waiting_for_the_plan() {
+    // The plan keeps the waypoints the arm has passed, so it carries on from where it is
+    // instead of going back to where a shortcut leaves the search's path (before, 155 frames
+    // against 139).
+    let (.., moving, on) = slow_search_reach(true);
+    let (.., waiting, off) = slow_search_reach(false);
+    assert!(moving.is_reached() && waiting.is_reached());
+    assert!(
+        on < off,
+        "reached after {on} frames while planning, {off} after waiting"
+    );
+}
+
+#[test]
 fn arm_waits_for_the_plan_when_execution_while_planning_is_off() {
-    let (planning, moved, worst, s) = slow_search_reach(false);
+    let (planning, moved, worst, s, _) = slow_search_reach(false);
     assert!(s.is_reached(), "{:?}", s.phase());
     assert!(worst >= 0.0, "worst clearance {worst}");
     assert_eq!(
