@@ -1829,6 +1829,9 @@ impl ReachPlanner {
         let Some(plan) = self.plan.take() else {
             return false;
         };
+        // A repair searches from `current`: what an arm executed of an earlier search's
+        // partial path is not on its way.
+        self.executed.clear();
         if let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.sync_epoch(backend);
         }

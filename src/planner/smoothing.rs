@@ -8,11 +8,11 @@
 //! Shortcuts end at the search's waypoints, so a corner the search turned around a cell
 //! centre stays where the cell was; relaxation then pulls each corner part of the way towards
 //! its neighbours where that shortens the wrist's path and both new motions are proven free.
-//! A prefix an arm has already executed while the path was searched is kept as it is
-//! ([`Shortcutter::holding`]). Long segments are then cut into pieces no joint changes by
-//! more than `max_joint_step` (the executed motion is unchanged), and [`min_jerk`] times the
-//! whole path so that the arm starts and stops with zero velocity and acceleration, as human
-//! reaches do.
+//! The prefix an arm has executed while the path was searched, up to the waypoint it heads
+//! for, is kept as it is ([`Shortcutter::holding`]). Long segments are then cut into pieces
+//! no joint changes by more than `max_joint_step` (the executed motion is unchanged), and
+//! [`min_jerk`] times the whole path so that the arm starts and stops with zero velocity and
+//! acceleration, as human reaches do.
 
 use std::collections::VecDeque;
 
@@ -145,9 +145,11 @@ impl Shortcutter {
     /// executes the search's partial path while it is planned has gone that far already
     /// ([`super::ReachPlanner::keep_executed`]): a shortcut from an earlier waypoint, or a
     /// waypoint relaxed away, would take it back to where the smoothed path leaves its own.
+    /// A certifying smoother ([`Shortcutter::certifying`]) holds nothing: its path's segments
+    /// are proven only as it takes them.
     pub fn holding(mut self, through: usize) -> Self {
         let through = through.min(self.path.len().saturating_sub(1));
-        if through > 0 && self.i == 0 {
+        if through > 0 && self.i == 0 && !self.certify {
             self.out = self.path[..=through].to_vec();
             self.i = through;
             self.reach = (through + 1, None);

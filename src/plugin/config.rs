@@ -188,9 +188,10 @@ pub struct ReachSettings {
     pub max_blocked_replans: u32,
     /// Planning and execution: while a search goes on, move the arm along its best partial
     /// path (every motion on it is already proven free), so a long search does not freeze the
-    /// character. The plan then keeps the waypoints the arm has passed, so the arm carries on
-    /// along it instead of going back. Needs the planner's motion checks; without them the
-    /// arm waits for the plan.
+    /// character. The plan then keeps the waypoints the arm has passed and the one it heads
+    /// for, so the arm carries on along it; only where the search's path branches off the way
+    /// the arm went does the arm go back along its proven way to the branch. Needs the
+    /// planner's motion checks; without them the arm waits for the plan.
     pub execute_while_planning: bool,
 }
 

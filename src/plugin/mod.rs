@@ -29,8 +29,8 @@
 //! the search backtracks the arm goes back along the way it came, never across unproven
 //! space. The planner's smoother keeps the waypoints the arm has passed and the one it heads
 //! for ([`crate::planner::ReachPlanner::keep_executed`]), so when the plan arrives the arm
-//! carries on along it; only a plan that branches off earlier is joined the same way, back
-//! along the trail. A retargeted goal continues
+//! carries on along it; only a plan whose search branched off the way the arm went is joined
+//! the same way, back along the trail to the branch. A retargeted goal continues
 //! from the current posture. Plans are made in world space
 //! for the character's current placement: if the character moves or turns by more than 1 cm
 //! or 0.02 rad the planner replans from the current posture, and every executed posture is

@@ -315,7 +315,7 @@ impl ArmPlanner {
     fn load_plan(&mut self, state: &mut ReachState, plan: &Plan, epoch: u64) {
         // The arm may have moved along the search's partial path: join the plan through
         // proven motions only (back along the trail to a waypoint the plan shares).
-        let route = route_onto(&self.trail, self.heading, &plan.waypoints)
+        let route = route_onto(&self.trail, self.heading, self.posture, &plan.waypoints)
             .map(|r| r.waypoints)
             .unwrap_or_else(|| plan.waypoints.clone());
         let execution = Execution::new(self.posture, &route);
@@ -340,13 +340,14 @@ pub(crate) struct Route {
 /// Postures this close (rad, every joint) are the same waypoint.
 const SAME_WAYPOINT: f64 = 1e-9;
 
-/// The way from the arm's posture onto `path` through proven motions only: back along `trail`
-/// (the waypoints passed so far; the arm lies on the segment from its last one toward
+/// The way from the arm's posture `at` onto `path` through proven motions only: back along
+/// `trail` (the waypoints passed so far; the arm lies on the segment from its last one toward
 /// `heading`) to the latest waypoint `path` shares, then along `path`. `None` when they share
 /// none.
 pub(crate) fn route_onto(
     trail: &[ArmPosture],
     heading: Option<ArmPosture>,
+    at: ArmPosture,
     path: &[ArmPosture],
 ) -> Option<Route> {
     let same = |a: &ArmPosture, b: &ArmPosture| a.max_abs_diff(b) < SAME_WAYPOINT;
@@ -356,13 +357,14 @@ pub(crate) fn route_onto(
             .map(|m| (i, m))
     })?;
     let last = trail.len() - 1;
-    // Already on the segment the path goes along next: carry on forward.
+    // Already on the segment the path goes along next: carry on forward, from the first of
+    // its waypoints ahead of the arm (a plan's long segments are cut into pieces along them).
     if i == last
-        && let (Some(h), Some(next)) = (heading, path.get(m + 1))
-        && same(&h, next)
+        && let Some(h) = heading
+        && let Some(ahead) = ahead_on_segment(&trail[last], &h, at, &path[m + 1..])
     {
         return Some(Route {
-            waypoints: path[m + 1..].to_vec(),
+            waypoints: path[m + 1 + ahead..].to_vec(),
             back: 0,
         });
     }
@@ -372,6 +374,48 @@ pub(crate) fn route_onto(
     let back = waypoints.len();
     waypoints.extend_from_slice(&path[m + 1..]);
     Some(Route { waypoints, back })
+}
+
+/// Where `rest` (a path after `from`) goes straight along the segment `from → to`, through
+/// points in order, to `to` itself: the index in `rest` of its first point ahead of `at` (a
+/// posture on that segment). `None` when `rest` leaves the segment before `to`.
+fn ahead_on_segment(
+    from: &ArmPosture,
+    to: &ArmPosture,
+    at: ArmPosture,
+    rest: &[ArmPosture],
+) -> Option<usize> {
+    // The fraction of the way along the segment, by its largest joint change.
+    let axis = (0..7).max_by(|&a, &b| {
+        let d = |j: usize| (to.0[j] - from.0[j]).abs();
+        d(a).total_cmp(&d(b))
+    })?;
+    let span = to.0[axis] - from.0[axis];
+    if span.abs() < SAME_WAYPOINT {
+        return None;
+    }
+    let along = |q: &ArmPosture| (q.0[axis] - from.0[axis]) / span;
+    let arm = along(&at);
+    let mut previous = 0.0;
+    for (k, q) in rest.iter().enumerate() {
+        let t = along(q);
+        if !(t > previous && t <= 1.0 + SAME_WAYPOINT)
+            || from.lerp(to, t).max_abs_diff(q) >= SAME_WAYPOINT
+        {
+            return None;
+        }
+        if t >= 1.0 - SAME_WAYPOINT {
+            // `q` is `to`: the first point past the arm, or `to` when the arm is past them all.
+            return Some(
+                rest[..k]
+                    .iter()
+                    .position(|p| along(p) > arm + SAME_WAYPOINT)
+                    .unwrap_or(k),
+            );
+        }
+        previous = t;
+    }
+    None
 }
 
 /// Moves `planner`'s arm up to `distance` (the largest joint's travel, rad) along `route`,
@@ -646,6 +690,9 @@ fn plan_character(
         if !p.revalidate(planner.posture, from, backend) {
             planner.execution = None;
             planner.awaiting_plan = true;
+            // The repair searches from here: its partial path starts where the arm is.
+            planner.trail = vec![planner.posture];
+            planner.heading = None;
             state.phase = ReachPhase::Planning;
             state.path.clear();
         }
@@ -875,7 +922,7 @@ fn follow_partial_path(
         return;
     }
     let path = p.partial_path();
-    let Some(route) = route_onto(&planner.trail, planner.heading, &path) else {
+    let Some(route) = route_onto(&planner.trail, planner.heading, planner.posture, &path) else {
         return;
     };
     let before = (planner.posture, planner.trail.clone(), planner.heading);
@@ -1045,19 +1092,35 @@ mod tests {
     #[test]
     fn route_carries_on_forward_when_the_arm_is_on_the_paths_next_segment() {
         let (a, b, c, d) = (posture(0.0), posture(0.1), posture(0.2), posture(0.3));
-        let route = route_onto(&[a, b], Some(c), &[a, b, c, d]).unwrap();
+        let route = route_onto(&[a, b], Some(c), posture(0.15), &[a, b, c, d]).unwrap();
         assert_eq!(route.waypoints, vec![c, d]);
         assert_eq!(route.back, 0);
+    }
+
+    #[test]
+    fn route_carries_on_forward_when_the_plan_cuts_the_arms_segment_into_pieces() {
+        // The plan's subdivision puts b1..b3 between b and c; the arm is between b1 and b2.
+        let (a, b, c, d) = (posture(0.0), posture(0.1), posture(0.5), posture(0.6));
+        let cuts = [posture(0.2), posture(0.3), posture(0.4)];
+        let path = [vec![a, b], cuts.to_vec(), vec![c, d]].concat();
+        let route = route_onto(&[a, b], Some(c), posture(0.25), &path).unwrap();
+        assert_eq!(route.waypoints, vec![cuts[1], cuts[2], c, d]);
+        assert_eq!(route.back, 0);
+        // A path that leaves the segment before c joins through b, as before.
+        let off = ArmPosture([0.3, 0.2, 0.0, 0.5, 0.0, 0.0, 0.0]);
+        let route = route_onto(&[a, b], Some(c), posture(0.25), &[a, b, cuts[0], off]).unwrap();
+        assert_eq!(route.waypoints, vec![b, cuts[0], off]);
+        assert_eq!(route.back, 1);
     }
 
     #[test]
     fn route_goes_back_along_the_trail_to_where_the_new_path_branches() {
         let (a, b, x) = (posture(0.0), posture(0.1), posture(0.15));
         let (y, z) = (posture(-0.1), posture(-0.2));
-        let route = route_onto(&[a, b], Some(x), &[a, y, z]).unwrap();
+        let route = route_onto(&[a, b], Some(x), posture(0.12), &[a, y, z]).unwrap();
         assert_eq!(route.waypoints, vec![b, a, y, z]);
         assert_eq!(route.back, 2);
-        assert!(route_onto(&[a, b], None, &[y, z]).is_none());
+        assert!(route_onto(&[a, b], None, b, &[y, z]).is_none());
     }
 
     #[test]
@@ -1071,13 +1134,15 @@ mod tests {
             ..default()
         };
         // Back to b, half-way to a.
-        let route = route_onto(&planner.trail, planner.heading, &[a, y, z]).unwrap();
+        let route =
+            route_onto(&planner.trail, planner.heading, planner.posture, &[a, y, z]).unwrap();
         advance_on_route(&mut planner, &route, 0.1);
         assert!((planner.posture.0[0] - 0.05).abs() < 1e-12);
         assert_eq!(planner.trail, vec![a]);
         assert_eq!(planner.heading, Some(b));
         // On through a (no detour back to b) to y and past it toward z.
-        let route = route_onto(&planner.trail, planner.heading, &[a, y, z]).unwrap();
+        let route =
+            route_onto(&planner.trail, planner.heading, planner.posture, &[a, y, z]).unwrap();
         assert_eq!(route.waypoints, vec![a, y, z]);
         advance_on_route(&mut planner, &route, 0.05 + 0.1 + 0.05);
         assert!(

@@ -56,23 +56,15 @@ fn goal_moved_mid_reach_replans_from_the_current_posture_and_reaches_the_new_goa
     assert_eq!(heard.completed.len(), 1);
 }
 
-#[test]
-fn obstacle_moved_into_the_path_is_avoided() {
-    let scene = load_scene("cube");
-    let mut app = app(test_plugin());
-    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    let radius = 0.05;
-    let intruder = app
-        .world_mut()
-        .spawn((Obstacle::sphere(radius), Transform::from_xyz(5.0, 5.0, 5.0)))
-        .id();
-    app.world_mut()
-        .entity_mut(c.character)
-        .insert(ReachGoal::point(c.goal));
-    run_until_moving(&mut app, &c, 3);
-
-    // Put the sphere on the remaining wrist path, away from the arm now and at the end.
-    let s = state(&app, c.character);
+/// Moves `intruder` (a sphere of `radius`) onto the arm's remaining path, away from the arm
+/// now and at the end; returns the path it blocks.
+fn block_the_remaining_path(
+    app: &mut App,
+    c: &SceneCharacter,
+    intruder: Entity,
+    radius: f32,
+) -> Vec<ArmPosture> {
+    let s = state(app, c.character);
     let model = c.model.clone();
     let now = ArmCapsules::from_pose(&model.forward(&s.posture()), 0.0);
     let end = ArmCapsules::from_pose(&model.forward(s.path().last().unwrap()), 0.0);
@@ -113,11 +105,39 @@ fn obstacle_moved_into_the_path_is_avoided() {
         room > radius + 0.045 + 0.01,
         "no point on the remaining path away from the arm ({room} m)"
     );
+    let old_path = s.path().to_vec();
     app.world_mut()
         .get_mut::<Transform>(intruder)
         .unwrap()
         .translation = spot;
-    let old_path = s.path().to_vec();
+    old_path
+}
+
+/// The cube reach with `plugin`, a few frames along its plan, and a sphere just moved onto
+/// the rest of it: the app, the character and the blocked path.
+fn cube_reach_blocked_on_its_way(
+    plugin: ReachPlannerPlugin,
+) -> (App, SceneCharacter, Vec<ArmPosture>) {
+    let scene = load_scene("cube");
+    let mut app = app(plugin);
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    let radius = 0.05;
+    let intruder = app
+        .world_mut()
+        .spawn((Obstacle::sphere(radius), Transform::from_xyz(5.0, 5.0, 5.0)))
+        .id();
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 3);
+    let old_path = block_the_remaining_path(&mut app, &c, intruder, radius);
+    (app, c, old_path)
+}
+
+#[test]
+fn obstacle_moved_into_the_path_is_avoided() {
+    let (mut app, c, old_path) = cube_reach_blocked_on_its_way(test_plugin());
+    let model = c.model.clone();
 
     let mut replanned = false;
     let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
@@ -148,6 +168,37 @@ fn obstacle_moved_into_the_path_is_avoided() {
     assert!(
         old_worst < 0.0,
         "the sphere did not block the old path ({old_worst})"
+    );
+}
+
+#[test]
+fn the_arm_moves_along_a_repair_searchs_partial_path_while_it_searches() {
+    // One expansion a frame, so that the repair of the blocked path takes frames.
+    let plugin = test_plugin().with_step_budget(bevy_reach::planner::StepBudget {
+        max_expansions: 1,
+        max_time: std::time::Duration::from_secs(1),
+    });
+    let (mut app, c, _) = cube_reach_blocked_on_its_way(plugin);
+    let (mut planning, mut moved) = (0, 0);
+    let mut last = posture_of(&app, c.character);
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        if s.is_planning() {
+            planning += 1;
+            if s.posture().max_abs_diff(&last) > 1e-9 {
+                moved += 1;
+            }
+        }
+        last = s.posture();
+        s.is_reached() || s.is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(planning > 3, "the repair searched for {planning} frames");
+    assert!(
+        moved > 0,
+        "the arm stood still through the repair's {planning} frames of search"
     );
 }
 
