@@ -921,6 +921,8 @@ impl Prepare {
 #[derive(Clone, Debug)]
 struct Validate {
     current: ArmPosture,
+    /// The waypoint the arm goes on to from `current`: the checks start with that motion.
+    from: usize,
     checks: Vec<MotionCheck>,
     /// The path under test, withheld from [`ReachPlanner::plan`] until it is confirmed.
     plan: Plan,
@@ -1048,6 +1050,8 @@ pub struct ReachPlanner {
     step_clock: Option<(Instant, Duration)>,
     /// The partial path's waypoints an arm has executed ([`ReachPlanner::keep_executed`]).
     executed: Vec<ArmPosture>,
+    /// Where the arm rejoins a plan that revalidation confirmed ([`ReachPlanner::rejoin_at`]).
+    rejoin: Option<usize>,
 }
 
 impl ReachPlanner {
@@ -1078,6 +1082,7 @@ impl ReachPlanner {
             carried: PlanStats::default(),
             step_clock: None,
             executed: Vec::new(),
+            rejoin: None,
         }
     }
 
@@ -1118,7 +1123,8 @@ impl ReachPlanner {
     /// rest, so the arm carries on along the plan. Otherwise a shortcut from an earlier
     /// waypoint, or a waypoint relaxed away, would leave the arm off the plan, and it would go
     /// back along its proven way to where the plan leaves the search's path.
-    /// [`ReachPlanner::begin`] and [`ReachPlanner::retarget`] forget it.
+    /// [`ReachPlanner::begin`], [`ReachPlanner::retarget`] and [`ReachPlanner::revalidate`]
+    /// forget it.
     pub fn keep_executed(&mut self, passed: &[ArmPosture], heading: Option<ArmPosture>) {
         self.executed.clear();
         self.executed.extend_from_slice(passed);
@@ -1281,6 +1287,7 @@ impl ReachPlanner {
         self.stats = PlanStats::default();
         self.query_steps = 0;
         self.plan = None;
+        self.rejoin = None;
         self.hand_retry = None;
         self.joint_space = None;
         self.joint_space_started = false;
@@ -1480,10 +1487,11 @@ impl ReachPlanner {
         match &self.phase {
             Phase::Validate(v) => {
                 // Start the validation over against the new scene.
-                let (current, plan) = (v.current, v.plan.clone());
-                let checks = self.validation_checks(&plan, current, 0);
+                let (current, from, plan) = (v.current, v.from, v.plan.clone());
+                let checks = self.validation_checks(&plan, current, from);
                 self.phase = Phase::Validate(Validate {
                     current,
+                    from,
                     checks,
                     plan,
                 });
@@ -1770,6 +1778,7 @@ impl ReachPlanner {
                     Advance::Stalled
                 } else {
                     self.plan = Some(v.plan.clone());
+                    self.rejoin = Some(v.from.min(v.plan.waypoints.len()));
                     self.status = PlanStatus::Found;
                     self.phase = Phase::Done;
                     Advance::Progressed
@@ -1832,12 +1841,14 @@ impl ReachPlanner {
         // A repair searches from `current`: what an arm executed of an earlier search's
         // partial path is not on its way.
         self.executed.clear();
+        self.rejoin = None;
         if let Some(ctx) = self.ctx.as_mut() {
             ctx.broker.sync_epoch(backend);
         }
         let checks = self.validation_checks(&plan, current, from);
         self.phase = Phase::Validate(Validate {
             current,
+            from,
             checks,
             plan,
         });
@@ -1875,6 +1886,15 @@ impl ReachPlanner {
     /// The found path, once [`PlanStatus::Found`].
     pub fn plan(&self) -> Option<&Plan> {
         self.plan.as_ref()
+    }
+
+    /// When [`ReachPlanner::revalidate`] confirmed the plan (the old one, from the query's
+    /// start): the index of the waypoint an arm at its `current` posture goes on to. The
+    /// motion from `current` to that waypoint was checked with the rest; the plan's earlier
+    /// waypoints are behind the arm, and the way back to them was not. `None` for a plan a
+    /// search found (it starts at the search's start).
+    pub fn rejoin_at(&self) -> Option<usize> {
+        self.rejoin
     }
 
     /// The backend epoch the planner's verdicts (and so its plan) were checked in; when

@@ -126,8 +126,8 @@ pub struct ArmPlanner {
     pub(crate) colliding: Option<ArmLink>,
     pub(crate) epoch_seen: u64,
     pub(crate) blocked_replans: u32,
-    /// While planning: the waypoints of proven motions the arm has passed since the query
-    /// started, the query's start first.
+    /// While planning: the waypoints of proven motions the arm has passed since the current
+    /// search started, its start first.
     pub(crate) trail: Vec<ArmPosture>,
     /// While planning: the waypoint the arm moves toward; the arm lies on the proven segment
     /// from the trail's last waypoint to it.
@@ -312,12 +312,21 @@ impl ArmPlanner {
         self.await_plan(state, target);
     }
 
-    fn load_plan(&mut self, state: &mut ReachState, plan: &Plan, epoch: u64) {
+    /// Starts executing `plan` from where the arm is, through proven motions only; `false`
+    /// (and nothing started) when there is no such way onto it.
+    fn load_plan(&mut self, state: &mut ReachState, plan: &Plan, epoch: u64) -> bool {
         // The arm may have moved along the search's partial path: join the plan through
-        // proven motions only (back along the trail to a waypoint the plan shares).
+        // proven motions only (back along the trail to a waypoint the plan shares). A plan
+        // that revalidation confirmed is rejoined where the validation checked the way to.
         let route = route_onto(&self.trail, self.heading, self.posture, &plan.waypoints)
             .map(|r| r.waypoints)
-            .unwrap_or_else(|| plan.waypoints.clone());
+            .or_else(|| {
+                let from = self.planner.as_ref()?.rejoin_at()?;
+                plan.waypoints.get(from..).map(<[ArmPosture]>::to_vec)
+            });
+        let Some(route) = route else {
+            return false;
+        };
         let execution = Execution::new(self.posture, &route);
         state.path = execution.path.clone();
         state.waypoint = 0;
@@ -325,10 +334,11 @@ impl ArmPlanner {
         self.execution = Some(execution);
         self.awaiting_plan = false;
         self.epoch_seen = epoch;
+        true
     }
 }
 
-/// How the arm gets from where it is onto a path that starts at the query's start.
+/// How the arm gets from where it is onto a path that starts at the current search's start.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Route {
     /// The waypoints to pass, in order.
@@ -340,10 +350,11 @@ pub(crate) struct Route {
 /// Postures this close (rad, every joint) are the same waypoint.
 const SAME_WAYPOINT: f64 = 1e-9;
 
-/// The way from the arm's posture `at` onto `path` through proven motions only: back along
-/// `trail` (the waypoints passed so far; the arm lies on the segment from its last one toward
-/// `heading`) to the latest waypoint `path` shares, then along `path`. `None` when they share
-/// none.
+/// The way from the arm's posture `at` onto `path` through proven motions only. `trail` holds
+/// the waypoints passed so far, and the arm lies on the segment from its last one toward
+/// `heading`. Where `path` goes on along that segment, the route carries on forward from the
+/// first of its waypoints ahead of the arm; otherwise it goes back along `trail` to the latest
+/// waypoint `path` shares, then along `path`. `None` when they share none.
 pub(crate) fn route_onto(
     trail: &[ArmPosture],
     heading: Option<ArmPosture>,
@@ -706,8 +717,12 @@ fn plan_character(
         state.stats = *p.stats();
         match status {
             PlanStatus::Found => {
-                if let Some(plan) = p.plan().cloned() {
-                    planner.load_plan(state, &plan, epoch);
+                if let Some(plan) = p.plan().cloned()
+                    && !planner.load_plan(state, &plan, epoch)
+                {
+                    // No proven way onto it from here: plan again from where the arm is.
+                    let config = planner.active_config(settings);
+                    planner.restart_query(state, config);
                 }
             }
             PlanStatus::Failed(failure) => {

@@ -167,6 +167,8 @@ pub struct Delayed<B: CollisionBackend> {
     next_id: u64,
     flip: bool,
     scratch: Vec<(CheckId, CollisionVerdict)>,
+    /// Each `collect` is a tick ([`Delayed::ticking`]).
+    ticks_on_collect: bool,
 }
 
 impl<B: CollisionBackend> Delayed<B> {
@@ -179,12 +181,20 @@ impl<B: CollisionBackend> Delayed<B> {
             next_id: 0,
             flip: false,
             scratch: Vec::new(),
+            ticks_on_collect: false,
         }
     }
 
     /// One frame passes.
     pub fn tick(&mut self) {
         self.tick += 1;
+    }
+
+    /// Builder: every `collect` call is a tick of its own, for callers that never call
+    /// [`Delayed::tick`] (the plugin).
+    pub fn ticking(mut self) -> Self {
+        self.ticks_on_collect = true;
+        self
     }
 }
 
@@ -275,6 +285,9 @@ impl<B: CollisionBackend> CollisionBackend for Delayed<B> {
     }
 
     fn collect(&mut self, verdicts: &mut Vec<(CheckId, CollisionVerdict)>) {
+        if self.ticks_on_collect {
+            self.tick += 1;
+        }
         let tick = self.tick;
         self.pending.retain(|(ready, id, v)| {
             if *ready <= tick {

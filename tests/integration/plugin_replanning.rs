@@ -2,7 +2,7 @@
 
 use bevy::prelude::*;
 use bevy_reach::arm::ArmPosture;
-use bevy_reach::collision::ArmCapsules;
+use bevy_reach::collision::{ArmCapsules, ExactBackend};
 use bevy_reach::planner::Plan;
 use bevy_reach::prelude::*;
 
@@ -296,4 +296,58 @@ fn character_moved_mid_reach_replans_in_its_new_place() {
         .clone();
     let shoulder = shift.transform_point(c.model.shoulder.as_vec3());
     assert!(model.shoulder.as_vec3().distance(shoulder) < 1e-4);
+}
+
+#[test]
+fn a_plan_confirmed_late_by_its_revalidation_is_rejoined_where_the_arm_is() {
+    // Verdicts a few collects late, so that the revalidation after an obstacle moved is
+    // answered frames later and the arm waits for it part-way along its plan.
+    let late = ReachBackend::custom("late", BackendSharing::PerCharacter, |scene, _| {
+        Box::new(crate::planner_support::Delayed::new(ExactBackend::new(scene), 2).ticking())
+    });
+    let scene = load_scene("cube");
+    let mut app = app(test_plugin().with_backend(late));
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    let far = app
+        .world_mut()
+        .spawn((Obstacle::sphere(0.05), Transform::from_xyz(5.0, 5.0, 5.0)))
+        .id();
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, 50);
+    let s = state(&app, c.character);
+    let joint_length =
+        |path: &[ArmPosture]| -> f64 { path.windows(2).map(|w| w[0].max_abs_diff(&w[1])).sum() };
+    // What is left of the plan: from the arm to its next waypoint, then the rest.
+    let left = {
+        let mut rest = vec![s.posture()];
+        rest.extend_from_slice(&s.path()[s.waypoint()..]);
+        joint_length(&rest)
+    };
+    // An obstacle moves, out of the way: the plan is checked again and confirmed.
+    app.world_mut()
+        .get_mut::<Transform>(far)
+        .unwrap()
+        .translation
+        .y += 1.0;
+    let mut travel = 0.0;
+    let mut last = s.posture();
+    let mut planning = 0;
+    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        planning += usize::from(s.is_planning());
+        travel += s.posture().max_abs_diff(&last);
+        last = s.posture();
+        s.is_reached() || s.is_failed()
+    });
+    let s = state(&app, c.character);
+    assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
+    assert!(worst >= 0.0);
+    assert!(planning > 0, "the revalidation was answered at once");
+    // On along the plan from where the arm was, not back to the plan's start.
+    assert!(
+        travel <= left + 1e-6,
+        "the arm travelled {travel} rad (largest joint) for the {left} rad left of its plan"
+    );
 }
