@@ -113,25 +113,75 @@ fn block_the_remaining_path(
     old_path
 }
 
+/// The radius of the sphere the cube reach's tests move about.
+const INTRUDER_RADIUS: f32 = 0.05;
+
+/// The cube reach with `plugin`, `frames_moving` frames along its plan, with a sphere of
+/// [`INTRUDER_RADIUS`] far away: the app, the character and the sphere.
+fn cube_reach_under_way(
+    plugin: ReachPlannerPlugin,
+    frames_moving: usize,
+) -> (App, SceneCharacter, Entity) {
+    let scene = load_scene("cube");
+    let mut app = app(plugin);
+    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
+    let intruder = app
+        .world_mut()
+        .spawn((
+            Obstacle::sphere(INTRUDER_RADIUS),
+            Transform::from_xyz(5.0, 5.0, 5.0),
+        ))
+        .id();
+    app.world_mut()
+        .entity_mut(c.character)
+        .insert(ReachGoal::point(c.goal));
+    run_until_moving(&mut app, &c, frames_moving);
+    (app, c, intruder)
+}
+
 /// The cube reach with `plugin`, a few frames along its plan, and a sphere just moved onto
 /// the rest of it: the app, the character and the blocked path.
 fn cube_reach_blocked_on_its_way(
     plugin: ReachPlannerPlugin,
 ) -> (App, SceneCharacter, Vec<ArmPosture>) {
-    let scene = load_scene("cube");
-    let mut app = app(plugin);
-    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    let radius = 0.05;
-    let intruder = app
-        .world_mut()
-        .spawn((Obstacle::sphere(radius), Transform::from_xyz(5.0, 5.0, 5.0)))
-        .id();
-    app.world_mut()
-        .entity_mut(c.character)
-        .insert(ReachGoal::point(c.goal));
-    run_until_moving(&mut app, &c, 3);
-    let old_path = block_the_remaining_path(&mut app, &c, intruder, radius);
+    let (mut app, c, intruder) = cube_reach_under_way(plugin, 3);
+    let old_path = block_the_remaining_path(&mut app, &c, intruder, INTRUDER_RADIUS);
     (app, c, old_path)
+}
+
+/// What happened while a reach ran on to its end ([`run_to_the_end`]).
+struct RunToTheEnd {
+    frames: usize,
+    worst: f32,
+    /// Frames spent planning, and those of them in which the arm moved.
+    planning: usize,
+    moved_while_planning: usize,
+    /// The arm's travel, summed over the frames (largest joint, rad).
+    travel: f64,
+}
+
+/// Runs `c`'s reach until it ends (at most 900 frames), checking every frame.
+fn run_to_the_end(app: &mut App, c: &SceneCharacter) -> RunToTheEnd {
+    let mut last = posture_of(app, c.character);
+    let (mut planning, mut moved_while_planning, mut travel) = (0, 0, 0.0);
+    let (frames, worst) = run_checked(app, &[(c.character, c.rig.clone())], 900, |app| {
+        let s = state(app, c.character);
+        let step = s.posture().max_abs_diff(&last);
+        if s.is_planning() {
+            planning += 1;
+            moved_while_planning += usize::from(step > 1e-9);
+        }
+        travel += step;
+        last = s.posture();
+        s.is_reached() || s.is_failed()
+    });
+    RunToTheEnd {
+        frames,
+        worst,
+        planning,
+        moved_while_planning,
+        travel,
+    }
 }
 
 #[test]
@@ -179,19 +229,13 @@ fn the_arm_moves_along_a_repair_searchs_partial_path_while_it_searches() {
         max_time: std::time::Duration::from_secs(1),
     });
     let (mut app, c, _) = cube_reach_blocked_on_its_way(plugin);
-    let (mut planning, mut moved) = (0, 0);
-    let mut last = posture_of(&app, c.character);
-    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
-        let s = state(app, c.character);
-        if s.is_planning() {
-            planning += 1;
-            if s.posture().max_abs_diff(&last) > 1e-9 {
-                moved += 1;
-            }
-        }
-        last = s.posture();
-        s.is_reached() || s.is_failed()
-    });
+    let RunToTheEnd {
+        frames,
+        worst,
+        planning,
+        moved_while_planning: moved,
+        ..
+    } = run_to_the_end(&mut app, &c);
     let s = state(&app, c.character);
     assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
     assert!(worst >= 0.0);
@@ -305,17 +349,7 @@ fn a_plan_confirmed_late_by_its_revalidation_is_rejoined_where_the_arm_is() {
     let late = ReachBackend::custom("late", BackendSharing::PerCharacter, |scene, _| {
         Box::new(crate::planner_support::Delayed::new(ExactBackend::new(scene), 2).ticking())
     });
-    let scene = load_scene("cube");
-    let mut app = app(test_plugin().with_backend(late));
-    let c = spawn_scene_character(&mut app, &scene, Vec3::ZERO);
-    let far = app
-        .world_mut()
-        .spawn((Obstacle::sphere(0.05), Transform::from_xyz(5.0, 5.0, 5.0)))
-        .id();
-    app.world_mut()
-        .entity_mut(c.character)
-        .insert(ReachGoal::point(c.goal));
-    run_until_moving(&mut app, &c, 50);
+    let (mut app, c, far) = cube_reach_under_way(test_plugin().with_backend(late), 50);
     let s = state(&app, c.character);
     let joint_length =
         |path: &[ArmPosture]| -> f64 { path.windows(2).map(|w| w[0].max_abs_diff(&w[1])).sum() };
@@ -331,16 +365,13 @@ fn a_plan_confirmed_late_by_its_revalidation_is_rejoined_where_the_arm_is() {
         .unwrap()
         .translation
         .y += 1.0;
-    let mut travel = 0.0;
-    let mut last = s.posture();
-    let mut planning = 0;
-    let (frames, worst) = run_checked(&mut app, &[(c.character, c.rig.clone())], 900, |app| {
-        let s = state(app, c.character);
-        planning += usize::from(s.is_planning());
-        travel += s.posture().max_abs_diff(&last);
-        last = s.posture();
-        s.is_reached() || s.is_failed()
-    });
+    let RunToTheEnd {
+        frames,
+        worst,
+        planning,
+        travel,
+        ..
+    } = run_to_the_end(&mut app, &c);
     let s = state(&app, c.character);
     assert!(s.is_reached(), "after {frames} frames: {:?}", s.phase());
     assert!(worst >= 0.0);
