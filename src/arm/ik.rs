@@ -683,6 +683,13 @@ impl<'a> ReachIk<'a> {
     /// Sets up the elbow circle for `goal`, or says why it does not exist.
     pub fn new(model: &'a ArmModel, goal: &IkGoal) -> Result<Self, IkError> {
         model.validate().map_err(IkError::InvalidModel)?;
+        Self::for_valid_model(model, goal)
+    }
+
+    /// [`ReachIk::new`] for a model that has passed [`ArmModel::validate`]: the search sets
+    /// up a solver per cell for its query's one model, validated when the query began, and
+    /// validating it again each time was a fifth of the set-up.
+    pub(crate) fn for_valid_model(model: &'a ArmModel, goal: &IkGoal) -> Result<Self, IkError> {
         let position = goal.position();
         if !position.is_finite() {
             return Err(IkError::NonFiniteGoal);

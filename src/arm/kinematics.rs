@@ -72,17 +72,23 @@ impl ArmModel {
     pub fn joint_positions(&self, q: &ArmPosture) -> [DVec3; 4] {
         let [_, _, _, q3, q4, q5, q6] = q.0;
         let (s3, c3) = trig::sin_cos(q3);
-        let (s4, c4) = trig::sin_cos(q4);
-        let (s5, c5) = trig::sin_cos(q5);
-        let (s6, c6) = trig::sin_cos(q6);
         let (x, z) = shoulder_x_z(q);
         let y = z.cross(x);
         let in_shoulder = |v: DVec3| x * v.x + y * v.y + z * v.z;
         // Forearm direction: Ry(−q3)·(−z) in the upper-arm frame.
         let fore = in_shoulder(DVec3::new(s3, 0.0, -c3));
-        // Hand direction in the forearm frame, then through Ry(−q3).
-        let w = DVec3::new(c4 * s5 * c6 - s4 * s6, s4 * s5 * c6 + c4 * s6, -c5 * c6);
-        let hand = in_shoulder(DVec3::new(c3 * w.x - s3 * w.z, w.y, s3 * w.x + c3 * w.z));
+        // Hand direction in the forearm frame, then through Ry(−q3). A straight hand (all
+        // three wrist angles zero: the search's postures keep the start's hand, most often
+        // straight) continues the forearm, without the three sines and cosines.
+        let hand = if q4 == 0.0 && q5 == 0.0 && q6 == 0.0 {
+            fore
+        } else {
+            let (s4, c4) = trig::sin_cos(q4);
+            let (s5, c5) = trig::sin_cos(q5);
+            let (s6, c6) = trig::sin_cos(q6);
+            let w = DVec3::new(c4 * s5 * c6 - s4 * s6, s4 * s5 * c6 + c4 * s6, -c5 * c6);
+            in_shoulder(DVec3::new(c3 * w.x - s3 * w.z, w.y, s3 * w.x + c3 * w.z))
+        };
         let elbow = -self.upper_arm * z;
         let wrist = elbow + self.forearm * fore;
         let hand_tip = wrist + self.hand * hand;
@@ -119,8 +125,12 @@ mod tests {
         let mut rng = crate::random::SplitMix64::new(3);
         for side in [ArmSide::Right, ArmSide::Left] {
             let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
-            for _ in 0..500 {
-                let q = ArmPosture(std::array::from_fn(|_| rng.range(-3.5, 3.5)));
+            for i in 0..1000 {
+                let mut q = ArmPosture(std::array::from_fn(|_| rng.range(-3.5, 3.5)));
+                if i % 2 == 0 {
+                    // A straight hand takes its own path.
+                    q.0[4..].fill(0.0);
+                }
                 let full = arm.forward(&q);
                 let points = arm.joint_positions(&q);
                 for (a, b) in [full.shoulder, full.elbow, full.wrist, full.hand_tip]

@@ -12,7 +12,7 @@ use std::collections::hash_map::Entry;
 
 use bevy::math::{DVec3, IVec3};
 
-use crate::arm::{ArmModel, ArmPosture, IkGoal, ReachIk};
+use crate::arm::{ArmModel, ArmPosture, IkError, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
 
 use super::grid::{FastMap, WorkspaceGrid};
@@ -46,8 +46,11 @@ pub enum Advance {
 /// collision broker, plus the figures the statistics report.
 #[derive(Clone, Debug)]
 pub struct SearchContext {
-    /// The arm.
+    /// The arm. Checked once when the context is made ([`ArmModel::validate`]): the search
+    /// sets up an IK solver per cell, and those skip the check when it passed.
     pub model: ArmModel,
+    /// Whether `model` passed [`ArmModel::validate`] when the context was made.
+    model_valid: bool,
     /// The settings.
     pub config: PlannerConfig,
     /// The workspace grid, anchored at the query's start wrist.
@@ -87,6 +90,17 @@ pub struct SearchContext {
     spare_postures: Vec<Vec<ArmPosture>>,
 }
 
+/// The IK solver for the wrist at `goal`, as [`ReachIk::new`] sets it up, without validating
+/// `model` again when it passed once (`valid`; a free function so that it borrows the model
+/// alone, not the whole context).
+fn solver<'m>(model: &'m ArmModel, valid: bool, goal: &IkGoal) -> Result<ReachIk<'m>, IkError> {
+    if valid {
+        ReachIk::for_valid_model(model, goal)
+    } else {
+        ReachIk::new(model, goal)
+    }
+}
+
 /// Most candidate lists a [`SearchContext`] keeps for later evaluations (more are in flight
 /// at once only with an asynchronous backend).
 const SPARE_POSTURE_LISTS: usize = 64;
@@ -107,6 +121,7 @@ impl SearchContext {
         broker.set_posture_culling(config.posture_culling);
         broker.set_hull_checks(config.hull_checks);
         Self {
+            model_valid: model.validate().is_ok(),
             model,
             config,
             grid,
@@ -258,7 +273,7 @@ impl SearchContext {
         out: &mut Vec<ArmPosture>,
     ) {
         // Used where it lies: moved out of the `Result`, the solver would be copied.
-        let mut solver = ReachIk::new(&self.model, goal);
+        let mut solver = solver(&self.model, self.model_valid, goal);
         let Ok(ik) = solver.as_mut() else {
             return;
         };
@@ -319,7 +334,7 @@ impl SearchContext {
     /// nearest `previous` (its swivel and hand angles), if the straight motion to it is no
     /// jump, i.e. within `max_joint_step` per cell size of wrist travel.
     pub fn connect_posture(&mut self, goal: &IkGoal, previous: &ArmPosture) -> Vec<ArmPosture> {
-        let Ok(ik) = ReachIk::new(&self.model, goal) else {
+        let Ok(ik) = solver(&self.model, self.model_valid, goal) else {
             return Vec::new();
         };
         self.ik_solves += 1;
@@ -904,7 +919,7 @@ impl AStarSearch {
         };
         if candidates.is_empty() {
             ctx.recycle_postures(candidates);
-            if !entry.goal && ReachIk::new(&ctx.model, &goal).is_err() {
+            if !entry.goal && solver(&ctx.model, ctx.model_valid, &goal).is_err() {
                 // No posture reaches this cell at all, from any parent.
                 self.cells.entry(entry.cell).or_default().dead = true;
             } else if !entry.goal {
