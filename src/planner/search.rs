@@ -47,7 +47,8 @@ pub enum Advance {
 #[derive(Clone, Debug)]
 pub struct SearchContext {
     /// The arm. Checked once when the context is made ([`ArmModel::validate`]): the search
-    /// sets up an IK solver per cell, and those skip the check when it passed.
+    /// sets up an IK solver per cell, and those skip the check when it passed, so a model
+    /// put here afterwards must be a valid one (the planner never replaces it).
     pub model: ArmModel,
     /// Whether `model` passed [`ArmModel::validate`] when the context was made.
     model_valid: bool,
