@@ -47,9 +47,10 @@ pub enum Advance {
 #[derive(Clone, Debug)]
 pub struct SearchContext {
     /// The arm. Checked once when the context is made ([`ArmModel::validate`]): the search
-    /// sets up an IK solver per cell, and those skip the check when it passed, so a model
-    /// put here afterwards must be a valid one (the planner never replaces it).
-    pub model: ArmModel,
+    /// sets up an IK solver per cell, and those skip the check when it passed. Not public,
+    /// so that no model can be put here afterwards without that check
+    /// ([`SearchContext::model()`] reads it).
+    pub(crate) model: ArmModel,
     /// Whether `model` passed [`ArmModel::validate`] when the context was made.
     model_valid: bool,
     /// The settings.
@@ -142,6 +143,12 @@ impl SearchContext {
             target_hand: None,
             spare_postures: Vec::new(),
         }
+    }
+
+    /// The arm this context plans for. Read-only: the motion bound and the IK solvers' set-up
+    /// were made for it when the context was.
+    pub fn model(&self) -> &ArmModel {
+        &self.model
     }
 
     /// `previous` with its wrist angles turned towards [`SearchContext::target_hand`] by at
