@@ -48,8 +48,9 @@ pub enum Advance {
 pub struct SearchContext {
     /// The arm. Checked once when the context is made ([`ArmModel::validate`]): the search
     /// sets up an IK solver per cell, and those skip the check when it passed. Not public,
-    /// so that no model can be put here afterwards without that check
-    /// ([`SearchContext::model()`] reads it).
+    /// so that no code outside the crate can put a model here afterwards without that check
+    /// ([`SearchContext::model()`] reads it); crate-visible so that the planner can borrow it
+    /// beside the context's counters, and nothing in the crate writes it after `new`.
     pub(crate) model: ArmModel,
     /// Whether `model` passed [`ArmModel::validate`] when the context was made.
     model_valid: bool,
