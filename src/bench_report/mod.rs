@@ -281,6 +281,9 @@ pub struct CaseReport {
     pub time_limit_ms: f64,
     /// The planner's node budget.
     pub node_budget: usize,
+    /// Whether the search's path was shortcut and relaxed ([`PlannerConfig::smoothing`]);
+    /// `false` times the search alone.
+    pub smoothing: bool,
     /// Depth-map resolution (pixels per side), depth backends only.
     pub resolution: Option<u32>,
     /// Depth camera field of view (degrees) as set, depth backends only.
@@ -431,6 +434,7 @@ pub fn run_case(scene: &BenchScene, case: &BenchCase, runs: usize, warmup: usize
         step_size: case.config.step_size,
         time_limit_ms: case.config.time_limit.as_secs_f64() * 1e3,
         node_budget: case.config.node_budget,
+        smoothing: case.config.smoothing,
         resolution: depth.map(|d| d.resolution),
         fov_deg: depth.map(|d| f64::from(d.fov).to_degrees()),
         link_fov_deg: depth.map(|d| {

@@ -103,6 +103,9 @@ fn run(args: &Args) -> ExitCode {
         return ExitCode::from(1);
     }
 
+    if args.no_smoothing {
+        println!("--no-smoothing: every path is the search's as found, not shortcut or relaxed");
+    }
     for job in &jobs {
         let label = job.path.display().to_string();
         let scene = match BenchScene::load(&job.path) {
@@ -122,6 +125,9 @@ fn run(args: &Args) -> ExitCode {
                     let mut config = mode_config(mode).with_step_size(step);
                     if let Some(limit) = job.time_limit {
                         config = config.with_time_limit(limit);
+                    }
+                    if args.no_smoothing {
+                        config = config.with_smoothing(false);
                     }
                     if let Some(budget) = args.node_budget {
                         config = config.with_node_budget(budget);

@@ -20,6 +20,7 @@ mod collision_scene_files;
 mod examples_headless;
 mod gpu_depth;
 mod gpu_reach;
+mod peer_task;
 mod planner_dynamic;
 mod planner_failures;
 mod planner_joint_space;

@@ -410,3 +410,41 @@ fn a_link_too_short_for_its_thickness_reports_its_wider_field_of_view() {
     assert_eq!(links[..2], [set, set], "{e}");
     assert!(links[2] > set + 10.0, "the hand's views are wider: {e}");
 }
+
+#[test]
+fn no_smoothing_reports_the_search_alone_with_its_path_as_found() {
+    let dir = scratch("no_smoothing");
+    let mut entries = Vec::new();
+    for extra in [&[][..], &["--no-smoothing"][..]] {
+        let json = dir.join("out.json");
+        let mut args = vec![
+            "--backend",
+            "exact",
+            "--mode",
+            "improved",
+            "--runs",
+            "1",
+            "--warmup",
+            "0",
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        args.push(CUBE);
+        let out = bench(&args);
+        assert!(out.status.success());
+        entries.push(read_json(&json)[0].clone());
+    }
+    let (smoothed, found) = (&entries[0], &entries[1]);
+    assert_eq!(smoothed["smoothing"], true);
+    assert_eq!(found["smoothing"], false);
+    // The same search, then nothing: no check after the search's, the path as long or longer,
+    // and still proven collision-free.
+    assert_eq!(found["search_checks"], smoothed["search_checks"], "{found}");
+    assert_eq!(found["collision_checks"], found["search_checks"], "{found}");
+    assert!(
+        num(found, "wrist_path_m") >= num(smoothed, "wrist_path_m"),
+        "{found}"
+    );
+    assert_eq!(found["valid_successes"], 1, "{found}");
+}

@@ -29,6 +29,9 @@ options:
                      per link, is always on: see DepthSettings)
   --time-limit MS    planner time limit, milliseconds        [the mode's default]
   --node-budget N    planner node budget                     [the mode's default]
+  --no-smoothing     hand over the search's path as found: no shortcuts, no
+                     relaxation (the search alone, timed as VAMP's and OMPL's
+                     planning times leave their simplification out)
   --json FILE        write one JSON object per scene x backend x step x mode
                      (a scene that fails to load: {\"scene\": PATH, \"error\": ...})
   --markdown FILE    write the tables as Markdown (for docs/performance.md)
@@ -72,6 +75,7 @@ pub struct Args {
     pub depth: DepthSettings,
     pub time_limit: Option<Duration>,
     pub node_budget: Option<usize>,
+    pub no_smoothing: bool,
     pub json: Option<PathBuf>,
     pub paths: Option<PathBuf>,
     pub markdown: Option<PathBuf>,
@@ -126,6 +130,7 @@ pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Command, String> 
         depth: DepthSettings::default(),
         time_limit: None,
         node_budget: None,
+        no_smoothing: false,
         json: None,
         paths: None,
         markdown: None,
@@ -159,6 +164,10 @@ pub fn parse(argv: impl IntoIterator<Item = String>) -> Result<Command, String> 
             "--paper-tasks" => {
                 flag(&inline)?;
                 args.paper_tasks = true;
+            }
+            "--no-smoothing" => {
+                flag(&inline)?;
+                args.no_smoothing = true;
             }
             _ => {
                 let value = match inline {
@@ -252,6 +261,7 @@ mod tests {
         assert_eq!(a.steps, vec![PlannerConfig::improved().step_size]);
         assert_eq!(a.depth, DepthSettings::default());
         assert!(a.runs >= 1 && a.json.is_none() && a.paths.is_none() && !a.paper_tasks);
+        assert!(!a.no_smoothing);
     }
 
     #[test]
@@ -273,6 +283,7 @@ mod tests {
             "50",
             "--node-budget",
             "900",
+            "--no-smoothing",
             "--json",
             "o.json",
             "--paths",
@@ -293,6 +304,7 @@ mod tests {
         assert!((a.depth.camera_setback - 0.02).abs() < 1e-7);
         assert_eq!(a.time_limit, Some(Duration::from_millis(50)));
         assert_eq!(a.node_budget, Some(900));
+        assert!(a.no_smoothing);
         assert_eq!(a.json, Some(PathBuf::from("o.json")));
         assert_eq!(a.paths, Some(PathBuf::from("p")));
         assert_eq!(a.markdown, Some(PathBuf::from("m.md")));
@@ -322,6 +334,7 @@ mod tests {
             &["--fov", "200", "s.json"],
             &["--resolution", "2", "s.json"],
             &["--paper-tasks=yes"],
+            &["--no-smoothing=1", "s.json"],
             &["--json"],
             &["--what", "s.json"],
         ] {

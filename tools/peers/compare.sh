@@ -1,0 +1,102 @@
+#!/usr/bin/env bash
+# Times our planner and the rebuilt peers (VAMP's and OMPL's RRT-Connect) on the same
+# armbench-scene/1 files in the same minutes, passes alternating, and judges the peers'
+# simplified paths with our exact oracle.
+#
+#   tools/peers/compare.sh [PASSES] SCENE.json...      (default 5 passes)
+#   CALLGRIND=1 tools/peers/compare.sh 1 SCENE.json... (instruction counts instead)
+#
+# Ours: reach-bench, improved preset, exact and CPU depth backends, 30 runs after 2 warm-ups,
+# the whole query ("plan") and the search alone ("search", reach-bench's search ms). VAMP:
+# its internal planning time plus our goal IK's, 30 runs after 2 warm-ups, with the Halton
+# sequence restarted for every run ("reset": every run plans alike) and running on ("varied").
+# OMPL: its solve time plus our goal IK's, 30 runs after 2 warm-ups. Every figure a median of
+# its runs. Needs what build.sh needs, and valgrind for CALLGRIND=1.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+passes=5
+if [[ "${1:-}" =~ ^[0-9]+$ ]]; then passes=$1; shift; fi
+[ $# -gt 0 ] || { echo "usage: compare.sh [PASSES] SCENE.json..." >&2; exit 2; }
+target="${CARGO_TARGET_DIR:-$root/target}"
+work="$target/peers"
+mkdir -p "$work"
+(cd "$root" && cargo build --quiet --release --no-default-features --bin reach-bench --bin peer-task)
+bench="$target/release/reach-bench"
+task="$target/release/peer-task"
+"$here/build.sh" "$work" > /dev/null 2> "$work/build.log" || { cat "$work/build.log" >&2; exit 1; }
+vamp="$work/vamp-peer"
+ompl="$work/ompl-peer"
+names=()
+files=()
+for s in "$@"; do
+  name="$(basename "$s" .json)"
+  "$task" task "$s" > "$work/$name.task"
+  names+=("$name")
+  files+=("$s")
+done
+
+instructions() { # instructions in FILE's collected functions, less any memset
+  local total memset
+  total=$(callgrind_annotate "$1" 2>/dev/null | awk '/PROGRAM TOTALS/ {gsub(",", "", $1); print $1; exit}')
+  memset=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
+    awk '/memset/ {gsub(",", "", $1); print $1; exit}')
+  echo $(( (total - ${2:-0} * ${memset:-0}) / 21 ))
+}
+if [ "${CALLGRIND:-0}" = 1 ]; then
+  for i in "${!names[@]}"; do
+    name="${names[$i]}"; file="${files[$i]}"
+    for backend in exact depth; do
+      for smooth in "" --no-smoothing; do
+        valgrind --tool=callgrind --callgrind-out-file="$work/cg.ours" \
+          --toggle-collect='*ReachPlanner*step*' "$bench" --mode improved --backend "$backend" \
+          --runs 20 --warmup 1 $smooth "$file" > /dev/null 2>&1
+        echo "$name ours, $backend ${smooth:-(whole query)}: $(instructions "$work/cg.ours") instructions a query"
+      done
+    done
+    for mode in reset varied; do
+      # VAMP's solve zeroes its sample buffers before its clock starts: that memset is left
+      # out, as its time is.
+      valgrind --tool=callgrind --callgrind-out-file="$work/cg.vamp" \
+        --toggle-collect='*RRTC*solve*' "$vamp" "$work/$name.task" 20 1 0.03 "" \
+        "$( [ $mode = reset ] && echo reset )" > /dev/null 2>&1
+      echo "$name VAMP $mode: $(instructions "$work/cg.vamp" 1) instructions a plan"
+    done
+    valgrind --tool=callgrind --callgrind-out-file="$work/cg.ompl" \
+      --toggle-collect='*SimpleSetup::solve*' "$ompl" "$work/$name.task" 20 1 > /dev/null 2>&1
+    echo "$name OMPL: $(instructions "$work/cg.ompl") instructions a plan"
+  done
+  exit 0
+fi
+
+ms() { python3 -c "import sys; print(f'{float(sys.argv[1]) / 1e3:.3f}')" "$1"; }
+ratio() { python3 -c "import sys; print(f'{float(sys.argv[1]) / float(sys.argv[2]):.2f}')" "$1" "$2"; }
+for pass in $(seq "$passes"); do
+  "$bench" --mode improved --backend exact,depth --runs 30 --warmup 2 --json "$work/ours.json" \
+    "${files[@]}" > /dev/null
+  for name in "${names[@]}"; do
+    read -r exact_plan exact_search depth_plan depth_search < <(python3 - "$work/ours.json" "$name" <<'PY'
+import json, sys
+rows = {o["backend"]: o for o in json.load(open(sys.argv[1])) if o.get("scene_name") == sys.argv[2]}
+print(*(f"{rows[b][k] * 1e3:.2f}" for b in ("exact", "depth") for k in ("plan_ms_median", "search_ms_median")))
+PY
+)
+    reset=$("$vamp" "$work/$name.task" 30 2 0.03 "" reset | sed -n 's/.*plan+ik_us \([0-9.]*\).*/\1/p')
+    varied=$("$vamp" "$work/$name.task" 30 2 0.03 | sed -n 's/.*plan+ik_us \([0-9.]*\).*/\1/p')
+    omplt=$("$ompl" "$work/$name.task" 30 2 | sed -n 's/.*plan+ik_us \([0-9.]*\).*/\1/p')
+    echo "pass $pass $name (ms): exact search $(ms "$exact_search") plan $(ms "$exact_plan")," \
+      "depth search $(ms "$depth_search") plan $(ms "$depth_plan") | VAMP reset $(ms "$reset")" \
+      "varied $(ms "$varied") | OMPL $(ms "$omplt") || exact search / VAMP reset" \
+      "$(ratio "$exact_search" "$reset"), / varied $(ratio "$exact_search" "$varied");" \
+      "depth search / OMPL $(ratio "$depth_search" "$omplt"), depth plan / OMPL $(ratio "$depth_plan" "$omplt")"
+  done
+done
+for i in "${!names[@]}"; do
+  name="${names[$i]}"; file="${files[$i]}"
+  "$vamp" "$work/$name.task" 30 2 0.03 "$work/$name.reset.paths" reset > /dev/null
+  "$vamp" "$work/$name.task" 30 2 0.03 "$work/$name.varied.paths" > /dev/null
+  "$ompl" "$work/$name.task" 30 2 "$work/$name.ompl.paths" > /dev/null
+  for peer in reset varied ompl; do
+    echo "$name $peer paths (simplified; our oracle): $("$task" check "$file" < "$work/$name.$peer.paths" | tail -1 || true)"
+  done
+done
