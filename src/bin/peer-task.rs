@@ -27,7 +27,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use bevy_reach::arm::{ArmPosture, ArmSide, IkGoal, ReachIk};
-use bevy_reach::bench_report::{BenchScene, check_motion};
+use bevy_reach::bench_report::{BenchScene, check_motion, stats};
 use bevy_reach::collision::ObstacleShape;
 use bevy_reach::planner::Plan;
 
@@ -132,15 +132,18 @@ fn task(scene: &BenchScene, swivels: usize) -> Result<(), String> {
         }
     }
     let goals = goal_postures(scene, swivels)?;
-    let mut times: Vec<f64> = (0..2000)
+    let times: Vec<f64> = (0..2000)
         .map(|_| {
             let t = Instant::now();
             std::hint::black_box(goal_postures(scene, swivels).ok());
             t.elapsed().as_secs_f64() * 1e6
         })
         .collect();
-    times.sort_by(f64::total_cmp);
-    line(&mut out, "goal_ik_us", &[times[times.len() / 2]]);
+    line(
+        &mut out,
+        "goal_ik_us",
+        &[stats::median(&times).unwrap_or(0.0)],
+    );
     let mut free = 0;
     for q in &goals {
         if scene.clearance(q) > 0.0 {
@@ -214,17 +217,18 @@ fn check(scene: &BenchScene) -> ExitCode {
             m.goal_error_m * 1e3,
         );
     }
-    if paths.is_empty() {
+    let Some(median) = stats::median(&lengths) else {
         eprintln!("peer-task: no paths on standard input");
         return ExitCode::from(2);
-    }
-    lengths.sort_by(f64::total_cmp);
+    };
+    let (shortest, longest) = lengths
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| {
+            (lo.min(l), hi.max(l))
+        });
     println!(
-        "summary paths {} invalid {invalid} wrist_m median {:.3} min {:.3} max {:.3} worst_clearance_mm {:.2}",
+        "summary paths {} invalid {invalid} wrist_m median {median:.3} min {shortest:.3} max {longest:.3} worst_clearance_mm {:.2}",
         paths.len(),
-        lengths[lengths.len() / 2],
-        lengths[0],
-        lengths[lengths.len() - 1],
         worst * 1e3
     );
     if invalid > 0 {

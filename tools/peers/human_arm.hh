@@ -54,9 +54,22 @@ namespace vamp::robots
             }
         }
 
+        // Whether link k tests a ball at its proximal joint: the previous link's last ball,
+        // at that joint, already covers it unless this link's balls are the larger.
+        static auto tests_proximal(int k) -> bool
+        {
+            return k == 0 or ball_radius[k - 1] < ball_radius[k];
+        }
+
+        // The balls `fkcc` tests per configuration (each link's bounding ball aside).
         static auto n_balls() -> std::size_t
         {
-            return pieces[0] + pieces[1] + pieces[2] + 1;
+            std::size_t n = 0;
+            for (int k = 0; k < 3; ++k)
+            {
+                n += pieces[k] + (tests_proximal(k) ? 1 : 0);
+            }
+            return n;
         }
 
         inline static void scale_configuration(Configuration &q) noexcept
@@ -163,9 +176,9 @@ namespace vamp::robots
             // The distal end first (the hand's tip, then the wrist, meets obstacles first).
             for (std::size_t i = n + 1; i-- > 0;)
             {
-                if (k > 0 and i == 0 and ball_radius[k - 1] >= ball_radius[k])
+                if (i == 0 and not tests_proximal(k))
                 {
-                    continue;  // the previous link's last ball already covers this joint
+                    continue;
                 }
                 const float t = static_cast<float>(i) / static_cast<float>(n);
                 if (sphere_environment_in_collision(
