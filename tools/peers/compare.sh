@@ -36,35 +36,58 @@ for s in "$@"; do
   files+=("$s")
 done
 
-instructions() { # instructions in FILE's collected functions, less any memset
-  local total memset
+# Instructions in one callgrind file's collected functions, less the memset inside (when $2
+# is 1: VAMP's solve zeroes its sample buffers before its clock starts, so it is left out, as
+# its time is) and less the depth backend's link maps (drawn once per process, the first,
+# untimed run paying: not a query's work).
+instructions() {
+  local total memset=0 maps
   total=$(callgrind_annotate "$1" 2>/dev/null | awk '/PROGRAM TOTALS/ {gsub(",", "", $1); print $1; exit}')
-  memset=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
-    awk '/memset/ {gsub(",", "", $1); print $1; exit}')
-  echo $(( (total - ${2:-0} * ${memset:-0}) / 21 ))
+  if [ "${2:-0}" = 1 ]; then
+    memset=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
+      awk '/memset/ {gsub(",", "", $1); print $1; exit}')
+  fi
+  maps=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
+    awk '/LinkDepthMap::new/ {gsub(",", "", $1); print $1; exit}')
+  echo $(( total - ${memset:-0} - ${maps:-0} ))
 }
+# The median and mean of per-run counts, one a line on stdin.
+median_mean() {
+  python3 -c 'import statistics as s, sys; v = [int(x) for x in sys.stdin]; print(f"median {s.median(v):.0f}, mean {s.mean(v):.0f} over {len(v)} runs")'
+}
+# Per-run instruction counts of a peer (20 runs after 1 warm-up): callgrind dumps its counts
+# each time the solve returns. The peers' times are medians of their runs and their runs
+# differ (OMPL's random samples, VAMP's sequence run on), so their counts are given as the
+# median run as well as the mean. Arguments: the solve's full name, the memset flag, then
+# the command.
+peer_instructions() {
+  local solve="$1" memset="$2" dumps
+  shift 2
+  dumps="$(mktemp -d "$work/cg.XXXXXX")"
+  valgrind --tool=callgrind --callgrind-out-file="$dumps/cg" --toggle-collect="$solve" \
+    --dump-after="$solve" "$@" > /dev/null 2>&1
+  for f in "$dumps"/cg.*; do instructions "$f" "$memset"; done | median_mean
+  rm -rf "$dumps"
+}
+vamp_solve='vamp::planning::RRTC<vamp::robots::HumanArm, 8ul, 32ul>::solve(vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul> const&, std::vector<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul>, std::allocator<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul> > > const&, vamp::collision::Environment<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 8ul> > const&, vamp::planning::RRTCSettings const&, std::shared_ptr<vamp::rng::RNG<vamp::robots::HumanArm> >)'
+ompl_solve='ompl::geometric::SimpleSetup::solve(ompl::base::PlannerTerminationCondition const&)'
 if [ "${CALLGRIND:-0}" = 1 ]; then
   for i in "${!names[@]}"; do
     name="${names[$i]}"; file="${files[$i]}"
     for backend in exact depth; do
       for smooth in "" --no-smoothing; do
+        # Ours plans every run alike, so the 21 queries' total over 21 is any one query's.
         valgrind --tool=callgrind --callgrind-out-file="$work/cg.ours" \
           --toggle-collect='*ReachPlanner*step*' "$bench" --mode improved --backend "$backend" \
           --runs 20 --warmup 1 $smooth "$file" > /dev/null 2>&1
-        echo "$name ours, $backend ${smooth:-(whole query)}: $(instructions "$work/cg.ours") instructions a query"
+        echo "$name ours, $backend ${smooth:-(whole query)}: $(( $(instructions "$work/cg.ours") / 21 )) instructions a query"
       done
     done
     for mode in reset varied; do
-      # VAMP's solve zeroes its sample buffers before its clock starts: that memset is left
-      # out, as its time is.
-      valgrind --tool=callgrind --callgrind-out-file="$work/cg.vamp" \
-        --toggle-collect='*RRTC*solve*' "$vamp" "$work/$name.task" 20 1 0.03 "" \
-        "$( [ $mode = reset ] && echo reset )" > /dev/null 2>&1
-      echo "$name VAMP $mode: $(instructions "$work/cg.vamp" 1) instructions a plan"
+      echo "$name VAMP $mode: $(peer_instructions "$vamp_solve" 1 "$vamp" "$work/$name.task" 20 1 0.03 "" \
+        "$( [ $mode = reset ] && echo reset )") instructions a plan"
     done
-    valgrind --tool=callgrind --callgrind-out-file="$work/cg.ompl" \
-      --toggle-collect='*SimpleSetup::solve*' "$ompl" "$work/$name.task" 20 1 > /dev/null 2>&1
-    echo "$name OMPL: $(instructions "$work/cg.ompl") instructions a plan"
+    echo "$name OMPL: $(peer_instructions "$ompl_solve" 0 "$ompl" "$work/$name.task" 20 1) instructions a plan"
   done
   exit 0
 fi
