@@ -41,15 +41,12 @@ done
 # its time is) and less the depth backend's link maps (drawn once per process, the first,
 # untimed run paying: not a query's work).
 instructions() {
-  local total memset=0 maps
-  total=$(callgrind_annotate "$1" 2>/dev/null | awk '/PROGRAM TOTALS/ {gsub(",", "", $1); print $1; exit}')
-  if [ "${2:-0}" = 1 ]; then
-    memset=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
-      awk '/memset/ {gsub(",", "", $1); print $1; exit}')
-  fi
-  maps=$(callgrind_annotate --inclusive=yes "$1" 2>/dev/null |
-    awk '/LinkDepthMap::new/ {gsub(",", "", $1); print $1; exit}')
-  echo $(( total - ${memset:-0} - ${maps:-0} ))
+  callgrind_annotate --inclusive=yes "$1" 2>/dev/null | awk -v memset="${2:-0}" '
+    { gsub(",", "", $1) }
+    /PROGRAM TOTALS/ && total == "" { total = $1 }
+    memset == 1 && /memset/ && set == "" { set = $1 }
+    /LinkDepthMap::new/ && maps == "" { maps = $1 }
+    END { print total - set - maps }'
 }
 # The median and mean of per-run counts, one a line on stdin.
 median_mean() {
