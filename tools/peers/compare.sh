@@ -53,17 +53,20 @@ median_mean() {
   python3 -c 'import statistics as s, sys; v = [int(x) for x in sys.stdin]; print(f"median {s.median(v):.0f}, mean {s.mean(v):.0f} over {len(v)} runs")'
 }
 # Per-run instruction counts of a peer (20 runs after 1 warm-up): callgrind dumps its counts
-# each time the solve returns. The peers' times are medians of their runs and their runs
-# differ (OMPL's random samples, VAMP's sequence run on), so their counts are given as the
-# median run as well as the mean. Arguments: the solve's full name, the memset flag, then
-# the command.
+# each time the solve returns, numbered from 1 (cg.1 is the warm-up, left out as its time
+# is). The peers' times are medians of their runs and their runs differ (OMPL's random
+# samples, VAMP's sequence run on), so their counts are given as the median run as well as
+# the mean. Arguments: the solve's full name, the memset flag, then the command, which is
+# given 20 runs and 1 warm-up.
 peer_instructions() {
-  local solve="$1" memset="$2" dumps
+  local solve="$1" memset="$2" dumps n
   shift 2
   dumps="$(mktemp -d "$work/cg.XXXXXX")"
   valgrind --tool=callgrind --callgrind-out-file="$dumps/cg" --toggle-collect="$solve" \
     --dump-after="$solve" "$@" > /dev/null 2>&1
-  for f in "$dumps"/cg.*; do instructions "$f" "$memset"; done | median_mean
+  n=2
+  while [ -f "$dumps/cg.$n" ]; do instructions "$dumps/cg.$n" "$memset"; n=$((n + 1)); done |
+    median_mean
   rm -rf "$dumps"
 }
 vamp_solve='vamp::planning::RRTC<vamp::robots::HumanArm, 8ul, 32ul>::solve(vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul> const&, std::vector<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul>, std::allocator<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 7ul> > > const&, vamp::collision::Environment<vamp::Vector<vamp::SIMDVector<float __vector(8)>, 1ul, 8ul> > const&, vamp::planning::RRTCSettings const&, std::shared_ptr<vamp::rng::RNG<vamp::robots::HumanArm> >)'
