@@ -52,19 +52,21 @@ instructions() {
 median_mean() {
   python3 -c 'import statistics as s, sys; v = [int(x) for x in sys.stdin]; print(f"median {s.median(v):.0f}, mean {s.mean(v):.0f} over {len(v)} runs")'
 }
-# Per-run instruction counts of a peer (20 runs after 1 warm-up): callgrind dumps its counts
-# each time the solve returns, numbered from 1 (cg.1 is the warm-up, left out as its time
-# is). The peers' times are medians of their runs and their runs differ (OMPL's random
+# Per-run instruction counts of a peer: callgrind dumps its counts each time the solve
+# returns, numbered from 1, so the warm-up runs are the first dumps, left out as their times
+# are. The peers' times are medians of their runs and their runs differ (OMPL's random
 # samples, VAMP's sequence run on), so their counts are given as the median run as well as
 # the mean. Arguments: the solve's full name, the memset flag, then the command, which is
-# given 20 runs and 1 warm-up.
+# given $peer_runs runs and $peer_warmup warm-ups.
+peer_runs=20
+peer_warmup=1
 peer_instructions() {
   local solve="$1" memset="$2" dumps n
   shift 2
   dumps="$(mktemp -d "$work/cg.XXXXXX")"
   valgrind --tool=callgrind --callgrind-out-file="$dumps/cg" --toggle-collect="$solve" \
     --dump-after="$solve" "$@" > /dev/null 2>&1
-  n=2
+  n=$((peer_warmup + 1))
   while [ -f "$dumps/cg.$n" ]; do instructions "$dumps/cg.$n" "$memset"; n=$((n + 1)); done |
     median_mean
   rm -rf "$dumps"
@@ -84,10 +86,11 @@ if [ "${CALLGRIND:-0}" = 1 ]; then
       done
     done
     for mode in reset varied; do
-      echo "$name VAMP $mode: $(peer_instructions "$vamp_solve" 1 "$vamp" "$work/$name.task" 20 1 0.03 "" \
-        "$( [ $mode = reset ] && echo reset )") instructions a plan"
+      echo "$name VAMP $mode: $(peer_instructions "$vamp_solve" 1 "$vamp" "$work/$name.task" "$peer_runs" \
+        "$peer_warmup" 0.03 "" "$( [ $mode = reset ] && echo reset )") instructions a plan"
     done
-    echo "$name OMPL: $(peer_instructions "$ompl_solve" 0 "$ompl" "$work/$name.task" 20 1) instructions a plan"
+    echo "$name OMPL: $(peer_instructions "$ompl_solve" 0 "$ompl" "$work/$name.task" \
+      "$peer_runs" "$peer_warmup") instructions a plan"
   done
   exit 0
 fi
