@@ -11,7 +11,7 @@
 # its internal planning time plus our goal IK's, 30 runs after 2 warm-ups, with the Halton
 # sequence restarted for every run ("reset": every run plans alike) and running on ("varied").
 # OMPL: its solve time plus our goal IK's, 30 runs after 2 warm-ups. Every figure a median of
-# its runs. Needs what build.sh needs, and valgrind for CALLGRIND=1.
+# its runs; after the passes, a summary per scene over them. Needs what build.sh needs, and valgrind for CALLGRIND=1.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -97,6 +97,8 @@ fi
 
 ms() { python3 -c "import sys; print(f'{float(sys.argv[1]) / 1e3:.3f}')" "$1"; }
 ratio() { python3 -c "import sys; print(f'{float(sys.argv[1]) / float(sys.argv[2]):.2f}')" "$1" "$2"; }
+passes_log="$work/passes.log"
+: > "$passes_log"
 for pass in $(seq "$passes"); do
   "$bench" --mode improved --backend exact,depth --runs 30 --warmup 2 --json "$work/ours.json" \
     "${files[@]}" > /dev/null
@@ -114,9 +116,37 @@ PY
       "depth search $(ms "$depth_search") plan $(ms "$depth_plan") | VAMP reset $(ms "$reset")" \
       "varied $(ms "$varied") | OMPL $(ms "$omplt") || exact search / VAMP reset" \
       "$(ratio "$exact_search" "$reset"), / varied $(ratio "$exact_search" "$varied");" \
-      "depth search / OMPL $(ratio "$depth_search" "$omplt"), depth plan / OMPL $(ratio "$depth_plan" "$omplt")"
+      "depth search / OMPL $(ratio "$depth_search" "$omplt"), depth plan / OMPL $(ratio "$depth_plan" "$omplt")" |
+      tee -a "$passes_log"
   done
 done
+# Per scene, over the passes: each time's median and range, and each ratio's median, range
+# and how many passes read under 1 (the machine's speed drifts between passes, so a ratio
+# is read within a pass and its spread is part of the result).
+python3 - "$passes_log" <<'PY'
+import re, statistics, sys
+times = ("exact search", "exact plan", "depth search", "depth plan", "VAMP reset", "VAMP varied", "OMPL")
+ratios = ("exact search / VAMP reset", "exact search / VAMP varied", "depth search / OMPL", "depth plan / OMPL")
+pattern = re.compile(
+    r"pass \d+ (\S+) \(ms\): exact search ([\d.]+) plan ([\d.]+), depth search ([\d.]+) plan ([\d.]+)"
+    r" \| VAMP reset ([\d.]+) varied ([\d.]+) \| OMPL ([\d.]+) \|\| exact search / VAMP reset ([\d.]+),"
+    r" / varied ([\d.]+); depth search / OMPL ([\d.]+), depth plan / OMPL ([\d.]+)")
+rows = {}
+for line in open(sys.argv[1]):
+    m = pattern.match(line)
+    if m:
+        rows.setdefault(m.group(1), []).append([float(x) for x in m.groups()[1:]])
+for scene, passes in rows.items():
+    def spread(i):
+        v = [p[i] for p in passes]
+        return statistics.median(v), min(v), max(v), v
+    print(f"{scene} over {len(passes)} passes (ms): " + "; ".join(
+        "{} {:.3f} ({:.3f}-{:.3f})".format(name, *spread(i)[:3]) for i, name in enumerate(times)))
+    print(f"{scene} over {len(passes)} passes (ratios): " + "; ".join(
+        "{} {:.2f} ({:.2f}-{:.2f}, {} under 1)".format(name, *spread(len(times) + i)[:3],
+                                                      sum(x < 1 for x in spread(len(times) + i)[3]))
+        for i, name in enumerate(ratios)))
+PY
 for i in "${!names[@]}"; do
   name="${names[$i]}"; file="${files[$i]}"
   "$vamp" "$work/$name.task" 30 2 0.03 "$work/$name.reset.paths" reset > /dev/null
