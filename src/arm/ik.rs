@@ -906,6 +906,21 @@ impl<'a> ReachIk<'a> {
         )
     }
 
+    /// Shoulder, elbow, wrist and hand tip (world) of the posture at swivel `phi` with the
+    /// solver's hand angles, from the elbow circle alone (no joint angles): what posture
+    /// culling tests, for a swivel not yet solved. `None` for pose goals.
+    pub(crate) fn swivel_points(&self, phi: f64) -> Option<[DVec3; 4]> {
+        if self.wrist_rows.is_some() {
+            return None;
+        }
+        let (s, c) = trig::sin_cos(phi);
+        let (x, z) = (self.xs.at(c, s), self.zs.at(c, s));
+        Some(
+            self.model
+                .joint_positions_in_frame(x, z, self.q3, self.hand),
+        )
+    }
+
     /// The posture at swivel `phi`, limits not enforced (each angle is taken in the branch and
     /// 2π-representation nearest its limits).
     pub fn posture(&self, phi: f64) -> ArmPosture {
@@ -1311,10 +1326,14 @@ impl AlternativePostures<'_, '_> {
     }
 }
 
-impl Iterator for AlternativePostures<'_, '_> {
-    type Item = ArmPosture;
-
-    fn next(&mut self) -> Option<ArmPosture> {
+impl AlternativePostures<'_, '_> {
+    /// The next alternative, or `Err(phi)` for a swivel that `skip` ruled out before it was
+    /// solved: it still counts towards `max`, as the planner asks for the first few swivels
+    /// nearest its reference, culled or not.
+    pub(crate) fn next_unless(
+        &mut self,
+        mut skip: impl FnMut(f64) -> bool,
+    ) -> Option<Result<ArmPosture, f64>> {
         while self.taken.len() < self.max {
             let phi = match &mut self.rest {
                 None => match self.next_grid_angle() {
@@ -1346,12 +1365,25 @@ impl Iterator for AlternativePostures<'_, '_> {
                     phi
                 }
             };
+            if skip(phi) {
+                self.taken.push(phi);
+                return Some(Err(phi));
+            }
             if let Some(q) = self.ik.feasible_posture(phi) {
                 self.taken.push(phi);
-                return Some(q);
+                return Some(Ok(q));
             }
         }
         None
+    }
+}
+
+impl Iterator for AlternativePostures<'_, '_> {
+    type Item = ArmPosture;
+
+    fn next(&mut self) -> Option<ArmPosture> {
+        self.next_unless(|_| false)
+            .map(|swivel| swivel.expect("nothing is skipped"))
     }
 }
 
@@ -1511,6 +1543,56 @@ mod tests {
     fn natural_elbow_direction_is_down_tilted_twenty_degrees_out() {
         let (s, c) = ReachIk::NATURAL_OUTWARD_TILT.sin_cos();
         assert!(NATURAL_ELBOW_DIRECTION.abs_diff_eq(DVec3::new(0.0, -s, -c), 1e-15));
+    }
+
+    #[test]
+    fn swivel_points_are_the_joint_positions_of_the_solved_swivel() {
+        let mut rng = crate::random::SplitMix64::new(29);
+        let mut compared = 0;
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+            for i in 0..400 {
+                let goal = arm.shoulder
+                    + DVec3::new(
+                        rng.range(-0.5, 0.5),
+                        rng.range(-0.5, 0.5),
+                        rng.range(-0.5, 0.5),
+                    );
+                let Ok(mut ik) = ReachIk::new(&arm, &IkGoal::Position(goal)) else {
+                    continue;
+                };
+                if i % 2 == 1 {
+                    // A turned hand takes the full hand direction.
+                    ik.set_hand_angles([rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 0.3]);
+                }
+                for k in 0..16 {
+                    let phi = -PI + TAU * (f64::from(k) + rng.range(0.0, 1.0)) / 16.0;
+                    let Some(q) = ik.feasible_posture(phi) else {
+                        continue;
+                    };
+                    let points = ik.swivel_points(phi).expect("a position goal");
+                    for (a, b) in points.into_iter().zip(arm.joint_positions(&q)) {
+                        assert!(
+                            a.abs_diff_eq(b, 1e-9),
+                            "{side:?} {goal} φ {phi}: {a} vs {b}"
+                        );
+                    }
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared > 1000, "only {compared} swivels compared");
+        let arm = ArmModel::human(ArmSide::Right);
+        let pose = IkGoal::Pose {
+            position: DVec3::new(0.3, -0.2, -0.3),
+            orientation: DQuat::IDENTITY,
+        };
+        let ik = ReachIk::new(&arm, &pose).unwrap();
+        assert_eq!(
+            ik.swivel_points(0.0),
+            None,
+            "pose goals turn the hand per swivel"
+        );
     }
 
     #[test]

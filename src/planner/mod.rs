@@ -655,7 +655,8 @@ pub struct PlanStats {
     pub solution_nodes: usize,
     /// Collision checks submitted (postures, motion samples included).
     pub collision_checks: usize,
-    /// IK solves.
+    /// IK solves: postures solved into joint angles. A cell's alternative swivel that
+    /// posture culling rules out from the elbow circle alone, before its angles, is not one.
     pub ik_solves: usize,
     /// Random postures drawn by the joint-space search
     /// ([`PlannerConfig::joint_space_samples`]); 0 when it did not run. They count against

@@ -637,18 +637,48 @@ impl CheckBroker {
         points: &[DVec3; 4],
         backend: &dyn CollisionBackend,
     ) -> bool {
-        let radius = self.checking_radius(key.radius) as f32;
-        let culled = self.cull_postures
-            && (self.suspect.is_some_and(|link| {
-                let l = link as usize;
-                backend.capsule_blocked(points[l].as_vec3(), points[l + 1].as_vec3(), radius)
-            }) || backend.ball_blocked(points[3].as_vec3(), radius));
+        let culled = self.cull_postures && self.culling_catches(key.radius, points, backend);
         if culled {
             self.cache
                 .insert(key, Some((Verdict::Blocked, [0.0; 3], *points)));
             self.culled += 1;
         }
         culled
+    }
+
+    /// [`CheckBroker::cull_unasked`] for a candidate known only by its joint positions: a
+    /// swivel of a cell's elbow circle not yet solved into joint angles
+    /// (`ReachIk::swivel_points`). Nothing is filed, as there is no posture to file; a
+    /// culled swivel is counted as a culled candidate, since the joint-space search's turns
+    /// follow that count. Culling it before its IK saves the angles' solve and the forward
+    /// kinematics that [`CheckBroker::cull_unasked`] would have taken to reach the same
+    /// verdict: about 5 % of a desk query's search.
+    pub fn cull_unsolved(&mut self, points: &[DVec3; 4], backend: &dyn CollisionBackend) -> bool {
+        if !self.cull_postures {
+            return false;
+        }
+        let culled = self.culling_catches(CheckRadius::Inflated, points, backend);
+        if culled {
+            self.culled += 1;
+            self.culled_unasked += 1;
+        }
+        culled
+    }
+
+    /// Posture culling's tests: the hand-tip ball, or the capsule of the link found blocked
+    /// last, surely overlaps an obstacle at the checking radius.
+    #[inline]
+    fn culling_catches(
+        &self,
+        radius: CheckRadius,
+        points: &[DVec3; 4],
+        backend: &dyn CollisionBackend,
+    ) -> bool {
+        let radius = self.checking_radius(radius) as f32;
+        self.suspect.is_some_and(|link| {
+            let l = link as usize;
+            backend.capsule_blocked(points[l].as_vec3(), points[l + 1].as_vec3(), radius)
+        }) || backend.ball_blocked(points[3].as_vec3(), radius)
     }
 
     /// Files `q` as blocked at the inflated radius, and returns `true`, if posture culling

@@ -252,7 +252,7 @@ impl SearchContext {
         first_only: bool,
     ) -> Vec<ArmPosture> {
         let mut out = self.posture_list();
-        self.extend_postures(goal, previous, first_only, false, &mut out);
+        self.extend_postures(goal, previous, first_only, false, None, &mut out);
         out
     }
 
@@ -273,12 +273,15 @@ impl SearchContext {
 
     /// [`SearchContext::postures_for`] into `out`; with `nearest_known` (what an earlier
     /// `first_only` call returned, already in `out`), the nearest solution is not solved again.
+    /// With `culling`, the alternatives that posture culling files blocked are left out before
+    /// their IK ([`CheckBroker::cull_unsolved`]).
     fn extend_postures(
         &mut self,
         goal: &IkGoal,
         previous: &ArmPosture,
         first_only: bool,
         nearest_known: bool,
+        culling: Option<&dyn CollisionBackend>,
         out: &mut Vec<ArmPosture>,
     ) {
         // Used where it lies: moved out of the `Result`, the solver would be copied.
@@ -316,11 +319,26 @@ impl SearchContext {
         if wanted > 1 && (!first_only || out.is_empty()) {
             let phi = ik.swivel_of(previous);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
-            for q in ik.alternative_postures(phi, self.config.swivel_spacing, wanted + 1) {
+            // With a synchronous backend, a swivel that posture culling would file blocked
+            // is culled before its IK (it still takes one of the swivels asked for).
+            let broker = &mut self.broker;
+            let ik: &ReachIk = ik;
+            let mut cull = |phi: f64| {
+                culling.is_some_and(|backend| {
+                    ik.swivel_points(phi)
+                        .is_some_and(|points| broker.cull_unsolved(&points, backend))
+                })
+            };
+            let mut solves = 0;
+            let mut swivels = ik.alternative_postures(phi, self.config.swivel_spacing, wanted + 1);
+            while let Some(swivel) = swivels.next_unless(&mut cull) {
+                let Ok(q) = swivel else {
+                    continue;
+                };
                 if out.len() >= wanted {
                     break;
                 }
-                self.ik_solves += 1;
+                solves += 1;
                 let jump = branch_jump(&q, previous);
                 if jump > max_step {
                     keep_as_fallback(q, jump);
@@ -331,6 +349,7 @@ impl SearchContext {
                     }
                 }
             }
+            self.ik_solves += solves;
         }
         if out.is_empty()
             && let Some((_, q)) = fallback
@@ -366,11 +385,14 @@ impl SearchContext {
     }
 
     /// Extends `candidates` (whose first was computed with `first_only`) with the remaining
-    /// alternatives, once.
+    /// alternatives, once. With `culling` (a synchronous backend, whose verdicts the culling
+    /// tests may read at once), swivels that posture culling would file blocked are left out
+    /// before their IK: tried, they would be culled before their check.
     pub fn more_postures(
         &mut self,
         goal: &IkGoal,
         previous: &ArmPosture,
+        culling: Option<&dyn CollisionBackend>,
         candidates: &mut Vec<ArmPosture>,
     ) {
         if self.config.postures_per_cell <= 1 {
@@ -378,7 +400,7 @@ impl SearchContext {
         }
         // The nearest solution (or, were it discontinuous, the first alternative) is already
         // in `candidates`: only the other alternatives are new.
-        self.extend_postures(goal, previous, false, true, candidates);
+        self.extend_postures(goal, previous, false, true, culling, candidates);
     }
 }
 
@@ -499,7 +521,7 @@ impl PaperSearch {
                     if task.next >= task.candidates.len() && !task.expanded {
                         task.expanded = true;
                         let (goal, from) = (task.ik_goal, task.from.posture);
-                        ctx.more_postures(&goal, &from, &mut task.candidates);
+                        ctx.more_postures(&goal, &from, None, &mut task.candidates);
                     }
                     if let Some(q) = task.candidates.get(task.next).copied() {
                         task.next += 1;
@@ -974,7 +996,8 @@ impl AStarSearch {
             if task.next >= task.candidates.len() && !task.expanded {
                 task.expanded = true;
                 let goal = task.ik_goal;
-                ctx.more_postures(&goal, &parent.posture, &mut task.candidates);
+                let culling = early_culling.then_some(backend);
+                ctx.more_postures(&goal, &parent.posture, culling, &mut task.candidates);
             }
             let Some(q) = task.candidates.get(task.next).copied() else {
                 return false;

@@ -516,6 +516,71 @@ fn the_wrist_line_test_sees_the_cube_between_the_start_and_the_goal() {
     assert!(!ctx.wrist_line_blocked(&scene, near, goal));
 }
 
+/// A cell's alternative postures with culling before their IK are those without it, less
+/// the ones posture culling files blocked (and, as those no longer take the places asked
+/// for, perhaps more after them), for fewer IK solves.
+#[test]
+fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked() {
+    let task = shared_task("desk");
+    let config = PlannerConfig::improved();
+    let wrist = task.model.wrist_position(&task.start);
+    let grid = WorkspaceGrid::new(&task.model, wrist, config.step_size);
+    let context = || {
+        SearchContext::new(
+            task.model.clone(),
+            config,
+            grid,
+            task.target,
+            CheckBroker::new(task.model.clone(), config.safety_margin, 1),
+        )
+    };
+    let backend = ExactBackend::new(task.scene.clone());
+    let (mut early, mut late) = (context(), context());
+    let (mut cells, mut culled) = (0, 0);
+    let start_cell = grid.cell_of(wrist);
+    for dx in -2..=8 {
+        for dy in -6..=6 {
+            for dz in -2..=12 {
+                let cell = start_cell + bevy::math::IVec3::new(dx, dy, dz);
+                let goal = IkGoal::Position(grid.centre(cell));
+                let mut with = early.postures_for(&goal, &task.start, true);
+                let mut without = late.postures_for(&goal, &task.start, true);
+                assert_eq!(with, without, "{cell}");
+                if with.is_empty() {
+                    continue;
+                }
+                early.more_postures(&goal, &task.start, Some(&backend), &mut with);
+                late.more_postures(&goal, &task.start, None, &mut without);
+                let mut judge = CheckBroker::new(task.model.clone(), config.safety_margin, 1);
+                judge.set_posture_culling(true);
+                let kept: Vec<_> = without
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, q)| i == 0 || !judge.cull_unasked(q, &backend))
+                    .map(|(_, q)| *q)
+                    .collect();
+                culled += without.len() - kept.len();
+                assert_eq!(with[..kept.len()], kept[..], "{cell}");
+                for q in &with[kept.len()..] {
+                    assert!(!judge.cull_unasked(q, &backend), "{cell}: {q:?} culled");
+                }
+                cells += 1;
+            }
+        }
+    }
+    assert!(cells > 500 && culled > 50, "{cells} cells, {culled} culled");
+    assert!(
+        early.ik_solves < late.ik_solves,
+        "{} IK solves with culling first, {} without",
+        early.ik_solves,
+        late.ik_solves
+    );
+    println!(
+        "{cells} cells, {culled} alternatives culled; IK solves {} with culling first, {} without",
+        early.ik_solves, late.ik_solves
+    );
+}
+
 #[test]
 fn lazy_edges_return_only_certified_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
