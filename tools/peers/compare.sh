@@ -11,7 +11,8 @@
 # its internal planning time plus our goal IK's, 30 runs after 2 warm-ups, with the Halton
 # sequence restarted for every run ("reset": every run plans alike) and running on ("varied").
 # OMPL: its solve time plus our goal IK's, 30 runs after 2 warm-ups. Every figure a median of
-# its runs; after the passes, a summary per scene over them. Needs what build.sh needs, and valgrind for CALLGRIND=1.
+# its runs; after the passes, a summary per scene over them. Needs what build.sh needs, and
+# valgrind for CALLGRIND=1.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -116,36 +117,36 @@ PY
       "depth search $(ms "$depth_search") plan $(ms "$depth_plan") | VAMP reset $(ms "$reset")" \
       "varied $(ms "$varied") | OMPL $(ms "$omplt") || exact search / VAMP reset" \
       "$(ratio "$exact_search" "$reset"), / varied $(ratio "$exact_search" "$varied");" \
-      "depth search / OMPL $(ratio "$depth_search" "$omplt"), depth plan / OMPL $(ratio "$depth_plan" "$omplt")" |
-      tee -a "$passes_log"
+      "depth search / OMPL $(ratio "$depth_search" "$omplt"), depth plan / OMPL $(ratio "$depth_plan" "$omplt")"
+    # The same pass's times (µs) for the summary.
+    echo "$name $exact_search $exact_plan $depth_search $depth_plan $reset $varied $omplt" >> "$passes_log"
   done
 done
 # Per scene, over the passes: each time's median and range, and each ratio's median, range
 # and how many passes read under 1 (the machine's speed drifts between passes, so a ratio
 # is read within a pass and its spread is part of the result).
 python3 - "$passes_log" <<'PY'
-import re, statistics, sys
+import statistics, sys
 times = ("exact search", "exact plan", "depth search", "depth plan", "VAMP reset", "VAMP varied", "OMPL")
-ratios = ("exact search / VAMP reset", "exact search / VAMP varied", "depth search / OMPL", "depth plan / OMPL")
-pattern = re.compile(
-    r"pass \d+ (\S+) \(ms\): exact search ([\d.]+) plan ([\d.]+), depth search ([\d.]+) plan ([\d.]+)"
-    r" \| VAMP reset ([\d.]+) varied ([\d.]+) \| OMPL ([\d.]+) \|\| exact search / VAMP reset ([\d.]+),"
-    r" / varied ([\d.]+); depth search / OMPL ([\d.]+), depth plan / OMPL ([\d.]+)")
+# Each ratio as (name, numerator, denominator), indices into `times`.
+ratios = (("exact search / VAMP reset", 0, 4), ("exact search / VAMP varied", 0, 5),
+          ("depth search / OMPL", 2, 6), ("depth plan / OMPL", 3, 6))
 rows = {}
 for line in open(sys.argv[1]):
-    m = pattern.match(line)
-    if m:
-        rows.setdefault(m.group(1), []).append([float(x) for x in m.groups()[1:]])
+    scene, *values = line.split()
+    rows.setdefault(scene, []).append([float(v) for v in values])
+def spread(values):
+    return statistics.median(values), min(values), max(values)
 for scene, passes in rows.items():
-    def spread(i):
-        v = [p[i] for p in passes]
-        return statistics.median(v), min(v), max(v), v
     print(f"{scene} over {len(passes)} passes (ms): " + "; ".join(
-        "{} {:.3f} ({:.3f}-{:.3f})".format(name, *spread(i)[:3]) for i, name in enumerate(times)))
-    print(f"{scene} over {len(passes)} passes (ratios): " + "; ".join(
-        "{} {:.2f} ({:.2f}-{:.2f}, {} under 1)".format(name, *spread(len(times) + i)[:3],
-                                                      sum(x < 1 for x in spread(len(times) + i)[3]))
-        for i, name in enumerate(ratios)))
+        "{} {:.3f} ({:.3f}-{:.3f})".format(name, *(t / 1e3 for t in spread([p[i] for p in passes])))
+        for i, name in enumerate(times)))
+    summary = []
+    for name, a, b in ratios:
+        values = [p[a] / p[b] for p in passes]
+        under = sum(v < 1 for v in values)
+        summary.append("{} {:.2f} ({:.2f}-{:.2f}, {} under 1)".format(name, *spread(values), under))
+    print(f"{scene} over {len(passes)} passes (ratios): " + "; ".join(summary))
 PY
 for i in "${!names[@]}"; do
   name="${names[$i]}"; file="${files[$i]}"
