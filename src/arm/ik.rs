@@ -432,6 +432,26 @@ impl LimitArc {
     }
 }
 
+/// A model's joint limits as [`LimitArc`]s: the same for every goal, so the search makes them
+/// once per query instead of once for each cell whose alternatives it asks for (six sines
+/// and cosines each time).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LimitArcs {
+    shoulder: [LimitArc; 3],
+    wrist: [LimitArc; 3],
+}
+
+impl LimitArcs {
+    /// The arcs of `model`'s shoulder (`q0..q2`) and wrist (`q4..q6`) limits.
+    pub(crate) fn new(model: &ArmModel) -> Self {
+        let limits = &model.limits;
+        Self {
+            shoulder: [0, 1, 2].map(|i| LimitArc::new(limits[i])),
+            wrist: [4, 5, 6].map(|i| LimitArc::new(limits[i])),
+        }
+    }
+}
+
 /// Whether some Euler branch of the frame (columns `x`, `y`, `z`) keeps the shoulder within
 /// its arcs (`[q0, q1, q2]`).
 fn shoulder_fits(x: DVec3, y: DVec3, z: DVec3, arcs: &[LimitArc; 3]) -> bool {
@@ -1206,6 +1226,18 @@ impl<'a> ReachIk<'a> {
         spacing: f64,
         max: usize,
     ) -> AlternativePostures<'_, 'a> {
+        self.alternative_postures_within(reference, spacing, max, &LimitArcs::new(self.model))
+    }
+
+    /// [`ReachIk::alternative_postures`] with the model's limits already made into `arcs`
+    /// ([`LimitArcs::new`] of this solver's model).
+    pub(crate) fn alternative_postures_within(
+        &self,
+        reference: f64,
+        spacing: f64,
+        max: usize,
+        arcs: &LimitArcs,
+    ) -> AlternativePostures<'_, 'a> {
         let walk = spacing.is_finite() && spacing >= MIN_WALK_SPACING && reference.is_finite();
         let kmax = if walk { (PI / spacing).floor() } else { 0.0 };
         let rest = (!walk).then(|| {
@@ -1213,7 +1245,6 @@ impl<'a> ReachIk<'a> {
             rest.reverse();
             rest
         });
-        let limits = &self.model.limits;
         AlternativePostures {
             ik: self,
             reference: wrap_angle(reference),
@@ -1227,11 +1258,8 @@ impl<'a> ReachIk<'a> {
             },
             kmax,
             k: 0.0,
-            shoulder_arcs: [0, 1, 2].map(|i| LimitArc::new(limits[i])),
-            wrist_arcs: self
-                .wrist_rows
-                .is_some()
-                .then(|| [4, 5, 6].map(|i| LimitArc::new(limits[i]))),
+            shoulder_arcs: arcs.shoulder,
+            wrist_arcs: self.wrist_rows.is_some().then_some(arcs.wrist),
             taken: Vec::with_capacity(max.min(16)),
             rest,
         }
@@ -1593,6 +1621,70 @@ mod tests {
             None,
             "pose goals turn the hand per swivel"
         );
+    }
+
+    /// The search makes its model's arcs once and asks every cell's solver for its
+    /// alternatives with them: what it gets must still be what
+    /// [`ReachIk::alternative_postures`] promises (the feasible postures at `alternatives`'s
+    /// angles, grid angles first), for position goals (shoulder arcs) and pose goals (wrist
+    /// arcs too).
+    #[test]
+    fn alternatives_with_arcs_made_once_per_model_are_the_feasible_postures_grid_first() {
+        let mut rng = crate::random::SplitMix64::new(41);
+        let (spacing, max) = (0.25, 7);
+        let mut compared = 0;
+        for side in [ArmSide::Right, ArmSide::Left] {
+            let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+            let arcs = LimitArcs::new(&arm);
+            for i in 0..600 {
+                let position = arm.shoulder
+                    + DVec3::new(
+                        rng.range(-0.5, 0.5),
+                        rng.range(-0.5, 0.5),
+                        rng.range(-0.5, 0.5),
+                    );
+                let goal = if i % 3 == 0 {
+                    let axis = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 1.0);
+                    let angle = rng.range(-2.0, 2.0);
+                    IkGoal::Pose {
+                        position,
+                        orientation: DQuat::from_axis_angle(axis.normalize(), angle),
+                    }
+                } else {
+                    IkGoal::Position(position)
+                };
+                let Ok(ik) = ReachIk::new(&arm, &goal) else {
+                    continue;
+                };
+                let reference = rng.range(-PI, PI);
+                let on_grid = |phi: f64| {
+                    let offset = (phi - reference + PI).rem_euclid(TAU) - PI;
+                    (offset - (offset / spacing).round() * spacing).abs() < 1e-9
+                };
+                let (grid, narrow): (Vec<f64>, Vec<f64>) = ik
+                    .alternatives(reference, spacing, 10_000)
+                    .into_iter()
+                    .partition(|p| on_grid(*p));
+                let want: Vec<ArmPosture> = grid
+                    .into_iter()
+                    .chain(narrow)
+                    .filter_map(|phi| ik.feasible_posture(phi))
+                    .take(max)
+                    .collect();
+                let got: Vec<ArmPosture> = ik
+                    .alternative_postures_within(reference, spacing, max, &arcs)
+                    .collect();
+                assert_eq!(got.len(), want.len(), "{side:?} {goal:?}");
+                for (g, w) in got.iter().zip(&want) {
+                    assert!(
+                        g.max_abs_diff(w) < 1e-12,
+                        "{side:?} {goal:?}: {g:?} against {w:?}"
+                    );
+                }
+                compared += got.len();
+            }
+        }
+        assert!(compared > 2000, "only {compared} postures compared");
     }
 
     #[test]

@@ -12,6 +12,7 @@ use std::collections::hash_map::Entry;
 
 use bevy::math::{DVec3, IVec3};
 
+use crate::arm::ik::LimitArcs;
 use crate::arm::{ArmModel, ArmPosture, IkError, IkGoal, ReachIk};
 use crate::collision::CollisionBackend;
 
@@ -54,6 +55,8 @@ pub struct SearchContext {
     pub(crate) model: ArmModel,
     /// Whether `model` passed [`ArmModel::validate`] when the context was made.
     model_valid: bool,
+    /// The model's joint limits as arcs, for the swivel alternatives' limit tests.
+    limit_arcs: LimitArcs,
     /// The settings.
     pub config: PlannerConfig,
     /// The workspace grid, anchored at the query's start wrist.
@@ -125,6 +128,7 @@ impl SearchContext {
         broker.set_hull_checks(config.hull_checks);
         Self {
             model_valid: model.validate().is_ok(),
+            limit_arcs: LimitArcs::new(&model),
             model,
             config,
             grid,
@@ -252,8 +256,28 @@ impl SearchContext {
         first_only: bool,
     ) -> Vec<ArmPosture> {
         let mut out = self.posture_list();
-        self.extend_postures(goal, previous, first_only, false, None, &mut out);
+        self.extend_postures(goal, previous, first_only, false, None, None, &mut out);
         out
+    }
+
+    /// [`SearchContext::postures_for`]'s first posture for a synchronous `backend`, with the
+    /// posture culling test ([`CheckBroker::cull_unasked`]) the search runs on it next; when
+    /// that files it blocked, the alternatives [`SearchContext::more_postures`] would add
+    /// next are added from the same IK solver, instead of from a second one set up for the
+    /// same cell. With the list, whether that test ran on the list's first posture and
+    /// filed it blocked (`Some(true)`), ran and let it through (`Some(false)`: it is not to
+    /// be tested again), or did not run (`None`: the posture is not alone in the list, or
+    /// there is none, or a cell takes one posture).
+    pub fn first_postures_culled(
+        &mut self,
+        goal: &IkGoal,
+        previous: &ArmPosture,
+        backend: &dyn CollisionBackend,
+    ) -> (Vec<ArmPosture>, Option<bool>) {
+        let mut out = self.posture_list();
+        let culled =
+            self.extend_postures(goal, previous, true, false, None, Some(backend), &mut out);
+        (out, culled)
     }
 
     /// An empty candidate list, with room for the alternatives `more_postures` may add.
@@ -274,7 +298,11 @@ impl SearchContext {
     /// [`SearchContext::postures_for`] into `out`; with `nearest_known` (what an earlier
     /// `first_only` call returned, already in `out`), the nearest solution is not solved again.
     /// With `culling`, the alternatives that posture culling files blocked are left out before
-    /// their IK ([`CheckBroker::cull_unsolved`]).
+    /// their IK ([`CheckBroker::cull_unsolved`]). With `cull_first`, a lone first posture is
+    /// tested by [`CheckBroker::cull_unasked`], and one it files blocked is followed by the
+    /// alternatives, culled so, as [`SearchContext::more_postures`] would add them; the
+    /// test's verdict, if it ran.
+    #[allow(clippy::too_many_arguments)]
     fn extend_postures(
         &mut self,
         goal: &IkGoal,
@@ -282,12 +310,13 @@ impl SearchContext {
         first_only: bool,
         nearest_known: bool,
         culling: Option<&dyn CollisionBackend>,
+        cull_first: Option<&dyn CollisionBackend>,
         out: &mut Vec<ArmPosture>,
-    ) {
+    ) -> Option<bool> {
         // Used where it lies: moved out of the `Result`, the solver would be copied.
         let mut solver = solver(&self.model, self.model_valid, goal);
         let Ok(ik) = solver.as_mut() else {
-            return;
+            return None;
         };
         let turned = self.hand_reference(previous, self.config.max_joint_step);
         let reference = match &turned {
@@ -316,6 +345,15 @@ impl SearchContext {
                 }
             }
         }
+        // The search's next step for a lone first posture: culled, its alternatives follow.
+        let first_tested = cull_first
+            .filter(|_| wanted > 1 && out.len() == 1)
+            .map(|backend| self.broker.cull_unasked(&out[0], backend));
+        let (first_only, culling) = if first_tested == Some(true) {
+            (false, cull_first)
+        } else {
+            (first_only, culling)
+        };
         if wanted > 1 && (!first_only || out.is_empty()) {
             let phi = ik.swivel_of(previous);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
@@ -330,7 +368,12 @@ impl SearchContext {
                 })
             };
             let mut solves = 0;
-            let mut swivels = ik.alternative_postures(phi, self.config.swivel_spacing, wanted + 1);
+            let mut swivels = ik.alternative_postures_within(
+                phi,
+                self.config.swivel_spacing,
+                wanted + 1,
+                &self.limit_arcs,
+            );
             while let Some(swivel) = swivels.next_unless(&mut cull) {
                 let Ok(q) = swivel else {
                     continue;
@@ -356,6 +399,7 @@ impl SearchContext {
         {
             out.push(q);
         }
+        first_tested
     }
 
     /// The goal posture a long-range connection from `previous` tries: the IK solution
@@ -400,7 +444,7 @@ impl SearchContext {
         }
         // The nearest solution (or, were it discontinuous, the first alternative) is already
         // in `candidates`: only the other alternatives are new.
-        self.extend_postures(goal, previous, false, true, culling, candidates);
+        self.extend_postures(goal, previous, false, true, culling, None, candidates);
     }
 }
 
@@ -943,11 +987,16 @@ impl AStarSearch {
         if entry.connect && ctx.wrist_line_blocked(backend, from, goal.position()) {
             return None;
         }
-        let candidates = if entry.connect {
-            ctx.connect_posture(&goal, &parent.posture)
+        // With a synchronous backend, a first posture that posture culling files blocked is
+        // followed at once by the cell's alternatives (the next step below would ask for them).
+        let (candidates, first_tested) = if entry.connect {
+            (ctx.connect_posture(&goal, &parent.posture), None)
+        } else if backend.is_synchronous() {
+            ctx.first_postures_culled(&goal, &parent.posture, backend)
         } else {
-            ctx.postures_for(&goal, &parent.posture, true)
+            (ctx.postures_for(&goal, &parent.posture, true), None)
         };
+        let first_culled = first_tested == Some(true);
         if candidates.is_empty() {
             ctx.recycle_postures(candidates);
             if !entry.goal && solver(&ctx.model, ctx.model_valid, &goal).is_err() {
@@ -962,13 +1011,18 @@ impl AStarSearch {
             entry,
             ik_goal: goal,
             // A connection attempt tries its one posture only.
-            expanded: entry.connect,
+            expanded: entry.connect || first_culled,
             candidates,
-            next: 0,
+            next: usize::from(first_culled),
             check: MotionCheck::posture(parent.posture),
             any_node_free: false,
         };
-        if !self.next_candidate(ctx, backend, &mut task) {
+        if first_tested == Some(false) {
+            // Its culling test already let it through: its check starts as the next
+            // candidate's would.
+            task.next = 1;
+            task.check = self.candidate_check(ctx, &parent, task.candidates[0]);
+        } else if !self.next_candidate(ctx, backend, &mut task) {
             // Every candidate culled: blocked, as a settled evaluation of them would be.
             let found = self.settle(ctx, &task, None);
             debug_assert!(found.is_none());
@@ -1006,14 +1060,24 @@ impl AStarSearch {
             if early_culling && ctx.broker.cull_unasked(&q, backend) {
                 continue;
             }
-            task.check = MotionCheck::new(
-                parent.posture,
-                Some(parent.cover),
-                q,
-                ctx.checks_motion() && !self.lazy,
-            );
+            task.check = self.candidate_check(ctx, &parent, q);
             return true;
         }
+    }
+
+    /// The check of the move from `parent` to candidate `q`.
+    fn candidate_check(
+        &self,
+        ctx: &SearchContext,
+        parent: &CoveredPosture,
+        q: ArmPosture,
+    ) -> MotionCheck {
+        MotionCheck::new(
+            parent.posture,
+            Some(parent.cover),
+            q,
+            ctx.checks_motion() && !self.lazy,
+        )
     }
 
     /// Polls one task; `Some(result)` when it is settled.
@@ -1109,9 +1173,14 @@ impl AStarSearch {
                 None => i += 1,
                 Some(result) => {
                     progressed = true;
-                    let task = tasks.swap_remove(i);
-                    let found = self.settle(ctx, &task, result);
-                    ctx.recycle_postures(task.candidates);
+                    let found = self.settle(ctx, &tasks[i], result);
+                    ctx.recycle_postures(std::mem::take(&mut tasks[i].candidates));
+                    // Dropped where it lies: moved out, the task would be copied once more.
+                    if i + 1 == tasks.len() {
+                        tasks.truncate(i);
+                    } else {
+                        tasks.swap_remove(i);
+                    }
                     if let Some(path) = found {
                         tasks.clear();
                         self.tasks = tasks;

@@ -581,6 +581,69 @@ fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked()
     );
 }
 
+/// A cell's first posture culled at once takes its alternatives from the solver that found
+/// it (`first_postures_culled`), not from a second one set up by `more_postures`: the
+/// candidates, the culling verdicts, the IK solves and the broker's counts must be those of
+/// the steps it merges (the first posture, its culling test, then `more_postures`), each
+/// followed, as in the search, by those steps wherever the lone candidate is still untested
+/// (an alternative or a fallback, when the nearest solution jumps).
+#[test]
+fn a_first_posture_culled_at_once_is_followed_by_the_alternatives_more_postures_gives() {
+    let task = shared_task("desk");
+    let config = PlannerConfig::improved();
+    let wrist = task.model.wrist_position(&task.start);
+    let grid = WorkspaceGrid::new(&task.model, wrist, config.step_size);
+    let context = || {
+        SearchContext::new(
+            task.model.clone(),
+            config,
+            grid,
+            task.target,
+            CheckBroker::new(task.model.clone(), config.safety_margin, 1),
+        )
+    };
+    let backend = ExactBackend::new(task.scene.clone());
+    let (mut merged, mut stepwise) = (context(), context());
+    let (mut culled, mut passed) = (0, 0);
+    let start_cell = grid.cell_of(wrist);
+    for dx in -2..=8 {
+        for dy in -6..=6 {
+            for dz in -2..=12 {
+                let cell = start_cell + bevy::math::IVec3::new(dx, dy, dz);
+                let goal = IkGoal::Position(grid.centre(cell));
+                // What the search's next candidate does with a lone untested posture.
+                let next_step = |ctx: &mut SearchContext, list: &mut Vec<_>| {
+                    let culled = list.len() == 1 && ctx.broker.cull_unasked(&list[0], &backend);
+                    if culled {
+                        ctx.more_postures(&goal, &task.start, Some(&backend), list);
+                    }
+                    culled
+                };
+                let (mut with, tested) = merged.first_postures_culled(&goal, &task.start, &backend);
+                let with_culled = match tested {
+                    Some(culled) => culled,
+                    None => next_step(&mut merged, &mut with),
+                };
+                let mut steps = stepwise.postures_for(&goal, &task.start, true);
+                let steps_culled = next_step(&mut stepwise, &mut steps);
+                assert_eq!(with_culled, steps_culled, "{cell}");
+                assert_eq!(with, steps, "{cell}");
+                culled += usize::from(tested == Some(true));
+                passed += usize::from(tested == Some(false));
+            }
+        }
+    }
+    assert!(
+        culled > 100 && passed > 100,
+        "{culled} culled, {passed} let through"
+    );
+    assert_eq!(merged.ik_solves, stepwise.ik_solves);
+    assert_eq!(
+        (merged.broker.culled, merged.broker.culled_unasked),
+        (stepwise.broker.culled, stepwise.broker.culled_unasked)
+    );
+}
+
 #[test]
 fn lazy_edges_return_only_certified_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
