@@ -926,19 +926,22 @@ impl<'a> ReachIk<'a> {
         )
     }
 
-    /// Shoulder, elbow, wrist and hand tip (world) of the posture at swivel `phi` with the
-    /// solver's hand angles, from the elbow circle alone (no joint angles): what posture
-    /// culling tests, for a swivel not yet solved. `None` for pose goals.
-    pub(crate) fn swivel_points(&self, phi: f64) -> Option<[DVec3; 4]> {
+    /// Shoulder, elbow, wrist and hand tip (world) of the posture at the swivel whose sine
+    /// and cosine are `s` and `c`, with the solver's hand angles, from the elbow circle alone
+    /// (no joint angles): what posture culling tests, for a swivel not yet solved. `None` for
+    /// pose goals. `elbow` is [`ReachIk::elbow_sin_cos`], taken once for all of a cell's
+    /// swivels; the alternatives walk has each swivel's sine and cosine already.
+    pub(crate) fn swivel_points_at(&self, s: f64, c: f64, elbow: (f64, f64)) -> Option<[DVec3; 4]> {
         if self.wrist_rows.is_some() {
             return None;
         }
-        let (s, c) = trig::sin_cos(phi);
         let (x, z) = (self.xs.at(c, s), self.zs.at(c, s));
-        Some(
-            self.model
-                .joint_positions_in_frame(x, z, self.q3, self.hand),
-        )
+        Some(self.model.joint_positions_in_frame(x, z, elbow, self.hand))
+    }
+
+    /// Sine and cosine of the elbow flexion, which is the same at every swivel.
+    pub(crate) fn elbow_sin_cos(&self) -> (f64, f64) {
+        trig::sin_cos(self.q3)
     }
 
     /// The posture at swivel `phi`, limits not enforced (each angle is taken in the branch and
@@ -949,7 +952,13 @@ impl<'a> ReachIk<'a> {
 
     /// The posture at swivel `phi` if it keeps every joint within limits.
     pub fn feasible_posture(&self, phi: f64) -> Option<ArmPosture> {
-        let (q, violation) = self.evaluate(phi, self.hand, None);
+        let (s, c) = trig::sin_cos(phi);
+        self.feasible_posture_at(s, c)
+    }
+
+    /// [`ReachIk::feasible_posture`] at the swivel whose sine and cosine are `s` and `c`.
+    fn feasible_posture_at(&self, s: f64, c: f64) -> Option<ArmPosture> {
+        let (q, violation) = self.evaluate_at(s, c, self.hand, None);
         (violation <= LIMIT_EPS).then(|| self.model.clamp(&q))
     }
 
@@ -957,6 +966,17 @@ impl<'a> ReachIk<'a> {
     /// [`ReachIk::feasible_posture`] away from limit crossings, without computing angles.
     fn fits(&self, phi: f64, shoulder: &[LimitArc; 3], wrist: Option<&[LimitArc; 3]>) -> bool {
         let (s, c) = trig::sin_cos(phi);
+        self.fits_at(s, c, shoulder, wrist)
+    }
+
+    /// [`ReachIk::fits`] at the swivel whose sine and cosine are `s` and `c`.
+    fn fits_at(
+        &self,
+        s: f64,
+        c: f64,
+        shoulder: &[LimitArc; 3],
+        wrist: Option<&[LimitArc; 3]>,
+    ) -> bool {
         if !shoulder_fits(
             self.xs.at(c, s),
             self.ys.at(c, s),
@@ -1358,21 +1378,24 @@ impl AlternativePostures<'_, '_> {
     /// The next alternative, or `Err(phi)` for a swivel that `skip` ruled out before it was
     /// solved: it still counts towards `max`, as the planner asks for the first few swivels
     /// nearest its reference, culled or not.
+    /// `skip` is given each swivel's angle, sine and cosine, which the walk has taken once
+    /// for its limit test and its posture.
     pub(crate) fn next_unless(
         &mut self,
-        mut skip: impl FnMut(f64) -> bool,
+        mut skip: impl FnMut(f64, f64, f64) -> bool,
     ) -> Option<Result<ArmPosture, f64>> {
         while self.taken.len() < self.max {
-            let phi = match &mut self.rest {
+            let (phi, s, c) = match &mut self.rest {
                 None => match self.next_grid_angle() {
                     Some(phi) => {
+                        let (s, c) = trig::sin_cos(phi);
                         if !self
                             .ik
-                            .fits(phi, &self.shoulder_arcs, self.wrist_arcs.as_ref())
+                            .fits_at(s, c, &self.shoulder_arcs, self.wrist_arcs.as_ref())
                         {
                             continue;
                         }
-                        phi
+                        (phi, s, c)
                     }
                     None => {
                         let mut rest = self.ik.alternatives(self.reference, self.spacing, self.max);
@@ -1390,14 +1413,15 @@ impl AlternativePostures<'_, '_> {
                     {
                         continue;
                     }
-                    phi
+                    let (s, c) = trig::sin_cos(phi);
+                    (phi, s, c)
                 }
             };
-            if skip(phi) {
+            if skip(phi, s, c) {
                 self.taken.push(phi);
                 return Some(Err(phi));
             }
-            if let Some(q) = self.ik.feasible_posture(phi) {
+            if let Some(q) = self.ik.feasible_posture_at(s, c) {
                 self.taken.push(phi);
                 return Some(Ok(q));
             }
@@ -1410,7 +1434,7 @@ impl Iterator for AlternativePostures<'_, '_> {
     type Item = ArmPosture;
 
     fn next(&mut self) -> Option<ArmPosture> {
-        self.next_unless(|_| false)
+        self.next_unless(|_, _, _| false)
             .map(|swivel| swivel.expect("nothing is skipped"))
     }
 }
@@ -1598,7 +1622,10 @@ mod tests {
                     let Some(q) = ik.feasible_posture(phi) else {
                         continue;
                     };
-                    let points = ik.swivel_points(phi).expect("a position goal");
+                    let (s, c) = trig::sin_cos(phi);
+                    let points = ik
+                        .swivel_points_at(s, c, ik.elbow_sin_cos())
+                        .expect("a position goal");
                     for (a, b) in points.into_iter().zip(arm.joint_positions(&q)) {
                         assert!(
                             a.abs_diff_eq(b, 1e-9),
@@ -1617,7 +1644,7 @@ mod tests {
         };
         let ik = ReachIk::new(&arm, &pose).unwrap();
         assert_eq!(
-            ik.swivel_points(0.0),
+            ik.swivel_points_at(0.0, 1.0, ik.elbow_sin_cos()),
             None,
             "pose goals turn the hand per swivel"
         );

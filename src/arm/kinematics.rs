@@ -72,21 +72,21 @@ impl ArmModel {
     pub fn joint_positions(&self, q: &ArmPosture) -> [DVec3; 4] {
         let [_, _, _, q3, q4, q5, q6] = q.0;
         let (x, z) = shoulder_x_z(q);
-        self.joint_positions_in_frame(x, z, q3, [q4, q5, q6])
+        self.joint_positions_in_frame(x, z, trig::sin_cos(q3), [q4, q5, q6])
     }
 
     /// [`ArmModel::joint_positions`] from the upper-arm frame's x and z columns (anatomical)
-    /// instead of the shoulder angles: the IK has that frame for a swivel before it solves
-    /// the swivel's angles (`ReachIk::swivel_points`).
+    /// instead of the shoulder angles, and the sine and cosine of elbow flexion `q3`: the IK
+    /// has that frame for a swivel before it solves the swivel's angles, and one elbow angle
+    /// for all of a goal's swivels (`ReachIk::swivel_points_at`).
     #[inline]
     pub(super) fn joint_positions_in_frame(
         &self,
         x: DVec3,
         z: DVec3,
-        q3: f64,
+        (s3, c3): (f64, f64),
         [q4, q5, q6]: [f64; 3],
     ) -> [DVec3; 4] {
-        let (s3, c3) = trig::sin_cos(q3);
         let y = z.cross(x);
         let in_shoulder = |v: DVec3| x * v.x + y * v.y + z * v.z;
         // Forearm direction: Ry(−q3)·(−z) in the upper-arm frame.

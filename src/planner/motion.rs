@@ -648,7 +648,7 @@ impl CheckBroker {
 
     /// [`CheckBroker::cull_unasked`] for a candidate known only by its joint positions: a
     /// swivel of a cell's elbow circle not yet solved into joint angles
-    /// (`ReachIk::swivel_points`). Nothing is filed, as there is no posture to file; a
+    /// (`ReachIk::swivel_points_at`). Nothing is filed, as there is no posture to file; a
     /// culled swivel is counted as a culled candidate, since the joint-space search's turns
     /// follow that count. Culling it before its IK saves the angles' solve and the forward
     /// kinematics that [`CheckBroker::cull_unasked`] would have taken to reach the same

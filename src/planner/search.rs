@@ -361,9 +361,10 @@ impl SearchContext {
             // is culled before its IK (it still takes one of the swivels asked for).
             let broker = &mut self.broker;
             let ik: &ReachIk = ik;
-            let mut cull = |phi: f64| {
-                culling.is_some_and(|backend| {
-                    ik.swivel_points(phi)
+            let culling = culling.map(|backend| (backend, ik.elbow_sin_cos()));
+            let mut cull = |_phi: f64, s: f64, c: f64| {
+                culling.is_some_and(|(backend, elbow)| {
+                    ik.swivel_points_at(s, c, elbow)
                         .is_some_and(|points| broker.cull_unsolved(&points, backend))
                 })
             };
