@@ -516,11 +516,17 @@ fn the_wrist_line_test_sees_the_cube_between_the_start_and_the_goal() {
     assert!(!ctx.wrist_line_blocked(&scene, near, goal));
 }
 
-/// A cell's alternative postures with culling before their IK are those without it, less
-/// the ones posture culling files blocked (and, as those no longer take the places asked
-/// for, perhaps more after them), for fewer IK solves.
-#[test]
-fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked() {
+/// The desk task with two fresh search contexts for it (improved preset, posture culling on),
+/// its exact backend, and the position goals of the 2,145 grid cells around its start that the
+/// posture tests below sweep.
+struct DeskCellSweep {
+    task: Task,
+    contexts: [SearchContext; 2],
+    backend: ExactBackend,
+    goals: Vec<(bevy::math::IVec3, IkGoal)>,
+}
+
+fn desk_cell_sweep() -> DeskCellSweep {
     let task = shared_task("desk");
     let config = PlannerConfig::improved();
     let wrist = task.model.wrist_position(&task.start);
@@ -534,39 +540,59 @@ fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked()
             CheckBroker::new(task.model.clone(), config.safety_margin, 1),
         )
     };
-    let backend = ExactBackend::new(task.scene.clone());
-    let (mut early, mut late) = (context(), context());
-    let (mut cells, mut culled) = (0, 0);
     let start_cell = grid.cell_of(wrist);
+    let mut goals = Vec::new();
     for dx in -2..=8 {
         for dy in -6..=6 {
             for dz in -2..=12 {
                 let cell = start_cell + bevy::math::IVec3::new(dx, dy, dz);
-                let goal = IkGoal::Position(grid.centre(cell));
-                let mut with = early.postures_for(&goal, &task.start, true);
-                let mut without = late.postures_for(&goal, &task.start, true);
-                assert_eq!(with, without, "{cell}");
-                if with.is_empty() {
-                    continue;
-                }
-                early.more_postures(&goal, &task.start, Some(&backend), &mut with);
-                late.more_postures(&goal, &task.start, None, &mut without);
-                let mut judge = CheckBroker::new(task.model.clone(), config.safety_margin, 1);
-                judge.set_posture_culling(true);
-                let kept: Vec<_> = without
-                    .iter()
-                    .enumerate()
-                    .filter(|&(i, q)| i == 0 || !judge.cull_unasked(q, &backend))
-                    .map(|(_, q)| *q)
-                    .collect();
-                culled += without.len() - kept.len();
-                assert_eq!(with[..kept.len()], kept[..], "{cell}");
-                for q in &with[kept.len()..] {
-                    assert!(!judge.cull_unasked(q, &backend), "{cell}: {q:?} culled");
-                }
-                cells += 1;
+                goals.push((cell, IkGoal::Position(grid.centre(cell))));
             }
         }
+    }
+    DeskCellSweep {
+        contexts: [context(), context()],
+        backend: ExactBackend::new(task.scene.clone()),
+        task,
+        goals,
+    }
+}
+
+/// A cell's alternative postures with culling before their IK are those without it, less
+/// the ones posture culling files blocked (and, as those no longer take the places asked
+/// for, perhaps more after them), for fewer IK solves.
+#[test]
+fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked() {
+    let DeskCellSweep {
+        task,
+        contexts: [mut early, mut late],
+        backend,
+        goals,
+    } = desk_cell_sweep();
+    let (mut cells, mut culled) = (0, 0);
+    for (cell, goal) in &goals {
+        let mut with = early.postures_for(goal, &task.start, true);
+        let mut without = late.postures_for(goal, &task.start, true);
+        assert_eq!(with, without, "{cell}");
+        if with.is_empty() {
+            continue;
+        }
+        early.more_postures(goal, &task.start, Some(&backend), &mut with);
+        late.more_postures(goal, &task.start, None, &mut without);
+        let mut judge = CheckBroker::new(task.model.clone(), early.config.safety_margin, 1);
+        judge.set_posture_culling(true);
+        let kept: Vec<_> = without
+            .iter()
+            .enumerate()
+            .filter(|&(i, q)| i == 0 || !judge.cull_unasked(q, &backend))
+            .map(|(_, q)| *q)
+            .collect();
+        culled += without.len() - kept.len();
+        assert_eq!(with[..kept.len()], kept[..], "{cell}");
+        for q in &with[kept.len()..] {
+            assert!(!judge.cull_unasked(q, &backend), "{cell}: {q:?} culled");
+        }
+        cells += 1;
     }
     assert!(cells > 500 && culled > 50, "{cells} cells, {culled} culled");
     assert!(
@@ -589,49 +615,33 @@ fn swivels_culled_before_their_ik_are_those_posture_culling_would_file_blocked()
 /// (an alternative or a fallback, when the nearest solution jumps).
 #[test]
 fn a_first_posture_culled_at_once_is_followed_by_the_alternatives_more_postures_gives() {
-    let task = shared_task("desk");
-    let config = PlannerConfig::improved();
-    let wrist = task.model.wrist_position(&task.start);
-    let grid = WorkspaceGrid::new(&task.model, wrist, config.step_size);
-    let context = || {
-        SearchContext::new(
-            task.model.clone(),
-            config,
-            grid,
-            task.target,
-            CheckBroker::new(task.model.clone(), config.safety_margin, 1),
-        )
-    };
-    let backend = ExactBackend::new(task.scene.clone());
-    let (mut merged, mut stepwise) = (context(), context());
+    let DeskCellSweep {
+        task,
+        contexts: [mut merged, mut stepwise],
+        backend,
+        goals,
+    } = desk_cell_sweep();
     let (mut culled, mut passed) = (0, 0);
-    let start_cell = grid.cell_of(wrist);
-    for dx in -2..=8 {
-        for dy in -6..=6 {
-            for dz in -2..=12 {
-                let cell = start_cell + bevy::math::IVec3::new(dx, dy, dz);
-                let goal = IkGoal::Position(grid.centre(cell));
-                // What the search's next candidate does with a lone untested posture.
-                let next_step = |ctx: &mut SearchContext, list: &mut Vec<_>| {
-                    let culled = list.len() == 1 && ctx.broker.cull_unasked(&list[0], &backend);
-                    if culled {
-                        ctx.more_postures(&goal, &task.start, Some(&backend), list);
-                    }
-                    culled
-                };
-                let (mut with, tested) = merged.first_postures_culled(&goal, &task.start, &backend);
-                let with_culled = match tested {
-                    Some(culled) => culled,
-                    None => next_step(&mut merged, &mut with),
-                };
-                let mut steps = stepwise.postures_for(&goal, &task.start, true);
-                let steps_culled = next_step(&mut stepwise, &mut steps);
-                assert_eq!(with_culled, steps_culled, "{cell}");
-                assert_eq!(with, steps, "{cell}");
-                culled += usize::from(tested == Some(true));
-                passed += usize::from(tested == Some(false));
+    for (cell, goal) in &goals {
+        // What the search's next candidate does with a lone untested posture.
+        let next_step = |ctx: &mut SearchContext, list: &mut Vec<_>| {
+            let culled = list.len() == 1 && ctx.broker.cull_unasked(&list[0], &backend);
+            if culled {
+                ctx.more_postures(goal, &task.start, Some(&backend), list);
             }
-        }
+            culled
+        };
+        let (mut with, tested) = merged.first_postures_culled(goal, &task.start, &backend);
+        let with_culled = match tested {
+            Some(culled) => culled,
+            None => next_step(&mut merged, &mut with),
+        };
+        let mut steps = stepwise.postures_for(goal, &task.start, true);
+        let steps_culled = next_step(&mut stepwise, &mut steps);
+        assert_eq!(with_culled, steps_culled, "{cell}");
+        assert_eq!(with, steps, "{cell}");
+        culled += usize::from(tested == Some(true));
+        passed += usize::from(tested == Some(false));
     }
     assert!(
         culled > 100 && passed > 100,
