@@ -266,8 +266,9 @@ impl SearchContext {
     /// next are added from the same IK solver, instead of from a second one set up for the
     /// same cell. With the list, whether that test ran on the list's first posture and
     /// filed it blocked (`Some(true)`), ran and let it through (`Some(false)`: it is not to
-    /// be tested again), or did not run (`None`: the posture is not alone in the list, or
-    /// there is none, or a cell takes one posture).
+    /// be tested again), or did not run (`None`: the nearest solution failed or jumped, so
+    /// the list holds at most an alternative or a fallback, untested; or a cell takes one
+    /// posture).
     pub fn first_postures_culled(
         &mut self,
         goal: &IkGoal,
