@@ -60,7 +60,7 @@ use std::f64::consts::{PI, TAU};
 
 use bevy::math::{DMat3, DQuat, DVec3};
 
-use super::{ArmModel, ArmModelError, ArmPosture, JointLimit, trig};
+use super::{ArmModel, ArmModelError, ArmPosture, JointLimit, UpperArmFrame, trig};
 
 /// What the wrist must reach, in world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1088,14 +1088,20 @@ impl<'a> ReachIk<'a> {
 
     /// The swivel of a posture's elbow on this goal's circle.
     pub fn swivel_of(&self, posture: &ArmPosture) -> f64 {
-        let (v, u) = self.swivel_direction(posture);
+        self.swivel_in(super::shoulder_x_z(posture))
+    }
+
+    /// [`ReachIk::swivel_of`] for a posture whose upper-arm frame is known: the search takes
+    /// one parent posture's swivel on each of its children's circles.
+    pub(crate) fn swivel_in(&self, frame: UpperArmFrame) -> f64 {
+        let (v, u) = self.swivel_direction(frame);
         trig::atan2(v, u)
     }
 
-    /// Sine and cosine of [`ReachIk::swivel_of`], without the round trip through the angle
+    /// Sine and cosine of [`ReachIk::swivel_in`], without the round trip through the angle
     /// (the solve fast path).
-    fn swivel_sin_cos(&self, posture: &ArmPosture) -> (f64, f64) {
-        let (v, u) = self.swivel_direction(posture);
+    fn swivel_sin_cos(&self, frame: UpperArmFrame) -> (f64, f64) {
+        let (v, u) = self.swivel_direction(frame);
         let r = (u * u + v * v).sqrt();
         if r > 0.0 && r.is_finite() {
             (v / r, u / r)
@@ -1105,9 +1111,8 @@ impl<'a> ReachIk<'a> {
     }
 
     /// The elbow's direction off the shoulder–wrist axis in the circle's `(v, u)` basis,
-    /// unnormalised.
-    fn swivel_direction(&self, posture: &ArmPosture) -> (f64, f64) {
-        let (x_axis, z_axis) = super::kinematics::shoulder_x_z(posture);
+    /// unnormalised, for a posture with the upper-arm frame `(x_axis, z_axis)`.
+    fn swivel_direction(&self, (x_axis, z_axis): UpperArmFrame) -> (f64, f64) {
         // Elbow direction from the shoulder; off the axis it names the swivel directly.
         let elbow = -z_axis;
         let off = elbow - elbow.dot(self.axis) * self.axis;
@@ -1291,6 +1296,17 @@ impl<'a> ReachIk<'a> {
     /// For position goals the hand keeps `previous`'s `q4..q6` (see the module docs). The
     /// returned posture is always within the limits.
     pub fn solve(&self, previous: Option<&ArmPosture>) -> Result<ArmPosture, IkError> {
+        self.solve_in(previous, None)
+    }
+
+    /// [`ReachIk::solve`] with `previous`'s upper-arm frame given, if known
+    /// ([`super::shoulder_x_z`] of it, used only when `previous` is finite): the search
+    /// solves each of a node's children from the node's posture.
+    pub(crate) fn solve_in(
+        &self,
+        previous: Option<&ArmPosture>,
+        frame: Option<UpperArmFrame>,
+    ) -> Result<ArmPosture, IkError> {
         let hand = match (previous, self.wrist_rows.is_some()) {
             (Some(p), false) if p.is_finite() => std::array::from_fn(|i| {
                 let l = self.model.limits[4 + i];
@@ -1300,7 +1316,7 @@ impl<'a> ReachIk<'a> {
         };
         let previous = previous.filter(|p| p.is_finite());
         let (s, c) = match previous {
-            Some(p) => self.swivel_sin_cos(p),
+            Some(p) => self.swivel_sin_cos(frame.unwrap_or_else(|| super::shoulder_x_z(p))),
             None => self.natural_sin_cos(),
         };
         let (q, violation) = self.evaluate_at(s, c, hand, previous);

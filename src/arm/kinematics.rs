@@ -115,10 +115,14 @@ impl ArmModel {
     }
 }
 
+/// The x and z columns of a posture's upper-arm frame (anatomical), what its elbow's swivel
+/// on any goal's circle follows from ([`shoulder_x_z`]).
+pub(crate) type UpperArmFrame = (DVec3, DVec3);
+
 /// The x and z columns of the upper-arm frame `R_sh = Ry(−q0)·Rx(−q1)·Rz(q2)` of `q`,
 /// written out (the upper arm runs along −z); for the forward kinematics of checked postures
 /// and the IK's swivel of a posture, which run too often for quaternion products.
-pub(super) fn shoulder_x_z(q: &ArmPosture) -> (DVec3, DVec3) {
+pub(crate) fn shoulder_x_z(q: &ArmPosture) -> UpperArmFrame {
     let [q0, q1, q2, ..] = q.0;
     let (s0, c0) = trig::sin_cos(q0);
     let (s1, c1) = trig::sin_cos(q1);

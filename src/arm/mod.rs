@@ -22,6 +22,7 @@ pub use ik::{
     AlternativePostures, ElbowCircle, IkError, IkGoal, MIN_WALK_SPACING, ReachIk, SwivelInterval,
 };
 pub use kinematics::ArmPose;
+pub(crate) use kinematics::{UpperArmFrame, shoulder_x_z};
 pub use model::{ArmJoint, ArmModel, ArmModelError, ArmSide, JOINT_NAMES, JointLimit};
 
 use bevy::math::{DMat3, DQuat, DVec3};

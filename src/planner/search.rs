@@ -13,7 +13,7 @@ use std::collections::hash_map::Entry;
 use bevy::math::{DVec3, IVec3};
 
 use crate::arm::ik::LimitArcs;
-use crate::arm::{ArmModel, ArmPosture, IkError, IkGoal, ReachIk};
+use crate::arm::{ArmModel, ArmPosture, IkError, IkGoal, ReachIk, UpperArmFrame, shoulder_x_z};
 use crate::collision::CollisionBackend;
 
 use super::grid::{FastMap, WorkspaceGrid};
@@ -256,7 +256,9 @@ impl SearchContext {
         first_only: bool,
     ) -> Vec<ArmPosture> {
         let mut out = self.posture_list();
-        self.extend_postures(goal, previous, first_only, false, None, None, &mut out);
+        self.extend_postures(
+            goal, previous, None, first_only, false, None, None, &mut out,
+        );
         out
     }
 
@@ -275,9 +277,29 @@ impl SearchContext {
         previous: &ArmPosture,
         backend: &dyn CollisionBackend,
     ) -> (Vec<ArmPosture>, Option<bool>) {
+        self.first_postures_culled_in(goal, previous, None, backend)
+    }
+
+    /// [`SearchContext::first_postures_culled`] with `previous`'s upper-arm frame given, if
+    /// known: the search keeps each node's, which its children's IK all start from.
+    pub(crate) fn first_postures_culled_in(
+        &mut self,
+        goal: &IkGoal,
+        previous: &ArmPosture,
+        previous_frame: Option<UpperArmFrame>,
+        backend: &dyn CollisionBackend,
+    ) -> (Vec<ArmPosture>, Option<bool>) {
         let mut out = self.posture_list();
-        let culled =
-            self.extend_postures(goal, previous, true, false, None, Some(backend), &mut out);
+        let culled = self.extend_postures(
+            goal,
+            previous,
+            previous_frame,
+            true,
+            false,
+            None,
+            Some(backend),
+            &mut out,
+        );
         (out, culled)
     }
 
@@ -302,12 +324,13 @@ impl SearchContext {
     /// their IK ([`CheckBroker::cull_unsolved`]). With `cull_first`, a lone first posture is
     /// tested by [`CheckBroker::cull_unasked`], and one it files blocked is followed by the
     /// alternatives, culled so, as [`SearchContext::more_postures`] would add them; the
-    /// test's verdict, if it ran.
+    /// test's verdict, if it ran. `previous_frame` is `previous`'s upper-arm frame, if known.
     #[allow(clippy::too_many_arguments)]
     fn extend_postures(
         &mut self,
         goal: &IkGoal,
         previous: &ArmPosture,
+        previous_frame: Option<UpperArmFrame>,
         first_only: bool,
         nearest_known: bool,
         culling: Option<&dyn CollisionBackend>,
@@ -319,6 +342,8 @@ impl SearchContext {
         let Ok(ik) = solver.as_mut() else {
             return None;
         };
+        // The hand reference below keeps `previous`'s shoulder angles, so its frame too.
+        let frame = previous_frame.unwrap_or_else(|| shoulder_x_z(previous));
         let turned = self.hand_reference(previous, self.config.max_joint_step);
         let reference = match &turned {
             Some(q) => {
@@ -339,7 +364,7 @@ impl SearchContext {
         };
         if !nearest_known {
             self.ik_solves += 1;
-            if let Ok(q) = ik.solve(Some(reference)) {
+            if let Ok(q) = ik.solve_in(Some(reference), Some(frame)) {
                 match branch_jump(&q, previous) {
                     jump if jump <= max_step => out.push(q),
                     jump => keep_as_fallback(q, jump),
@@ -356,7 +381,7 @@ impl SearchContext {
             (first_only, culling)
         };
         if wanted > 1 && (!first_only || out.is_empty()) {
-            let phi = ik.swivel_of(previous);
+            let phi = ik.swivel_in(frame);
             // Ask for a few more than needed: the first usually repeats `solve`'s answer.
             // With a synchronous backend, a swivel that posture culling would file blocked
             // is culled before its IK (it still takes one of the swivels asked for).
@@ -446,7 +471,7 @@ impl SearchContext {
         }
         // The nearest solution (or, were it discontinuous, the first alternative) is already
         // in `candidates`: only the other alternatives are new.
-        self.extend_postures(goal, previous, false, true, culling, None, candidates);
+        self.extend_postures(goal, previous, None, false, true, culling, None, candidates);
     }
 }
 
@@ -642,6 +667,8 @@ struct AStarNode {
     parent: Option<u32>,
     g: f64,
     h: f64,
+    /// The posture's upper-arm frame, once a child's IK has needed it.
+    upper_arm: Option<UpperArmFrame>,
 }
 
 /// A cell (or the goal) waiting in the open list, reached from an accepted parent.
@@ -798,6 +825,7 @@ impl AStarSearch {
             parent: None,
             g: 0.0,
             h,
+            upper_arm: None,
         });
         search.cells.insert(
             cell,
@@ -994,7 +1022,11 @@ impl AStarSearch {
         let (candidates, first_tested) = if entry.connect {
             (ctx.connect_posture(&goal, &parent.posture), None)
         } else if backend.is_synchronous() {
-            ctx.first_postures_culled(&goal, &parent.posture, backend)
+            let node = &mut self.nodes[entry.parent as usize];
+            let frame = *node
+                .upper_arm
+                .get_or_insert_with(|| shoulder_x_z(&parent.posture));
+            ctx.first_postures_culled_in(&goal, &parent.posture, Some(frame), backend)
         } else {
             (ctx.postures_for(&goal, &parent.posture, true), None)
         };
@@ -1141,6 +1173,7 @@ impl AStarSearch {
                     parent: Some(entry.parent),
                     g: entry.g,
                     h,
+                    upper_arm: None,
                 });
                 if h < self.nodes[self.best_node as usize].h {
                     self.best_node = index;
