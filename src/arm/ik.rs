@@ -1514,6 +1514,17 @@ impl ArmModel {
 mod tests {
     use super::*;
     use crate::arm::ArmSide;
+    use crate::random::SplitMix64;
+
+    /// A random point within 0.5 m of `arm`'s shoulder on each axis: goals in and out of reach.
+    fn near_shoulder(arm: &ArmModel, rng: &mut SplitMix64) -> DVec3 {
+        arm.shoulder
+            + DVec3::new(
+                rng.range(-0.5, 0.5),
+                rng.range(-0.5, 0.5),
+                rng.range(-0.5, 0.5),
+            )
+    }
 
     #[test]
     fn second_euler_branch_angles_match_their_own_atan2() {
@@ -1620,12 +1631,7 @@ mod tests {
         for side in [ArmSide::Right, ArmSide::Left] {
             let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
             for i in 0..400 {
-                let goal = arm.shoulder
-                    + DVec3::new(
-                        rng.range(-0.5, 0.5),
-                        rng.range(-0.5, 0.5),
-                        rng.range(-0.5, 0.5),
-                    );
+                let goal = near_shoulder(&arm, &mut rng);
                 let Ok(mut ik) = ReachIk::new(&arm, &IkGoal::Position(goal)) else {
                     continue;
                 };
@@ -1680,12 +1686,7 @@ mod tests {
             let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
             let arcs = LimitArcs::new(&arm);
             for i in 0..600 {
-                let position = arm.shoulder
-                    + DVec3::new(
-                        rng.range(-0.5, 0.5),
-                        rng.range(-0.5, 0.5),
-                        rng.range(-0.5, 0.5),
-                    );
+                let position = near_shoulder(&arm, &mut rng);
                 let goal = if i % 3 == 0 {
                     let axis = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 1.0);
                     let angle = rng.range(-2.0, 2.0);

@@ -1030,7 +1030,6 @@ impl AStarSearch {
         } else {
             (ctx.postures_for(&goal, &parent.posture, true), None)
         };
-        let first_culled = first_tested == Some(true);
         if candidates.is_empty() {
             ctx.recycle_postures(candidates);
             if !entry.goal && solver(&ctx.model, ctx.model_valid, &goal).is_err() {
@@ -1044,17 +1043,18 @@ impl AStarSearch {
         let mut task = AStarTask {
             entry,
             ik_goal: goal,
-            // A connection attempt tries its one posture only.
-            expanded: entry.connect || first_culled,
+            // A connection attempt tries its one posture only; a culled first posture's
+            // alternatives are in already.
+            expanded: entry.connect || first_tested == Some(true),
             candidates,
-            next: usize::from(first_culled),
+            // A first posture already tested is not the next candidate.
+            next: usize::from(first_tested.is_some()),
             check: MotionCheck::posture(parent.posture),
             any_node_free: false,
         };
         if first_tested == Some(false) {
             // Its culling test already let it through: its check starts as the next
             // candidate's would.
-            task.next = 1;
             task.check = self.candidate_check(ctx, &parent, task.candidates[0]);
         } else if !self.next_candidate(ctx, backend, &mut task) {
             // Every candidate culled: blocked, as a settled evaluation of them would be.
