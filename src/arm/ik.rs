@@ -1395,31 +1395,36 @@ impl AlternativePostures<'_, '_> {
     /// solved: it still counts towards `max`, as the planner asks for the first few swivels
     /// nearest its reference, culled or not.
     /// `skip` is given each swivel's angle, sine and cosine, which the walk has taken once
-    /// for its limit test and its posture.
+    /// for its limit test and its posture, and whether it is the reference itself (the
+    /// grid's first angle), which a caller that solved the reference already may skip.
     pub(crate) fn next_unless(
         &mut self,
-        mut skip: impl FnMut(f64, f64, f64) -> bool,
+        mut skip: impl FnMut(f64, f64, f64, bool) -> bool,
     ) -> Option<Result<ArmPosture, f64>> {
         while self.taken.len() < self.max {
-            let (phi, s, c) = match &mut self.rest {
-                None => match self.next_grid_angle() {
-                    Some(phi) => {
-                        let (s, c) = trig::sin_cos(phi);
-                        if !self
-                            .ik
-                            .fits_at(s, c, &self.shoulder_arcs, self.wrist_arcs.as_ref())
-                        {
+            let (phi, s, c, at_reference) = match &mut self.rest {
+                None => {
+                    let at_reference = self.k == 0.0;
+                    match self.next_grid_angle() {
+                        Some(phi) => {
+                            let (s, c) = trig::sin_cos(phi);
+                            if !self
+                                .ik
+                                .fits_at(s, c, &self.shoulder_arcs, self.wrist_arcs.as_ref())
+                            {
+                                continue;
+                            }
+                            (phi, s, c, at_reference)
+                        }
+                        None => {
+                            let mut rest =
+                                self.ik.alternatives(self.reference, self.spacing, self.max);
+                            rest.reverse();
+                            self.rest = Some(rest);
                             continue;
                         }
-                        (phi, s, c)
                     }
-                    None => {
-                        let mut rest = self.ik.alternatives(self.reference, self.spacing, self.max);
-                        rest.reverse();
-                        self.rest = Some(rest);
-                        continue;
-                    }
-                },
+                }
                 Some(rest) => {
                     let phi = rest.pop()?;
                     if self
@@ -1430,10 +1435,10 @@ impl AlternativePostures<'_, '_> {
                         continue;
                     }
                     let (s, c) = trig::sin_cos(phi);
-                    (phi, s, c)
+                    (phi, s, c, false)
                 }
             };
-            if skip(phi, s, c) {
+            if skip(phi, s, c, at_reference) {
                 self.taken.push(phi);
                 return Some(Err(phi));
             }
@@ -1450,7 +1455,7 @@ impl Iterator for AlternativePostures<'_, '_> {
     type Item = ArmPosture;
 
     fn next(&mut self) -> Option<ArmPosture> {
-        self.next_unless(|_, _, _| false)
+        self.next_unless(|_, _, _, _| false)
             .map(|swivel| swivel.expect("nothing is skipped"))
     }
 }
@@ -1677,6 +1682,44 @@ mod tests {
     /// [`ReachIk::alternative_postures`] promises (the feasible postures at `alternatives`'s
     /// angles, grid angles first), for position goals (shoulder arcs) and pose goals (wrist
     /// arcs too).
+    /// The walk tells its caller which swivel is the reference itself, the one a caller that
+    /// solved the nearest solution already may skip: the first grid angle when it keeps the
+    /// limits, and no other.
+    #[test]
+    fn the_walk_names_its_reference_swivel_once_and_first() {
+        let mut rng = crate::random::SplitMix64::new(43);
+        let arm = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
+        let arcs = LimitArcs::new(&arm);
+        let (mut flagged, mut unflagged) = (0, 0);
+        for _ in 0..600 {
+            let Ok(ik) = ReachIk::new(&arm, &IkGoal::Position(near_shoulder(&arm, &mut rng)))
+            else {
+                continue;
+            };
+            let reference = rng.range(-PI, PI);
+            let mut seen = Vec::new();
+            let mut walk = ik.alternative_postures_within(reference, 0.25, 7, &arcs);
+            while walk
+                .next_unless(|phi, _, _, at_reference| {
+                    seen.push((phi, at_reference));
+                    false
+                })
+                .is_some()
+            {}
+            let first_fits = ik.feasible_posture(reference).is_some();
+            for (i, &(phi, at_reference)) in seen.iter().enumerate() {
+                let is_reference = i == 0 && first_fits;
+                assert_eq!(at_reference, is_reference, "{reference}: {i}th, {phi}");
+                if is_reference {
+                    assert!(angle_diff(phi, reference).abs() < 1e-12);
+                }
+            }
+            flagged += usize::from(first_fits && !seen.is_empty());
+            unflagged += usize::from(!first_fits && !seen.is_empty());
+        }
+        assert!(flagged > 100 && unflagged > 20, "{flagged} / {unflagged}");
+    }
+
     #[test]
     fn alternatives_with_arcs_made_once_per_model_are_the_feasible_postures_grid_first() {
         let mut rng = crate::random::SplitMix64::new(41);

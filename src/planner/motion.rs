@@ -665,6 +665,14 @@ impl CheckBroker {
         culled
     }
 
+    /// Counts a swivel as [`CheckBroker::cull_unsolved`] counts one it culls, for a swivel
+    /// whose posture [`CheckBroker::cull_unasked`] has just culled: the same test on the same
+    /// joint positions, not run twice.
+    pub(crate) fn count_culled_unsolved(&mut self) {
+        self.culled += 1;
+        self.culled_unasked += 1;
+    }
+
     /// Posture culling's tests: the hand-tip ball, or the capsule of the link found blocked
     /// last, surely overlaps an obstacle at the checking radius.
     #[inline]

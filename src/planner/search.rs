@@ -362,11 +362,17 @@ impl SearchContext {
                 fallback = Some((jump, q));
             }
         };
+        // Whether the walk's reference swivel (the nearest solution's) needs no solve: it is
+        // in `out` already, or, for `nearest_known`, was judged when `out` was made.
+        let mut reference_listed = nearest_known;
         if !nearest_known {
             self.ik_solves += 1;
             if let Ok(q) = ik.solve_in(Some(reference), Some(frame)) {
                 match branch_jump(&q, previous) {
-                    jump if jump <= max_step => out.push(q),
+                    jump if jump <= max_step => {
+                        out.push(q);
+                        reference_listed = true;
+                    }
                     jump => keep_as_fallback(q, jump),
                 }
             }
@@ -388,11 +394,21 @@ impl SearchContext {
             let broker = &mut self.broker;
             let ik: &ReachIk = ik;
             let culling = culling.map(|backend| (backend, ik.elbow_sin_cos()));
-            let mut cull = |_phi: f64, s: f64, c: f64| {
-                culling.is_some_and(|(backend, elbow)| {
+            // The walk starts at the reference swivel, the nearest solution's. Where that
+            // posture is listed already, solving it again would only find it a repeat; where
+            // posture culling has just filed it blocked, its test would only repeat too, and
+            // it counts as a culled swivel of the walk, as that test would count it.
+            let reference_culled = first_tested == Some(true);
+            let mut cull = |_phi: f64, s: f64, c: f64, at_reference: bool| {
+                if at_reference && reference_culled {
+                    broker.count_culled_unsolved();
+                    return true;
+                }
+                let culled = culling.is_some_and(|(backend, elbow)| {
                     ik.swivel_points_at(s, c, elbow)
                         .is_some_and(|points| broker.cull_unsolved(&points, backend))
-                })
+                });
+                culled || (at_reference && reference_listed)
             };
             let mut solves = 0;
             let mut swivels = ik.alternative_postures_within(

@@ -654,6 +654,62 @@ fn a_first_posture_culled_at_once_is_followed_by_the_alternatives_more_postures_
     );
 }
 
+/// `more_postures` does not solve the walk's reference swivel again (it is the nearest
+/// solution, listed already): its list must still be the nearest solution followed by the
+/// walk's other swivels within the joint step, in the walk's order, as many as a cell takes,
+/// the walk asked for one swivel more than that (the reference).
+#[test]
+fn more_postures_lists_the_nearest_solution_then_the_walks_other_swivels() {
+    let DeskCellSweep {
+        task,
+        contexts: [mut ctx, _],
+        goals,
+        ..
+    } = desk_cell_sweep();
+    let config = ctx.config;
+    let wanted = config.postures_per_cell;
+    let jump = |q: &bevy_reach::arm::ArmPosture| {
+        (0..7)
+            .filter(|&i| i != 3)
+            .map(|i| (q.0[i] - task.start.0[i]).abs())
+            .fold(0.0, f64::max)
+    };
+    let (mut cells, mut added) = (0, 0);
+    for (cell, goal) in &goals {
+        let Ok(ik) = ReachIk::new(&task.model, goal) else {
+            continue;
+        };
+        let Ok(nearest) = ik.solve(Some(&task.start)) else {
+            continue;
+        };
+        let mut list = ctx.postures_for(goal, &task.start, true);
+        if jump(&nearest) > config.max_joint_step || list != [nearest] {
+            continue;
+        }
+        ctx.more_postures(goal, &task.start, None, &mut list);
+        let mut expected = vec![nearest];
+        for q in
+            ik.alternative_postures(ik.swivel_of(&task.start), config.swivel_spacing, wanted + 1)
+        {
+            if expected.len() >= wanted {
+                break;
+            }
+            if jump(&q) <= config.max_joint_step
+                && expected.iter().all(|o| o.max_abs_diff(&q) > 1e-9)
+            {
+                expected.push(q);
+            }
+        }
+        assert_eq!(list, expected, "{cell}");
+        cells += 1;
+        added += list.len() - 1;
+    }
+    assert!(
+        cells > 300 && added > 1000,
+        "{cells} cells, {added} alternatives"
+    );
+}
+
 #[test]
 fn lazy_edges_return_only_certified_paths_on_shared_scenes() {
     for name in ["cube", "desk"] {
