@@ -309,6 +309,10 @@ pub(crate) struct SceneEntry {
     pub(crate) rotation: Mat3,
     /// World-to-local rotation (the transpose), in SIMD form for the distance queries.
     pub(crate) inverse_rotation: Mat3A,
+    /// Whether the rotation is exactly the identity, as for most obstacles of a scene file:
+    /// the local frame is then the world frame moved, and turning points into it, which
+    /// would give them back unchanged, is skipped.
+    pub(crate) unrotated: bool,
     /// World box around the obstacle's triangles (for boxes and spheres: around the shape).
     pub(crate) world_aabb: Aabb,
     /// World bounding-sphere centre (radius in `geometry`).
@@ -340,6 +344,7 @@ impl SceneEntry {
     fn place(&mut self) {
         self.rotation = Mat3::from_quat(self.obstacle.rotation.normalize());
         self.inverse_rotation = Mat3A::from(self.rotation.transpose());
+        self.unrotated = self.rotation == Mat3::IDENTITY;
         let t = self.obstacle.translation;
         self.world_aabb = match self.obstacle.shape {
             ObstacleShape::Sphere { radius } => Aabb {
@@ -359,14 +364,22 @@ impl SceneEntry {
 
     /// A world point in the obstacle's local frame.
     pub(crate) fn to_local(&self, p: Vec3) -> Vec3 {
-        self.rotation.transpose() * (p - self.obstacle.translation)
+        let moved = p - self.obstacle.translation;
+        if self.unrotated {
+            return moved;
+        }
+        self.rotation.transpose() * moved
     }
 
     /// A world segment given as origin and direction in the obstacle's local frame (what the
     /// local-frame distance queries take).
     pub(crate) fn local_segment(&self, start: Vec3A, direction: Vec3A) -> (Vec3A, Vec3A) {
+        let moved = start - self.simd.translation;
+        if self.unrotated {
+            return (moved, direction);
+        }
         let m = &self.inverse_rotation;
-        (*m * (start - self.simd.translation), *m * direction)
+        (*m * moved, *m * direction)
     }
 
     /// Whether a filter admits this obstacle.
@@ -429,6 +442,7 @@ impl CollisionScene {
             geometry,
             rotation: Mat3::IDENTITY,
             inverse_rotation: Mat3A::IDENTITY,
+            unrotated: true,
             world_aabb: Aabb::EMPTY,
             world_center: Vec3::ZERO,
             simd: EntrySimd::ZERO,
@@ -1010,5 +1024,37 @@ mod tests {
         let copy = s.insert(Obstacle::mesh(mesh).with_translation(Vec3::X));
         assert!(Arc::ptr_eq(&before, &s.entries()[1].geometry));
         assert!(s.render_mesh(copy).is_some());
+    }
+
+    /// An obstacle whose rotation is the identity skips turning points into its frame; what
+    /// it skips must give the points back bit for bit, and turning it makes it turn points.
+    #[test]
+    fn an_unrotated_obstacle_moves_points_into_its_frame_as_the_rotation_would() {
+        let mut rng = crate::random::SplitMix64::new(5);
+        let mut s = CollisionScene::new();
+        let id = s.insert(Obstacle::cuboid(HALF).with_translation(Vec3::new(0.3, -0.2, 0.9)));
+        let e = &s.entries()[0];
+        assert!(e.unrotated);
+        let v = |rng: &mut crate::random::SplitMix64| {
+            DVec3::new(
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+            )
+            .as_vec3()
+        };
+        for _ in 0..1000 {
+            let (p, d) = (v(&mut rng), v(&mut rng));
+            let turned = e.rotation.transpose() * (p - e.obstacle.translation);
+            assert_eq!(e.to_local(p), turned);
+            let (o, dl) = e.local_segment(p.into(), d.into());
+            let m = &e.inverse_rotation;
+            assert_eq!(o, *m * (Vec3A::from(p) - e.simd.translation));
+            assert_eq!(dl, *m * Vec3A::from(d));
+        }
+        s.set_pose(id, Vec3::ZERO, tilt());
+        let e = &s.entries()[0];
+        assert!(!e.unrotated);
+        assert!((e.to_local(Vec3::X) - tilt().inverse() * Vec3::X).length() < 1e-6);
     }
 }
