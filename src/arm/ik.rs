@@ -1677,11 +1677,6 @@ mod tests {
         );
     }
 
-    /// The search makes its model's arcs once and asks every cell's solver for its
-    /// alternatives with them: what it gets must still be what
-    /// [`ReachIk::alternative_postures`] promises (the feasible postures at `alternatives`'s
-    /// angles, grid angles first), for position goals (shoulder arcs) and pose goals (wrist
-    /// arcs too).
     /// The walk tells its caller which swivel is the reference itself, the one a caller that
     /// solved the nearest solution already may skip: the first grid angle when it keeps the
     /// limits, and no other.
@@ -1720,6 +1715,11 @@ mod tests {
         assert!(flagged > 100 && unflagged > 20, "{flagged} / {unflagged}");
     }
 
+    /// The search makes its model's arcs once and asks every cell's solver for its
+    /// alternatives with them: what it gets must still be what
+    /// [`ReachIk::alternative_postures`] promises (the feasible postures at `alternatives`'s
+    /// angles, grid angles first), for position goals (shoulder arcs) and pose goals (wrist
+    /// arcs too).
     #[test]
     fn alternatives_with_arcs_made_once_per_model_are_the_feasible_postures_grid_first() {
         let mut rng = crate::random::SplitMix64::new(41);

@@ -309,9 +309,10 @@ pub(crate) struct SceneEntry {
     pub(crate) rotation: Mat3,
     /// World-to-local rotation (the transpose), in SIMD form for the distance queries.
     pub(crate) inverse_rotation: Mat3A,
-    /// Whether the rotation is exactly the identity, as for most obstacles of a scene file:
-    /// the local frame is then the world frame moved, and turning points into it, which
-    /// would give them back unchanged, is skipped.
+    /// Whether the rotation is exactly the identity (an obstacle placed unturned, as every box
+    /// of the shared scene files is in their own frame): the local frame is then the world
+    /// frame moved, and turning points into it, which would give them back unchanged, is
+    /// skipped.
     pub(crate) unrotated: bool,
     /// World box around the obstacle's triangles (for boxes and spheres: around the shape).
     pub(crate) world_aabb: Aabb,

@@ -666,8 +666,8 @@ impl CheckBroker {
     }
 
     /// Counts a swivel as [`CheckBroker::cull_unsolved`] counts one it culls, for a swivel
-    /// whose posture [`CheckBroker::cull_unasked`] has just culled: the same test on the same
-    /// joint positions, not run twice.
+    /// whose posture [`CheckBroker::cull_unasked`] has just culled: the same tests on the same
+    /// joint positions (up to rounding), not run twice.
     pub(crate) fn count_culled_unsolved(&mut self) {
         self.culled += 1;
         self.culled_unasked += 1;

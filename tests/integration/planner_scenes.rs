@@ -657,7 +657,7 @@ fn a_first_posture_culled_at_once_is_followed_by_the_alternatives_more_postures_
 /// `more_postures` does not solve the walk's reference swivel again (it is the nearest
 /// solution, listed already): its list must still be the nearest solution followed by the
 /// walk's other swivels within the joint step, in the walk's order, as many as a cell takes,
-/// the walk asked for one swivel more than that (the reference).
+/// from a walk asked for one swivel more than that (the reference).
 #[test]
 fn more_postures_lists_the_nearest_solution_then_the_walks_other_swivels() {
     let DeskCellSweep {
