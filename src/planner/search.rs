@@ -362,21 +362,19 @@ impl SearchContext {
                 fallback = Some((jump, q));
             }
         };
-        // Whether the walk's reference swivel (the nearest solution's) needs no solve: it is
-        // in `out` already, or, for `nearest_known`, was judged when `out` was made.
-        let mut reference_listed = nearest_known;
         if !nearest_known {
             self.ik_solves += 1;
             if let Ok(q) = ik.solve_in(Some(reference), Some(frame)) {
                 match branch_jump(&q, previous) {
-                    jump if jump <= max_step => {
-                        out.push(q);
-                        reference_listed = true;
-                    }
+                    jump if jump <= max_step => out.push(q),
                     jump => keep_as_fallback(q, jump),
                 }
             }
         }
+        // Before the walk, `out` holds the nearest solution, which is the walk's reference
+        // swivel, or (for `nearest_known`) the list made after solving it: solving that swivel
+        // again would only find a repeat, or a jump that no fallback is needed for.
+        let reference_listed = !out.is_empty();
         // The search's next step for a lone first posture: culled, its alternatives follow.
         let first_tested = cull_first
             .filter(|_| wanted > 1 && out.len() == 1)
