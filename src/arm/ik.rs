@@ -1533,7 +1533,7 @@ mod tests {
 
     #[test]
     fn second_euler_branch_angles_match_their_own_atan2() {
-        let mut rng = crate::random::SplitMix64::new(17);
+        let mut rng = SplitMix64::new(17);
         let same = |a: f64, b: f64| angle_diff(a, b).abs() < 1e-12;
         for _ in 0..10_000 {
             let (y, x) = (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
@@ -1631,7 +1631,7 @@ mod tests {
 
     #[test]
     fn swivel_points_are_the_joint_positions_of_the_solved_swivel() {
-        let mut rng = crate::random::SplitMix64::new(29);
+        let mut rng = SplitMix64::new(29);
         let mut compared = 0;
         for side in [ArmSide::Right, ArmSide::Left] {
             let arm = ArmModel::human(side).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
@@ -1682,7 +1682,7 @@ mod tests {
     /// limits, and no other.
     #[test]
     fn the_walk_names_its_reference_swivel_once_and_first() {
-        let mut rng = crate::random::SplitMix64::new(43);
+        let mut rng = SplitMix64::new(43);
         let arm = ArmModel::human(ArmSide::Right).with_shoulder(DVec3::new(0.1, -0.2, 1.4));
         let arcs = LimitArcs::new(&arm);
         let (mut flagged, mut unflagged) = (0, 0);
@@ -1722,7 +1722,7 @@ mod tests {
     /// arcs too).
     #[test]
     fn alternatives_with_arcs_made_once_per_model_are_the_feasible_postures_grid_first() {
-        let mut rng = crate::random::SplitMix64::new(41);
+        let mut rng = SplitMix64::new(41);
         let (spacing, max) = (0.25, 7);
         let mut compared = 0;
         for side in [ArmSide::Right, ArmSide::Left] {
